@@ -1,0 +1,90 @@
+"""Per-call time of the phase dynamics against the raw Pinocchio calls they wrap.
+
+For every mechanism and phase, at a generic state, prints the median time (us) of:
+
+- ``raw pinocchio``: crba + nonLinearEffects + computeJointJacobians + forwardKinematics(q, v, 0)
+  + updateFramePlacements (what one constrained forward-dynamics call needs from Pinocchio);
+- ``aba``: Pinocchio's unconstrained forward dynamics, for scale;
+- ``forward_dynamics``: our constrained KKT dynamics with ground forces (biped.dynamics.phase);
+- ``impact_map``: our plastic impact map onto the phase's constraint set;
+
+and the wall time of the hybrid simulation of one demonstration step.
+
+Run:  python bench/bench_dynamics.py [--repeat N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+import timeit
+
+import numpy as np
+import pinocchio as pin
+
+from biped.dynamics.impact import impact_map
+from biped.dynamics.model import load_model
+from biped.dynamics.phase import forward_dynamics
+from biped.robots.generate import MECHANISMS
+
+
+def _median_us(fn, repeat: int, number: int = 200) -> float:
+    times = timeit.repeat(fn, repeat=repeat, number=number)
+    return 1e6 * float(np.median(times)) / number
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    print(f"python {platform.python_version()}, pinocchio {pin.__version__}, numpy {np.__version__}, "
+          f"machine {platform.machine()}; median of {args.repeat} x 200 calls")
+    header = f"{'mechanism':<16} {'phase':<24} {'rows':>4} {'raw pin':>9} {'aba':>7} {'fwd dyn':>9} {'impact':>8}  (us/call)"
+    print(header)
+    print("-" * len(header))
+    rng = np.random.default_rng(0)
+    for mech in MECHANISMS:
+        bm = load_model(mech)
+        model, data = bm.model, bm.create_data()
+        q = np.zeros(bm.nv)
+        q[bm.idx("base_z")] = 0.42
+        for j in bm.joint_names:
+            if j.startswith(("hip_", "knee_")):
+                q[bm.idx(j)] = 0.1 + 0.3 * rng.random()
+        v = rng.standard_normal(bm.nv)
+        tau = np.zeros(bm.nv)
+        tau[bm.motor_indices] = rng.standard_normal(len(bm.motors))
+        zero = np.zeros(bm.nv)
+
+        def raw():
+            pin.crba(model, data, q)
+            pin.nonLinearEffects(model, data, q, v)
+            pin.computeJointJacobians(model, data, q)
+            pin.forwardKinematics(model, data, q, v, zero)
+            pin.updateFramePlacements(model, data)
+
+        t_raw = _median_us(raw, args.repeat)
+        t_aba = _median_us(lambda: pin.aba(model, data, q, v, tau), args.repeat)
+        for ph in bm.mechanism.phases:
+            cs = ph.constraints
+            t_fd = _median_us(lambda: forward_dynamics(bm, data, q, v, tau, cs), args.repeat)
+            t_im = _median_us(lambda: impact_map(bm, data, q, v, cs), args.repeat)
+            print(f"{mech:<16} {ph.name:<24} {cs.rows:>4} {t_raw:>9.1f} {t_aba:>7.1f} {t_fd:>9.1f} {t_im:>8.1f}")
+    print()
+    from biped.control.keyframe_pd import KeyframePD, load_demo_step
+    from biped.dynamics.simulate import simulate
+
+    print(f"{'mechanism':<16} {'demo step sim (s wall)':>22} {'sim time (s)':>12} {'events':>7} {'completed':>9}")
+    for mech in MECHANISMS:
+        bm = load_model(mech)
+        ctl = KeyframePD(bm, load_demo_step(bm))
+        q0, v0 = ctl.initial_state()
+        t0 = time.perf_counter()
+        res = simulate(bm, q0, v0, ctl, steps=1)
+        wall = time.perf_counter() - t0
+        print(f"{mech:<16} {wall:>22.3f} {res.t_end:>12.3f} {len(res.events):>7} {res.steps_completed:>9}")
+
+
+if __name__ == "__main__":
+    main()

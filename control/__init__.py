@@ -1,0 +1,1 @@
+"""Gait files, optimization, whole-body control and the `biped` command."""

@@ -1,0 +1,133 @@
+"""The ``biped`` command.
+
+Subcommands:
+
+- ``biped info --mechanism NAME``: the model (joints, masses) and its phase schedule with the
+  degrees of freedom each phase leaves.
+- ``biped urdf [--out DIR]``: regenerate the four URDF files from a parameter file.
+- ``biped simulate --mechanism NAME``: simulate the mechanism's demonstration step(s) from its
+  documented initial state with the keyframe PD controller and write the trajectory (JSON).
+
+Every subcommand takes ``--params FILE`` (a robot parameter file; default: TARMER). Bad input
+(unknown mechanism, malformed file, inconsistent state) ends with a one-line error and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from biped.robots.generate import MECHANISMS, URDF_DIR, write_all
+from biped.robots.mechanisms import ScheduleError
+from biped.robots.params import ParamsError, load_params
+
+
+def _add_common(p: argparse.ArgumentParser, mechanism: bool = True) -> None:
+    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
+    if mechanism:
+        p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+
+
+def _cmd_info(args) -> int:
+    from biped.dynamics.constraints import dof
+    from biped.dynamics.model import load_model
+
+    bm = load_model(args.mechanism, load_params(args.params))
+    data = bm.create_data()
+    q = np.zeros(bm.nv)
+    q[bm.idx("base_z")] = 0.4
+    for j in bm.joint_names:
+        if j.startswith(("hip_", "knee_")):
+            q[bm.idx(j)] = 0.2
+    print(f"mechanism {bm.name}: {bm.mechanism.description}")
+    print(f"  urdf      {bm.mechanism.urdf}")
+    print(f"  joints    {', '.join(bm.joint_names)}  (nq = nv = {bm.nv})")
+    print(f"  motors    {', '.join(bm.motors)}  |tau| <= {bm.torque_limit} N m, |rate| <= {bm.velocity_limit} rad/s")
+    print(f"  mass      {bm.total_mass:.6f} kg, g = {bm.gravity} m/s^2, friction {bm.friction}")
+    for s in bm.springs:
+        print(f"  spring    {s.joint}: k = {s.stiffness} N/m, rest {s.rest} m, damping {s.damping} N s/m")
+    print("  phases (one step, left leg in stance):")
+    for ph in bm.mechanism.phases:
+        n = dof(bm, data, q, ph.constraints)
+        print(
+            f"    {ph.name:<24} n = {n}, m = {len(ph.motors)}  contacts [{', '.join(ph.contacts)}]"
+            f"  locked [{', '.join(ph.locked)}]  ends at {ph.end.kind}({ph.end.target})"
+        )
+    return 0
+
+
+def _cmd_urdf(args) -> int:
+    for path in write_all(load_params(args.params), Path(args.out)):
+        print(path)
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from biped.control.keyframe_pd import KeyframePD, load_demo_step
+    from biped.dynamics.energy import cost_of_transport
+    from biped.dynamics.model import load_model
+    from biped.dynamics.simulate import SimOptions, simulate
+
+    bm = load_model(args.mechanism, load_params(args.params))
+    controller = KeyframePD(bm, load_demo_step(bm, args.demo))
+    q0, v0 = controller.initial_state()
+    opts = SimOptions(sample_dt=args.sample_dt)
+    print(f"simulating {args.steps} step(s) of {bm.name} from its documented initial state ...", flush=True)
+    t_wall = time.perf_counter()
+    res = simulate(bm, q0, v0, controller, steps=args.steps, options=opts, progress=lambda s: print("  " + s, flush=True))
+    t_wall = time.perf_counter() - t_wall
+    out = res.write_json(args.out)
+    st = res.stacked()
+    ix = bm.idx("base_x")
+    stride = float(st["q"][-1, ix] - st["q"][0, ix])
+    duration = float(st["t"][-1] - st["t"][0])
+    print(f"  simulated {duration:.3f} s in {t_wall:.2f} s wall; {res.steps_completed} step(s) completed")
+    print(f"  hip advance {stride:.4f} m, mean speed {stride / duration if duration > 0 else 0.0:.3f} m/s")
+    print(f"  motor work (Eq. 11) {res.total_work:.4f} J" + (
+        f", COT (Eq. 12) {cost_of_transport(res.total_work, bm.total_mass, bm.gravity, stride):.4f}" if stride > 0 else ""))
+    for f in res.flags:
+        print(f"  FLAG {f.name} at t = {f.t:.4f} s in {f.phase}: {f.message}")
+    print(f"  wrote {out}")
+    return 1 if res.fell else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="biped", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="show a mechanism's model and phase schedule")
+    _add_common(p)
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("urdf", help="regenerate the URDF files from a parameter file")
+    _add_common(p, mechanism=False)
+    p.add_argument("--out", default=str(URDF_DIR), help="output folder (default: robots/urdf)")
+    p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("simulate", help="simulate the demonstration step of a mechanism")
+    _add_common(p)
+    p.add_argument("--steps", type=int, default=1, help="number of steps (default 1)")
+    p.add_argument("--out", default=None, help="trajectory JSON (default runs/<mechanism>_step.json)")
+    p.add_argument("--demo", default=None, metavar="FILE", help="demo-step file (initial state + PD keyframes)")
+    p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
+    p.set_defaults(func=_cmd_simulate)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "out", "x") is None:
+        args.out = f"runs/{args.mechanism}_step.json"
+    try:
+        return args.func(args)
+    except (ParamsError, ScheduleError, ValueError, KeyError) as exc:
+        print(f"biped: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Phase dynamics, constraints, impacts, events, hybrid simulation and energy, on Pinocchio."""

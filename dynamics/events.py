@@ -1,0 +1,91 @@
+"""Event guards of a phase: the event that ends it and the flags that stop a failing walk.
+
+A guard is a scalar function of the phase's evaluated state whose zero crossing (in the given
+direction) is the event. Guards read an :class:`Evaluation` (q, v, ground forces, toe
+heights), so forces are computed once per integrator call.
+
+Ending events (from the phase schedule):
+
+- ``touch_down``: swing toe height z (m) crosses 0 downward.
+- ``take_off``: the toe's normal ground force f_z (N) crosses 0 downward.
+- ``knee_lock`` / ``joint_stop``: the joint coordinate (rad / m) crosses its lower limit 0 downward.
+
+Flags (each ends the simulation, marked as a failure):
+
+- ``fall``: hip height below ``fall_height`` (m).
+- ``toe_lift``: a toe in contact other than the take-off target gets f_z < 0 (the ground would pull).
+- ``slip``: a contact leaves the friction cone, mu f_z - |f_x| < 0.
+- ``scuff``: a toe not in contact, and not the touch-down target, goes below the ground.
+- ``joint_limit``: a free joint leaves its range (knee hyperextension or over-flexion, shin
+  through its stop or bottoming out, hip range) unless that crossing is the phase's ending event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from biped.dynamics.model import BipedModel
+from biped.robots.mechanisms import Phase
+
+
+@dataclass
+class Evaluation:
+    """What the guards need at one (t, x): filled by the simulator."""
+
+    q: np.ndarray
+    v: np.ndarray
+    forces: dict[str, np.ndarray]  # contact toe -> (f_x, f_z) N
+    toe_z: dict[str, float]  # every toe -> height m
+
+
+@dataclass(frozen=True)
+class Guard:
+    name: str  # e.g. "touch_down:toe_right", "slip:toe_left"
+    kind: str  # "end" or "flag"
+    fn: Callable[[Evaluation], float]
+    direction: float = -1.0
+    message: str = ""
+
+
+def phase_guards(bm: BipedModel, phase: Phase, fall_height: float) -> list[Guard]:
+    """The ending guard and the failure flags of ``phase``."""
+    guards: list[Guard] = []
+    end = phase.end
+    if end.kind == "touch_down":
+        guards.append(Guard(f"touch_down:{end.target}", "end", lambda e, t=end.target: e.toe_z[t]))
+    elif end.kind == "take_off":
+        guards.append(Guard(f"take_off:{end.target}", "end", lambda e, t=end.target: e.forces[t][1]))
+    else:
+        i = bm.idx(end.target)
+        lo = float(bm.lower_limit[i])
+        guards.append(Guard(f"{end.kind}:{end.target}", "end", lambda e, i=i, lo=lo: e.q[i] - lo))
+
+    guards.append(Guard("fall", "flag", lambda e, i=bm.idx("base_z"): e.q[i] - fall_height,
+                        message=f"hip fell below {fall_height} m"))
+    mu = bm.friction
+    for toe in phase.contacts:
+        if not (end.kind == "take_off" and end.target == toe):
+            guards.append(Guard(f"toe_lift:{toe}", "flag", lambda e, t=toe: e.forces[t][1],
+                                message=f"{toe} would need a pulling ground force"))
+        guards.append(Guard(f"slip:{toe}", "flag", lambda e, t=toe: mu * e.forces[t][1] - abs(e.forces[t][0]),
+                            message=f"{toe} left the friction cone (mu = {mu})"))
+    for toe in bm.toe_frame:
+        if toe not in phase.contacts and not (end.kind == "touch_down" and end.target == toe):
+            guards.append(Guard(f"scuff:{toe}", "flag", lambda e, t=toe: e.toe_z[t], message=f"{toe} went through the ground"))
+    for j, name in enumerate(bm.joint_names):
+        if name.startswith("base_") or name in phase.locked:
+            continue
+        lo, hi = float(bm.lower_limit[j]), float(bm.upper_limit[j])
+        if not (end.kind in ("knee_lock", "joint_stop") and end.target == name):
+            guards.append(Guard(f"joint_limit:{name}:lower", "flag", lambda e, j=j, lo=lo: e.q[j] - lo,
+                                message=f"{name} passed its lower limit {lo}"))
+        guards.append(Guard(f"joint_limit:{name}:upper", "flag", lambda e, j=j, hi=hi: hi - e.q[j],
+                            message=f"{name} passed its upper limit {hi}"))
+    return guards
+
+
+def guard_values(guards: list[Guard], ev: Evaluation) -> np.ndarray:
+    return np.array([g.fn(ev) for g in guards])

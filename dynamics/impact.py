@@ -1,0 +1,137 @@
+"""Plastic impact maps from the constraint Jacobian of the post-event constraint set.
+
+With ``J`` the rows of the constraint set held through the impact (new contact, held contacts,
+locks), the post-impact velocity and the impulses solve
+
+    M (v+ - v-) = J^T Lambda,      J v+ = 0
+
+(configuration unchanged). ``Lambda`` is in N s for toe rows (world x, z) and N m s / N s for
+lock rows. Kinetic energy can only be lost: the map is the projection of v- onto the constraint
+manifold in the metric M.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.model import BipedModel
+from biped.dynamics.phase import SingularConstraintError, row_names
+from biped.robots.mechanisms import ConstraintSet
+
+
+class ImpactError(RuntimeError):
+    """The impact cannot happen as modelled (adhesive impulse, toe driven into the ground, ...)."""
+
+
+@dataclass(frozen=True)
+class ImpactResult:
+    v_plus: np.ndarray  # post-impact velocity (m/s, rad/s)
+    impulse: np.ndarray  # Lambda, per constraint row (N s, N m s)
+    rows: tuple[str, ...]  # row names of Lambda
+    kinetic_before: float  # J
+    kinetic_after: float  # J
+
+    @property
+    def energy_loss(self) -> float:
+        """J, kinetic energy absorbed by the impact (>= 0)."""
+        return self.kinetic_before - self.kinetic_after
+
+    def toe_impulse(self, toe: str) -> np.ndarray:
+        """Impulse on ``toe`` (N s, world x and z)."""
+        i = self.rows.index(f"{toe}.x")
+        return self.impulse[i: i + 2]
+
+    def lock_impulse(self, joint: str) -> float:
+        return float(self.impulse[self.rows.index(joint)])
+
+
+def impact_map(bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet) -> ImpactResult:
+    """Plastic impact onto the constraint set ``cset`` at configuration q."""
+    M = pin.crba(bm.model, data, q)
+    J = jacobian_at(bm, data, q, cset)
+    n, m = bm.nv, cset.rows
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = M
+    K[:n, n:] = J.T
+    K[n:, :n] = J
+    rhs = np.concatenate([M @ v_minus, np.zeros(m)])
+    try:
+        sol = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError as exc:
+        raise SingularConstraintError(f"singular impact system for {row_names(cset)}: {exc}") from exc
+    v_plus = sol[:n]
+    impulse = -sol[n:]
+    ke0 = 0.5 * float(v_minus @ M @ v_minus)
+    ke1 = 0.5 * float(v_plus @ M @ v_plus)
+    return ImpactResult(v_plus, impulse, tuple(row_names(cset)), ke0, ke1)
+
+
+def touch_down_map(
+    bm: BipedModel,
+    data: pin.Data,
+    q: np.ndarray,
+    v_minus: np.ndarray,
+    cset: ConstraintSet,
+    new_toe: str,
+    released_toes: tuple[str, ...] = (),
+    stop_joints: tuple[str, ...] = (),
+    tol: float = 1e-9,
+) -> tuple[ImpactResult, ConstraintSet]:
+    """Touch-down of ``new_toe``: a plastic impact onto ``cset`` with the checks the model needs.
+
+    - Every contact held through the impact must get a non-negative normal impulse: a negative
+      one would mean the ground pulls the toe (an adhesive impact), which is an :class:`ImpactError`.
+    - A toe released at the impact (``released_toes``, e.g. the old stance toe of semi_compass)
+      must not be driven into the ground: its post-impact vertical velocity must be >= 0, else
+      :class:`ImpactError` (the instantaneous support transfer does not hold).
+    - A shin at its hard stop (``stop_joints``, compression 0) that the impact would pull beyond
+      the stop (negative post-impact rate) is held at the stop instead: the map is recomputed
+      with that joint locked, and the returned set says so.
+
+    Returns the result and the constraint set that was actually held.
+    """
+    held = cset
+    for _ in range(len(stop_joints) + 1):
+        res = impact_map(bm, data, q, v_minus, held)
+        pulled = [j for j in stop_joints if j not in held.locked and res.v_plus[bm.idx(j)] < -tol]
+        if not pulled:
+            break
+        held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
+    for toe in held.contacts:
+        lam_z = res.toe_impulse(toe)[1]
+        if lam_z < -tol:
+            raise ImpactError(
+                f"{bm.name}: touch-down of {new_toe} needs a pulling ground impulse {lam_z:.4g} N s on {toe}"
+            )
+    if released_toes:
+        pin.computeJointJacobians(bm.model, data, q)
+        pin.updateFramePlacements(bm.model, data)
+        for toe in released_toes:
+            Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+            vz = float(Jz @ res.v_plus)
+            if vz < -tol:
+                raise ImpactError(
+                    f"{bm.name}: touch-down of {new_toe} would drive {toe} into the ground (vz = {vz:.4g} m/s); "
+                    "the instantaneous support transfer does not hold at this state"
+                )
+    return res, held
+
+
+def lock_map(
+    bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet, joint: str,
+    tol: float = 1e-9,
+) -> ImpactResult:
+    """Knee strike or shin stop strike: the joint reaches its lower limit and is held there.
+
+    The lock impulse must push the joint back into its range (>= 0); otherwise the joint was not
+    moving into its stop and the event is an :class:`ImpactError`.
+    """
+    res = impact_map(bm, data, q, v_minus, cset)
+    lam = res.lock_impulse(joint)
+    if lam < -tol:
+        raise ImpactError(f"{bm.name}: lock of {joint} needs an impulse out of its stop ({lam:.4g})")
+    return res

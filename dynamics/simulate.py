@@ -1,0 +1,411 @@
+"""Hybrid simulator: integrate each phase, detect its events, apply the event maps, swap legs.
+
+One step follows the mechanism's phase schedule (left leg in stance, see
+:mod:`biped.robots.mechanisms`). Inside the simulator the state is always in these *canonical*
+names (stance = left); after each step's closing event it is relabelled by name. The recorded
+trajectory is in *physical* names: step k's arrays are relabelled back when k is odd, so
+``hip_left`` always means the same physical leg. ``base_x`` is never shifted.
+
+Phases are integrated by scipy's ``solve_ivp`` (DOP853 by default) with its root-finding event
+location; the motor work of Eq. 11 is integrated along as extra states, W_i = int |qdot_i tau_i| dt.
+
+Torques come from a callable ``torque(t, q, v, phase, step) -> tau`` (full-length, N m; canonical
+names). Only the phase's motors are applied; the rest are zeroed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+from biped.dynamics.constraints import anchors_of
+from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards
+from biped.dynamics.impact import ImpactError, lock_map, touch_down_map
+from biped.dynamics.model import BipedModel, StateError
+from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics, row_names
+from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
+
+TorqueFn = Callable[[float, np.ndarray, np.ndarray, Phase, int], np.ndarray]
+
+
+def zero_torque(t: float, q: np.ndarray, v: np.ndarray, phase: Phase, step: int) -> np.ndarray:
+    """A passive robot: no motor torque."""
+    return np.zeros_like(q)
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    method: str = "DOP853"
+    rtol: float = 1e-10
+    atol: float = 1e-10
+    max_step: float = 2e-3  # s, so no guard can cross twice unseen inside one integrator step
+    sample_dt: float = 1e-3  # s, spacing of the recorded samples (plus each phase's end points)
+    fall_height: float = 0.2  # m, hip height below which the robot has fallen
+    max_phase_time: float = 3.0  # s, a phase longer than this is flagged as stalled
+    baumgarte: tuple[float, float] | None = None  # (kp 1/s^2, kd 1/s) constraint stabilization
+
+
+@dataclass
+class Segment:
+    """The samples of one phase, in physical joint names."""
+
+    step: int
+    phase: str
+    contacts: tuple[str, ...]  # physical toe names
+    locked: tuple[str, ...]
+    rows: tuple[str, ...]  # names of the force columns
+    t: np.ndarray  # s, (N,)
+    q: np.ndarray  # (N, nv)
+    v: np.ndarray  # (N, nv)
+    tau: np.ndarray  # (N, nv) applied generalized torque
+    forces: np.ndarray  # (N, rows) constraint forces (N, N m)
+
+
+@dataclass
+class EventRecord:
+    step: int
+    t: float
+    kind: str
+    target: str  # physical name
+    phase_before: str
+    phase_after: str
+    v_minus: np.ndarray
+    v_plus: np.ndarray
+    impulse: np.ndarray
+    rows: tuple[str, ...]
+    energy_loss: float  # J
+
+
+@dataclass
+class Flag:
+    t: float
+    step: int
+    phase: str
+    name: str
+    message: str
+
+
+@dataclass
+class SimResult:
+    mechanism: str
+    joint_names: tuple[str, ...]
+    motors: tuple[str, ...]
+    segments: list[Segment] = field(default_factory=list)
+    events: list[EventRecord] = field(default_factory=list)
+    flags: list[Flag] = field(default_factory=list)
+    work: np.ndarray | None = None  # J per motor (physical motor names), Eq. 11 integrated
+    steps_completed: int = 0
+    q_end: np.ndarray | None = None  # canonical state at the end (after the last map and swap)
+    v_end: np.ndarray | None = None
+    t_end: float = 0.0
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.flags)
+
+    @property
+    def total_work(self) -> float:
+        return float(np.sum(self.work)) if self.work is not None else 0.0
+
+    def stacked(self) -> dict[str, np.ndarray]:
+        """All samples of all phases concatenated (t, q, v, tau)."""
+        return {
+            "t": np.concatenate([s.t for s in self.segments]),
+            "q": np.vstack([s.q for s in self.segments]),
+            "v": np.vstack([s.v for s in self.segments]),
+            "tau": np.vstack([s.tau for s in self.segments]),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        def arr(a):
+            return np.asarray(a).tolist()
+
+        return {
+            "schema": "biped-sim/1",
+            "mechanism": self.mechanism,
+            "joints": list(self.joint_names),
+            "motors": list(self.motors),
+            "steps_completed": self.steps_completed,
+            "fell": self.fell,
+            "work": arr(self.work) if self.work is not None else None,
+            "flags": [f.__dict__ for f in self.flags],
+            "events": [
+                {
+                    "step": e.step, "t": e.t, "kind": e.kind, "target": e.target,
+                    "phase_before": e.phase_before, "phase_after": e.phase_after,
+                    "v_minus": arr(e.v_minus), "v_plus": arr(e.v_plus),
+                    "impulse": arr(e.impulse), "rows": list(e.rows), "energy_loss": e.energy_loss,
+                }
+                for e in self.events
+            ],
+            "segments": [
+                {
+                    "step": s.step, "phase": s.phase, "contacts": list(s.contacts), "locked": list(s.locked),
+                    "rows": list(s.rows), "t": arr(s.t), "q": arr(s.q), "v": arr(s.v), "tau": arr(s.tau),
+                    "forces": arr(s.forces),
+                }
+                for s in self.segments
+            ],
+        }
+
+    def write_json(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict()))
+        return path
+
+
+class _PhaseODE:
+    """Right-hand side and guards of one phase, evaluating the dynamics once per (t, x)."""
+
+    def __init__(self, bm: BipedModel, data: pin.Data, phase: Phase, torque: TorqueFn, step: int,
+                 anchors: dict[str, float], opts: SimOptions):
+        self.bm, self.data, self.phase, self.torque, self.step = bm, data, phase, torque, step
+        self.anchors, self.opts = anchors, opts
+        self.n = bm.nv
+        self.mask = np.zeros(bm.nv)
+        self.mask[[bm.idx(m) for m in phase.motors]] = 1.0
+        self.motor_idx = bm.motor_indices
+        self.guards: list[Guard] = phase_guards(bm, phase, opts.fall_height)
+        self._key: tuple | None = None
+        self._val: tuple | None = None
+
+    def evaluate(self, t: float, x: np.ndarray):
+        key = (t, x[: 2 * self.n].tobytes())
+        if key == self._key:
+            return self._val
+        bm, n = self.bm, self.n
+        q, v = x[:n], x[n: 2 * n]
+        tau = np.asarray(self.torque(t, q, v, self.phase, self.step), dtype=float) * self.mask
+        acc = forward_dynamics(bm, self.data, q, v, tau, self.phase.constraints, self.opts.baumgarte, self.anchors)
+        if not self.phase.constraints.rows:
+            pin.forwardKinematics(bm.model, self.data, q)
+            pin.updateFramePlacements(bm.model, self.data)
+        forces = {toe: acc.toe_force(self.phase.constraints, toe) for toe in self.phase.contacts}
+        toe_z = {toe: float(self.data.oMf[fid].translation[2]) for toe, fid in bm.toe_frame.items()}
+        ev = Evaluation(q, v, forces, toe_z)
+        self._key, self._val = key, (tau, acc, ev)
+        return self._val
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        tau, acc, _ = self.evaluate(t, x)
+        v = x[self.n: 2 * self.n]
+        power = np.abs(v[self.motor_idx] * tau[self.motor_idx])
+        return np.concatenate([v, acc.qdd, power])
+
+    def event_functions(self):
+        fns = []
+        for g in self.guards:
+            def fn(t, x, g=g):
+                return g.fn(self.evaluate(t, x)[2])
+            fn.terminal = True
+            fn.direction = g.direction
+            fns.append(fn)
+        return fns
+
+    def lookahead(self, t: float, x: np.ndarray, dt: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+        """Guard values now and after a short second-order step (to see which way they go)."""
+        tau, acc, ev0 = self.evaluate(t, x)
+        g0 = guard_values(self.guards, ev0)
+        n = self.n
+        x1 = x.copy()
+        x1[:n] = x[:n] + dt * x[n: 2 * n] + 0.5 * dt * dt * acc.qdd
+        x1[n: 2 * n] = x[n: 2 * n] + dt * acc.qdd
+        g1 = guard_values(self.guards, self.evaluate(t + dt, x1)[2])
+        self.evaluate(t, x)  # restore the cache at t
+        return g0, g1
+
+
+def _physical(bm: BipedModel, step: int, name: str) -> str:
+    return swap_name(name) if step % 2 else name
+
+
+def _physical_row(step: int, row: str) -> str:
+    """'toe_left.z' in canonical names -> the same row in physical names."""
+    name, dot, axis = row.partition(".")
+    return (swap_name(name) if step % 2 else name) + dot + axis
+
+
+def _to_physical(bm: BipedModel, step: int, a: np.ndarray) -> np.ndarray:
+    return a[..., bm.swap_permutation] if step % 2 else a
+
+
+def simulate(
+    bm: BipedModel,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    torque: TorqueFn = zero_torque,
+    steps: int = 1,
+    options: SimOptions | None = None,
+    t0: float = 0.0,
+    start_phase: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> SimResult:
+    """Simulate ``steps`` steps from the canonical state (q0, v0) at the start of phase ``start_phase``.
+
+    The state must satisfy that phase's constraints (toes on the ground and still, locked joints
+    still): otherwise :class:`StateError`. Failures during the walk (falls, slips, a toe that would
+    need a pulling force, impossible impacts, joint limits) end the run and are returned in
+    ``flags``; they do not raise.
+    """
+    opts = options or SimOptions()
+    mech = bm.mechanism
+    if not 0 <= start_phase < len(mech.phases):
+        raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")
+    q, v = bm.check_state(q0, v0)
+    q, v = q.copy(), v.copy()
+    data = bm.create_data()
+    check_consistent(bm, data, q, v, mech.phases[start_phase].constraints)
+    anchors = anchors_of(bm, data, q, mech.phases[start_phase].constraints)
+    result = SimResult(bm.name, bm.joint_names, bm.motors)
+    work = np.zeros(len(bm.motors))
+    t = t0
+    k0 = start_phase
+    for step in range(steps):
+        for k in range(k0, len(mech.phases)):
+            phase = mech.phases[k]
+            seg, t, q, v, w, hit = _run_phase(bm, data, phase, torque, step, anchors, opts, t, q, v)
+            work += _motor_work_physical(bm, step, w)
+            result.segments.append(seg)
+            if hit is not None:  # a failure flag
+                result.flags.append(Flag(t, step, phase.name, hit.name, hit.message))
+                return _finish(result, work, q, v, t)
+            try:
+                q, v, record, anchors = _apply_event(bm, data, k, step, t, q, v, anchors)
+            except (ImpactError, SingularConstraintError) as exc:
+                result.flags.append(Flag(t, step, phase.name, f"impact:{phase.end.kind}", str(exc)))
+                return _finish(result, work, q, v, t)
+            result.events.append(record)
+            if progress:
+                progress(f"step {step} t={t:.4f}s {record.kind}:{record.target}")
+        k0 = 0
+        q, v = bm.swap_state(q, v)
+        anchors = {swap_name(kk): val for kk, val in anchors.items()}
+        result.steps_completed = step + 1
+    return _finish(result, work, q, v, t)
+
+
+def _motor_work_physical(bm: BipedModel, step: int, w: np.ndarray) -> np.ndarray:
+    if step % 2 == 0:
+        return w
+    names = [swap_name(m) for m in bm.motors]
+    return np.array([w[names.index(m)] for m in bm.motors])
+
+
+def _finish(result: SimResult, work, q, v, t) -> SimResult:
+    result.work = work
+    result.q_end, result.v_end, result.t_end = q, v, t
+    return result
+
+
+def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, t0, q0, v0):
+    """Integrate one phase to its end event or a flag. Returns (segment, t, q, v, work, flag)."""
+    ode = _PhaseODE(bm, data, phase, torque, step, anchors, opts)
+    n = bm.nv
+    x0 = np.concatenate([q0, v0, np.zeros(len(bm.motors))])
+    g0, g1 = ode.lookahead(t0, x0)
+    tol = 1e-12
+    crossed = [(g, a, b) for g, a, b in zip(ode.guards, g0, g1) if a < -1e-9 or (a <= tol and b < a)]
+    flags_now = [g for g, _, _ in crossed if g.kind == "flag"]
+    ends_now = [g for g, _, _ in crossed if g.kind == "end"]
+    if ends_now and phase.end.kind == "take_off":
+        # A toe that is released at once (its normal force is already <= 0) cannot slip.
+        flags_now = [g for g in flags_now if g.name != f"slip:{phase.end.target}"]
+    if flags_now:
+        return _segment(bm, ode, step, [t0], [x0]), t0, q0, v0, np.zeros(len(bm.motors)), flags_now[0]
+    if ends_now:
+        if phase.end.kind == "touch_down" and g0[0] < -1e-9:
+            raise StateError(f"{bm.name}: {phase.end.target} starts {g0[0]:.3e} m below the ground")
+        return _segment(bm, ode, step, [t0], [x0]), t0, q0, v0, np.zeros(len(bm.motors)), None
+    sol = solve_ivp(
+        ode.rhs, (t0, t0 + opts.max_phase_time), x0, method=opts.method, rtol=opts.rtol, atol=opts.atol,
+        max_step=opts.max_step, events=ode.event_functions(), dense_output=True,
+    )
+    if sol.status == -1:
+        raise RuntimeError(f"{bm.name}: integration failed in {phase.name}: {sol.message}")
+    hit_guard = None
+    if sol.status == 1:
+        idx = [i for i, te in enumerate(sol.t_events) if len(te)]
+        # Simultaneous crossings: a failure flag wins over the ending event.
+        idx.sort(key=lambda i: (ode.guards[i].kind != "flag", sol.t_events[i][0]))
+        i = idx[0]
+        t_end = float(sol.t_events[i][0])
+        x_end = sol.y_events[i][0]
+        if ode.guards[i].kind == "flag":
+            hit_guard = ode.guards[i]
+    else:
+        t_end = float(sol.t[-1])
+        x_end = sol.y[:, -1]
+        hit_guard = Guard("stalled", "flag", lambda e: 0.0, message=f"{phase.name} lasted over {opts.max_phase_time} s")
+    ts = _sample_times(t0, t_end, opts.sample_dt)
+    xs = [sol.sol(tt) for tt in ts[:-1]] + [x_end]
+    xs[0] = x0
+    seg = _segment(bm, ode, step, ts, xs)
+    return seg, t_end, x_end[:n].copy(), x_end[n: 2 * n].copy(), x_end[2 * n:].copy(), hit_guard
+
+
+def _sample_times(t0: float, t1: float, dt: float) -> list[float]:
+    k0 = math.floor(t0 / dt + 1e-9) + 1
+    k1 = math.ceil(t1 / dt - 1e-9) - 1
+    inner = [k * dt for k in range(k0, k1 + 1) if t0 + 1e-12 < k * dt < t1 - 1e-12]
+    return [t0] + inner + ([t1] if t1 > t0 else [])
+
+
+def _segment(bm: BipedModel, ode: _PhaseODE, step: int, ts, xs) -> Segment:
+    n = bm.nv
+    cset = ode.phase.constraints
+    qs, vs, taus, fs = [], [], [], []
+    for tt, x in zip(ts, xs):
+        tau, acc, _ = ode.evaluate(tt, np.asarray(x))
+        qs.append(x[:n])
+        vs.append(x[n: 2 * n])
+        taus.append(tau)
+        fs.append(acc.forces)
+    P = (lambda a: _to_physical(bm, step, np.asarray(a)))
+    return Segment(
+        step=step, phase=ode.phase.name,
+        contacts=tuple(_physical(bm, step, c) for c in cset.contacts),
+        locked=tuple(_physical(bm, step, j) for j in cset.locked),
+        rows=tuple(_physical_row(step, r) for r in row_names(cset)),
+        t=np.asarray(ts, dtype=float), q=P(np.vstack(qs)), v=P(np.vstack(vs)), tau=P(np.vstack(taus)),
+        forces=np.vstack(fs) if cset.rows else np.zeros((len(ts), 0)),
+    )
+
+
+def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchors):
+    """The map of the event that ends phase k; returns (q, v+, record, anchors of the next set)."""
+    mech = bm.mechanism
+    phase = mech.phases[k]
+    ev = phase.end
+    nxt = mech.next_constraints(k)
+    after = mech.phases[k + 1].name if k + 1 < len(mech.phases) else mech.phases[0].name
+    if ev.kind == "take_off":
+        v_plus, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
+    elif ev.kind == "touch_down":
+        cset = mech.impact_constraints(k)
+        released = tuple(c for c in phase.contacts if c not in cset.contacts)
+        stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
+        res, _held = touch_down_map(bm, data, q, v, cset, ev.target, released, stops)
+        v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
+    else:
+        res = lock_map(bm, data, q, v, mech.impact_constraints(k), ev.target)
+        v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
+    new_anchors = {kk: val for kk, val in anchors.items() if kk in nxt.contacts or kk in nxt.locked}
+    fresh = anchors_of(bm, data, q, nxt)
+    for kk, val in fresh.items():
+        new_anchors.setdefault(kk, val)
+    P = (lambda a: _to_physical(bm, step, np.asarray(a)))
+    rec = EventRecord(
+        step=step, t=t, kind=ev.kind, target=_physical(bm, step, ev.target), phase_before=phase.name,
+        phase_after=after, v_minus=P(v), v_plus=P(v_plus), impulse=np.asarray(impulse),
+        rows=tuple(_physical_row(step, r) for r in rows),
+        energy_loss=float(loss),
+    )
+    return q.copy(), v_plus, rec, new_anchors

@@ -1,0 +1,1 @@
+"""Robot parameters, URDF generation and per-mechanism phase schedules."""

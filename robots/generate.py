@@ -1,0 +1,194 @@
+"""Parameters -> URDF: the four leg mechanisms of the planar biped from one parameter set.
+
+Frame conventions (SI units, radians): x forward, z up, y to the robot's left, ground at z = 0.
+The root chain is ``world -> base_x (prismatic x) -> base_z (prismatic z) -> torso``: the torso
+translates in the sagittal plane but cannot pitch (the boom). ``base_z`` is the hip height (m).
+
+Per leg (suffix ``_left`` / ``_right``, the only difference between the legs):
+
+- ``hip_<side>``: revolute, axis -y, so a positive angle swings the thigh forward; 0 = thigh
+  pointing straight down (rad).
+- ``knee_<side>``: revolute, axis +y, positive = flexion (shin folds back); 0 = straight leg,
+  and the lower limit 0 forbids hyperextension (rad).
+- ``shin_<side>`` (springy mechanisms only): prismatic along the shin, coordinate = spring
+  compression (m), 0 = full length at the hard stop, up to the stroke.
+- ``toe_<side>``: a fixed frame at the point foot.
+
+``kneed`` and ``semi_compass`` have rigid shins; ``springy_shin`` and ``semi_telescopic`` have the
+sliding springy shin. The mechanisms differ further in their phase schedules (``robots/phases``),
+not in their kinematic trees. The spring itself is not a URDF element: its stiffness travels from
+the parameter file to :mod:`biped.dynamics.model`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from biped.robots.params import RobotParams, load_params
+
+MECHANISMS = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
+SPRINGY = frozenset({"springy_shin", "semi_telescopic"})
+SIDES = ("left", "right")
+URDF_DIR = Path(__file__).with_name("urdf")
+
+_BASE_RANGE = 100.0  # m, prismatic base joint range (URDF needs one; effectively unbounded)
+_BASE_VELOCITY = 100.0  # m/s
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _vec(*xs: float) -> str:
+    return " ".join(_fmt(x) for x in xs)
+
+
+class _Builder:
+    def __init__(self, name: str):
+        self.robot = ET.Element("robot", name=name)
+        ET.SubElement(self.robot, "material", name="grey").append(ET.Element("color", rgba="0.6 0.6 0.65 1"))
+        ET.SubElement(self.robot, "material", name="blue").append(ET.Element("color", rgba="0.2 0.4 0.8 1"))
+        ET.SubElement(self.robot, "material", name="red").append(ET.Element("color", rgba="0.8 0.3 0.2 1"))
+        ET.SubElement(self.robot, "material", name="dark").append(ET.Element("color", rgba="0.15 0.15 0.15 1"))
+
+    def link(self, name: str, mass: float | None = None, com=(0.0, 0.0, 0.0), inertia=(0.0, 0.0, 0.0)):
+        el = ET.SubElement(self.robot, "link", name=name)
+        if mass is not None:
+            inertial = ET.SubElement(el, "inertial")
+            ET.SubElement(inertial, "origin", xyz=_vec(*com), rpy="0 0 0")
+            ET.SubElement(inertial, "mass", value=_fmt(mass))
+            ixx, iyy, izz = inertia
+            ET.SubElement(
+                inertial, "inertia", ixx=_fmt(ixx), ixy="0", ixz="0", iyy=_fmt(iyy), iyz="0", izz=_fmt(izz)
+            )
+        return el
+
+    @staticmethod
+    def visual(link: ET.Element, geometry: str, origin=(0.0, 0.0, 0.0), material="grey", **size: float):
+        vis = ET.SubElement(link, "visual")
+        ET.SubElement(vis, "origin", xyz=_vec(*origin), rpy="0 0 0")
+        geom = ET.SubElement(vis, "geometry")
+        attrs = {k: (v if isinstance(v, str) else _fmt(v)) for k, v in size.items()}
+        ET.SubElement(geom, geometry, **attrs)
+        ET.SubElement(vis, "material", name=material)
+
+    def joint(self, name, kind, parent, child, origin=(0.0, 0.0, 0.0), axis=None, limit=None, damping=None):
+        el = ET.SubElement(self.robot, "joint", name=name, type=kind)
+        ET.SubElement(el, "origin", xyz=_vec(*origin), rpy="0 0 0")
+        ET.SubElement(el, "parent", link=parent)
+        ET.SubElement(el, "child", link=child)
+        if axis is not None:
+            ET.SubElement(el, "axis", xyz=_vec(*axis))
+        if limit is not None:
+            lower, upper, effort, velocity = limit
+            ET.SubElement(
+                el, "limit", lower=_fmt(lower), upper=_fmt(upper), effort=_fmt(effort), velocity=_fmt(velocity)
+            )
+        if damping is not None:
+            ET.SubElement(el, "dynamics", damping=_fmt(damping), friction="0.0")
+        return el
+
+    def text(self) -> str:
+        ET.indent(self.robot, space="  ")
+        return '<?xml version="1.0"?>\n' + ET.tostring(self.robot, encoding="unicode") + "\n"
+
+
+def urdf_string(params: RobotParams, mechanism: str) -> str:
+    """The URDF text of one mechanism for these parameters (deterministic, byte-stable)."""
+    if mechanism not in MECHANISMS:
+        raise ValueError(f"unknown mechanism {mechanism!r}; choose one of {', '.join(MECHANISMS)}")
+    p = params
+    vis = p.visual
+    b = _Builder(f"{p.name}_{mechanism}")
+    b.robot.insert(0, ET.Comment(f" generated by biped.robots.generate from {Path(p.source).name}: do not edit "))
+    b.link("world")
+    b.link("base_x_link")
+    b.joint(
+        "base_x", "prismatic", "world", "base_x_link", axis=(1, 0, 0),
+        limit=(-_BASE_RANGE, _BASE_RANGE, 0.0, _BASE_VELOCITY),
+    )
+    torso = b.link("torso", p.torso.mass, inertia=(p.torso.inertia,) * 3)
+    b.visual(torso, "sphere", material="dark", radius=vis.torso_radius)
+    b.visual(torso, "box", material="dark", size=_vec(2 * vis.torso_radius, 2 * vis.hip_half_width, vis.torso_radius))
+    b.joint(
+        "base_z", "prismatic", "base_x_link", "torso", axis=(0, 0, 1),
+        limit=(-_BASE_RANGE, _BASE_RANGE, 0.0, _BASE_VELOCITY),
+    )
+    motor = (p.motors.torque_limit, p.motors.velocity_limit)
+    th, sh, sp = p.thigh, p.shin, p.springy_shin
+    for side in SIDES:
+        y = vis.hip_half_width if side == "left" else -vis.hip_half_width
+        colour = "blue" if side == "left" else "red"
+        thigh = b.link(f"thigh_{side}", th.mass, com=(0, 0, -th.com), inertia=(th.inertia, th.inertia, th.inertia_axial))
+        b.visual(thigh, "cylinder", origin=(0, 0, -th.length / 2), material=colour, radius=vis.link_radius, length=th.length)
+        b.joint(
+            f"hip_{side}", "revolute", "torso", f"thigh_{side}", origin=(0, y, 0), axis=(0, -1, 0),
+            limit=(p.limits.hip_min, p.limits.hip_max, *motor),
+        )
+        if mechanism in SPRINGY:
+            upper = b.link(
+                f"lower_leg_{side}", sp.upper_mass, com=(0, 0, -sp.upper_com),
+                inertia=(sp.upper_inertia, sp.upper_inertia, sp.inertia_axial),
+            )
+            b.visual(upper, "cylinder", origin=(0, 0, -sh.length / 2), material=colour, radius=vis.link_radius,
+                     length=sh.length)
+            slider = b.link(
+                f"foot_slider_{side}", sp.lower_mass, com=(0, 0, sp.lower_com),
+                inertia=(sp.lower_inertia, sp.lower_inertia, sp.inertia_axial),
+            )
+            b.visual(slider, "cylinder", origin=(0, 0, sp.stroke), material="grey", radius=0.6 * vis.link_radius,
+                     length=2 * sp.stroke)
+            b.joint(
+                f"shin_{side}", "prismatic", f"lower_leg_{side}", f"foot_slider_{side}", origin=(0, 0, -sh.length),
+                axis=(0, 0, 1), limit=(0.0, sp.stroke, 0.0, _BASE_VELOCITY), damping=sp.damping,
+            )
+            toe_parent, toe_offset = f"foot_slider_{side}", 0.0
+        else:
+            lower = b.link(f"lower_leg_{side}", sh.mass, com=(0, 0, -sh.com),
+                           inertia=(sh.inertia, sh.inertia, sh.inertia_axial))
+            b.visual(lower, "cylinder", origin=(0, 0, -sh.length / 2), material=colour, radius=vis.link_radius,
+                     length=sh.length)
+            toe_parent, toe_offset = f"lower_leg_{side}", -sh.length
+        b.joint(
+            f"knee_{side}", "revolute", f"thigh_{side}", f"lower_leg_{side}", origin=(0, 0, -th.length),
+            axis=(0, 1, 0), limit=(p.limits.knee_min, p.limits.knee_max, *motor),
+        )
+        toe = b.link(f"toe_{side}")
+        b.visual(toe, "sphere", material="dark", radius=vis.toe_radius)
+        b.joint(f"toe_joint_{side}", "fixed", toe_parent, f"toe_{side}", origin=(0, 0, toe_offset))
+    return b.text()
+
+
+def urdf_path(mechanism: str) -> Path:
+    """Path of the committed URDF file of a mechanism (default parameters)."""
+    if mechanism not in MECHANISMS:
+        raise ValueError(f"unknown mechanism {mechanism!r}; choose one of {', '.join(MECHANISMS)}")
+    return URDF_DIR / f"{mechanism}.urdf"
+
+
+def write_all(params: RobotParams, out_dir: Path) -> list[Path]:
+    """Write the four URDF files into ``out_dir``; return their paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for mech in MECHANISMS:
+        path = out_dir / f"{mech}.urdf"
+        path.write_text(urdf_string(params, mech))
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Generate the four mechanism URDFs from a parameter file.")
+    ap.add_argument("--params", default=None, help="TOML parameter file (default: TARMER reference set)")
+    ap.add_argument("--out", default=str(URDF_DIR), help="output folder (default: robots/urdf)")
+    args = ap.parse_args(argv)
+    for path in write_all(load_params(args.params), Path(args.out)):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,216 @@
+"""Mechanism = URDF + phase schedule (contacts, locked joints, motors, ending event), as data.
+
+A schedule file (``robots/phases/<mechanism>.toml``) describes ONE step with the left leg in
+stance; after the step's closing event the legs are relabelled by name (``_left`` <-> ``_right``)
+so every step starts from the same schedule. Validation names the bad field.
+
+Events (``end.event``):
+
+- ``touch_down`` (target: a toe frame not in contact): the toe reaches z = 0 moving down;
+  plastic impact on the new contact set.
+- ``take_off`` (target: a toe in contact): that toe's normal ground force reaches zero; no impulse.
+- ``knee_lock`` (target: a free knee): the knee reaches straight (0 rad) while extending;
+  knee-strike impact, the knee is held straight afterwards.
+- ``joint_stop`` (target: a free springy shin): the shin reaches its hard stop (0 m) while
+  extending; plastic stop impact, held at the stop afterwards.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from biped.robots.generate import MECHANISMS, urdf_path
+
+PHASES_DIR = Path(__file__).with_name("phases")
+EVENTS = ("touch_down", "take_off", "knee_lock", "joint_stop")
+
+
+class ScheduleError(ValueError):
+    """A phase schedule is malformed; the message names the bad field."""
+
+
+def swap_name(name: str) -> str:
+    """Relabel the legs: ``hip_left`` <-> ``hip_right``; names without a side are unchanged."""
+    if name.endswith("_left"):
+        return name[:-5] + "_right"
+    if name.endswith("_right"):
+        return name[:-6] + "_left"
+    return name
+
+
+@dataclass(frozen=True)
+class ConstraintSet:
+    """Toes held on the ground (x and z) and joints held fixed."""
+
+    contacts: tuple[str, ...]
+    locked: tuple[str, ...]
+
+    def swapped(self) -> "ConstraintSet":
+        return ConstraintSet(tuple(swap_name(c) for c in self.contacts), tuple(swap_name(j) for j in self.locked))
+
+    @property
+    def rows(self) -> int:
+        return 2 * len(self.contacts) + len(self.locked)
+
+
+@dataclass(frozen=True)
+class Event:
+    kind: str  # one of EVENTS
+    target: str  # toe frame or joint name
+    impact: ConstraintSet | None  # explicit impact constraint set, or None = next phase's set
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    constraints: ConstraintSet
+    motors: tuple[str, ...]
+    end: Event
+    may_be_empty: bool = False
+
+    @property
+    def contacts(self) -> tuple[str, ...]:
+        return self.constraints.contacts
+
+    @property
+    def locked(self) -> tuple[str, ...]:
+        return self.constraints.locked
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A leg mechanism: its name, URDF path, description and one step's phase schedule."""
+
+    name: str
+    description: str
+    urdf: Path
+    phases: tuple[Phase, ...]
+
+    def next_constraints(self, k: int) -> ConstraintSet:
+        """The constraint set that follows phase ``k`` (the next step's first phase, relabelled)."""
+        if k + 1 < len(self.phases):
+            return self.phases[k + 1].constraints
+        return self.phases[0].constraints.swapped()
+
+    def impact_constraints(self, k: int) -> ConstraintSet:
+        """The constraint set held by the impact that ends phase ``k``."""
+        ev = self.phases[k].end
+        return ev.impact if ev.impact is not None else self.next_constraints(k)
+
+
+def _names(table: dict, key: str, where: str, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    if key not in table:
+        raise ScheduleError(f"{where}.{key}: required field is missing")
+    value = table[key]
+    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+        raise ScheduleError(f"{where}.{key}: expected a list of names, got {value!r}")
+    for x in value:
+        if x not in allowed:
+            raise ScheduleError(f"{where}.{key}: unknown name {x!r}; expected one of {', '.join(allowed)}")
+    if len(set(value)) != len(value):
+        raise ScheduleError(f"{where}.{key}: repeated name in {value!r}")
+    return tuple(value)
+
+
+def schedule_from_dict(raw: dict, joint_names: tuple[str, ...], toes: tuple[str, ...], source: str) -> Mechanism:
+    """Validate a parsed schedule against the model's joint and toe names."""
+    mech = raw.get("mechanism")
+    if mech not in MECHANISMS:
+        raise ScheduleError(f"{source}: mechanism: expected one of {', '.join(MECHANISMS)}, got {mech!r}")
+    phases_raw = raw.get("phase")
+    if not isinstance(phases_raw, list) or not phases_raw:
+        raise ScheduleError(f"{source}: phase: at least one [[phase]] table is required")
+    motors_allowed = tuple(n for n in joint_names if n.startswith(("hip_", "knee_")))
+    phases = []
+    seen = set()
+    for i, ph in enumerate(phases_raw):
+        where = f"{source}: phase[{i}]"
+        if not isinstance(ph, dict):
+            raise ScheduleError(f"{where}: must be a table")
+        unknown = sorted(set(ph) - {"name", "contacts", "locked", "motors", "end", "may_be_empty"})
+        if unknown:
+            raise ScheduleError(f"{where}.{unknown[0]}: unknown field")
+        name = ph.get("name")
+        if not isinstance(name, str) or not name:
+            raise ScheduleError(f"{where}.name: required, a non-empty string")
+        if name in seen:
+            raise ScheduleError(f"{where}.name: phase {name!r} appears twice")
+        seen.add(name)
+        where = f"{source}: phase {name!r}"
+        contacts = _names(ph, "contacts", where, toes)
+        if not contacts:
+            raise ScheduleError(f"{where}.contacts: a walking phase needs at least one toe on the ground")
+        locked = _names(ph, "locked", where, joint_names)
+        if any(j.startswith("base_") for j in locked):
+            raise ScheduleError(f"{where}.locked: base joints cannot be locked")
+        motors = _names(ph, "motors", where, motors_allowed)
+        end = ph.get("end")
+        if not isinstance(end, dict):
+            raise ScheduleError(f"{where}.end: required table {{event, target}}")
+        kind = end.get("event")
+        if kind not in EVENTS:
+            raise ScheduleError(f"{where}.end.event: expected one of {', '.join(EVENTS)}, got {kind!r}")
+        target = end.get("target")
+        if kind in ("touch_down", "take_off"):
+            if target not in toes:
+                raise ScheduleError(f"{where}.end.target: {kind} needs a toe ({', '.join(toes)}), got {target!r}")
+            if kind == "touch_down" and target in contacts:
+                raise ScheduleError(f"{where}.end.target: {target} is already in contact")
+            if kind == "take_off" and target not in contacts:
+                raise ScheduleError(f"{where}.end.target: {target} is not in contact")
+        else:
+            prefix = "knee_" if kind == "knee_lock" else "shin_"
+            if target not in joint_names or not str(target).startswith(prefix):
+                raise ScheduleError(f"{where}.end.target: {kind} needs a {prefix}* joint, got {target!r}")
+            if target in locked:
+                raise ScheduleError(f"{where}.end.target: {target} is already locked in this phase")
+        impact = None
+        if "impact_contacts" in end or "impact_locked" in end:
+            impact = ConstraintSet(
+                _names(end, "impact_contacts", f"{where}.end", toes),
+                _names(end, "impact_locked", f"{where}.end", joint_names),
+            )
+        extra = sorted(set(end) - {"event", "target", "impact_contacts", "impact_locked"})
+        if extra:
+            raise ScheduleError(f"{where}.end.{extra[0]}: unknown field")
+        may_be_empty = ph.get("may_be_empty", False)
+        if not isinstance(may_be_empty, bool):
+            raise ScheduleError(f"{where}.may_be_empty: expected true or false")
+        phases.append(Phase(name, ConstraintSet(contacts, locked), motors, Event(kind, target, impact), may_be_empty))
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ScheduleError(f"{source}: description: expected a string")
+    m = Mechanism(mech, description, urdf_path(mech), tuple(phases))
+    # The phase that follows each event must hold what the event creates.
+    for k, ph in enumerate(m.phases):
+        nxt = m.next_constraints(k)
+        ev = ph.end
+        where = f"{source}: phase {ph.name!r}.end"
+        if ev.kind == "touch_down" and ev.target not in m.impact_constraints(k).contacts:
+            raise ScheduleError(f"{where}: the impact set must hold the new contact {ev.target}")
+        if ev.kind in ("knee_lock", "joint_stop") and ev.target not in nxt.locked:
+            raise ScheduleError(f"{where}: the next phase must lock {ev.target}")
+        if ev.kind == "take_off" and (ev.target in nxt.contacts and k + 1 < len(m.phases)):
+            raise ScheduleError(f"{where}: the next phase still holds {ev.target}")
+    return m
+
+
+def load_mechanism(
+    name: str, joint_names: tuple[str, ...], toes: tuple[str, ...], path: str | Path | None = None
+) -> Mechanism:
+    """Read and validate the phase schedule of mechanism ``name`` (default file in robots/phases)."""
+    if name not in MECHANISMS:
+        raise ScheduleError(f"unknown mechanism {name!r}; choose one of {', '.join(MECHANISMS)}")
+    path = Path(path) if path is not None else PHASES_DIR / f"{name}.toml"
+    if not path.is_file():
+        raise ScheduleError(f"{path}: no such schedule file")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScheduleError(f"{path}: not valid TOML: {exc}") from exc
+    m = schedule_from_dict(raw, joint_names, toes, str(path))
+    if m.name != name:
+        raise ScheduleError(f"{path}: mechanism: file is for {m.name!r}, asked for {name!r}")
+    return m
