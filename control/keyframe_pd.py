@@ -1,7 +1,8 @@
 """A keyframe PD posture controller: the simplest torque law that walks one demonstration step.
 
 Per phase, each listed motor tracks a piecewise-linear target (keyframes of time since the
-phase started, s -> joint target, rad) with a PD law, saturated at the motor limit:
+phase started, s -> joint target, rad; with ``relative = true`` the targets are offsets from the
+joint's value when the phase started) with a PD law, saturated at the motor limit:
 
     tau_j = clip(kp_j (target_j(s) - q_j) - kd_j qdot_j, -tau_max, tau_max)
 
@@ -36,6 +37,7 @@ class Track:
     targets: np.ndarray  # rad
     kp: float  # N m / rad
     kd: float  # N m s / rad
+    relative: bool = False  # targets are offsets from the joint's value at the phase start
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,10 @@ def load_demo_step(bm: BipedModel, path: str | Path | None = None) -> DemoStep:
                 raise DemoStepError(f"{where}: needs keys = [[t, target], ...], kp, kd ({exc})") from exc
             if keys.ndim != 2 or keys.shape[1] != 2 or np.any(np.diff(keys[:, 0]) <= 0):
                 raise DemoStepError(f"{where}.keys: expected [[t, target], ...] with increasing t")
-            out.append(Track(joint, keys[:, 0], keys[:, 1], kp, kd))
+            relative = spec.get("relative", False)
+            if not isinstance(relative, bool):
+                raise DemoStepError(f"{where}.relative: expected true or false")
+            out.append(Track(joint, keys[:, 0], keys[:, 1], kp, kd, relative))
         tracks[pname] = tuple(out)
     return DemoStep(joints, rates, tracks)
 
@@ -99,7 +104,7 @@ class KeyframePD:
 
     def __init__(self, bm: BipedModel, demo: DemoStep):
         self.bm, self.demo = bm, demo
-        self._phase_start: dict[tuple[int, str], float] = {}
+        self._phase_start: dict[tuple[int, str], tuple[float, np.ndarray]] = {}
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The documented initial state: stance toe (left) at the origin, still."""
@@ -107,12 +112,12 @@ class KeyframePD:
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, phase: Phase, step: int) -> np.ndarray:
         key = (step, phase.name)
-        t0 = self._phase_start.setdefault(key, t)
+        t0, q_entry = self._phase_start.setdefault(key, (t, np.array(q, dtype=float)))
         s = t - t0
         tau = np.zeros_like(q)
         lim = self.bm.torque_limit
         for tr in self.demo.tracks.get(phase.name, ()):
             i = self.bm.idx(tr.joint)
-            target = float(np.interp(s, tr.times, tr.targets))
+            target = float(np.interp(s, tr.times, tr.targets)) + (q_entry[i] if tr.relative else 0.0)
             tau[i] = tr.kp * (target - q[i]) - tr.kd * v[i]
         return np.clip(tau, -lim, lim)

@@ -1,0 +1,189 @@
+"""Plastic impact maps by invariants, for every touch-down, knee lock and stop strike of the
+schedules: J v+ = 0, M (v+ - v-) = J^T Lambda, kinetic energy lost (= the kinetic energy of the
+velocity jump), one-sided impulses, and the ImpactError cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from states import (
+    TD_JOINTS, impact_events, lock_state, model, phase_id, project_velocity, toe_velocity, touch_down_state,
+)
+
+from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.impact import ImpactError, impact_map, lock_map, touch_down_map
+from biped.dynamics.phase import row_names
+
+EVENTS = impact_events()
+
+# Pre-impact states whose touch-down is admissible (every held toe pushed, not pulled). For the
+# kneed robot a swing toe coming straight down pulls the old stance toe (see the error test):
+# these states have a bent swing knee and the toe moving forward and down.
+GOOD_TOUCH_DOWN = {
+    "kneed": dict(joints={**TD_JOINTS, "knee_right": 0.6}, toe_velocity_target=(0.4, -0.3)),
+    "springy_shin": dict(joints=TD_JOINTS, toe_velocity_target=(0.06, -0.3)),
+    "semi_telescopic": dict(joints=TD_JOINTS, toe_velocity_target=(0.06, -0.3)),
+    "semi_compass": dict(joints=TD_JOINTS, toe_velocity_target=(0.0, -0.3)),
+}
+
+
+def event_args(bm, k):
+    """What the simulator passes to the map of the event that ends phase k."""
+    mech = bm.mechanism
+    phase = mech.phases[k]
+    cset = mech.impact_constraints(k)
+    released = tuple(c for c in phase.contacts if c not in cset.contacts)
+    stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
+    return phase, cset, released, stops
+
+
+def pre_impact(bm, k):
+    phase = bm.mechanism.phases[k]
+    if phase.end.kind == "touch_down":
+        return touch_down_state(bm, k, **GOOD_TOUCH_DOWN[bm.name])
+    return lock_state(bm, k, rate=-1.0)
+
+
+def apply_map(bm, k, q, v):
+    """Run the event's map; return (result, the constraint set actually held)."""
+    phase, cset, released, stops = event_args(bm, k)
+    data = bm.create_data()
+    if phase.end.kind == "touch_down":
+        return touch_down_map(bm, data, q, v, cset, phase.end.target, released, stops)
+    return lock_map(bm, data, q, v, cset, phase.end.target), cset
+
+
+def check_plastic_impact(bm, q, v_minus, res, held):
+    """The invariants every plastic impact must satisfy; returns (M, J)."""
+    data = bm.create_data()
+    M = pin.crba(bm.model, data, q)
+    J = jacobian_at(bm, data, q, held)
+    dv = res.v_plus - v_minus
+    assert res.rows == tuple(row_names(held))
+    assert np.max(np.abs(J @ res.v_plus)) < 1e-10
+    assert np.max(np.abs(M @ dv - J.T @ res.impulse)) < 1e-10
+    ke0, ke1 = 0.5 * v_minus @ M @ v_minus, 0.5 * res.v_plus @ M @ res.v_plus
+    assert res.kinetic_before == pytest.approx(ke0, rel=1e-12)
+    assert res.kinetic_after == pytest.approx(ke1, rel=1e-12)
+    assert res.energy_loss >= 0.0
+    # Kelvin's theorem for a plastic impact: the loss is the kinetic energy of the velocity jump
+    assert res.energy_loss == pytest.approx(0.5 * dv @ M @ dv, rel=1e-9, abs=1e-14)
+    return M, J
+
+
+@pytest.mark.parametrize("item", EVENTS, ids=phase_id)
+def test_impact_invariants(item):
+    m, k = item
+    bm = model(m)
+    q, v = pre_impact(bm, k)
+    phase = bm.mechanism.phases[k]
+    res, held = apply_map(bm, k, q, v)
+    M, J = check_plastic_impact(bm, q, v, res, held)
+    assert np.max(np.abs(J @ v)) > 1e-2  # v- violates the new constraints ...
+    assert res.energy_loss > 1e-6  # ... so energy is really lost
+    if phase.end.kind == "touch_down":
+        assert toe_velocity(bm, q, v, phase.end.target)[1] < 0  # the toe comes down
+        assert res.toe_impulse(phase.end.target)[1] > 0
+        for toe in held.contacts:
+            assert res.toe_impulse(toe)[1] >= 0.0
+        _, _, released, _ = event_args(bm, k)
+        for toe in released:
+            assert toe_velocity(bm, q, res.v_plus, toe)[1] >= 0.0
+    else:
+        j = bm.idx(phase.end.target)
+        assert res.lock_impulse(phase.end.target) > 0
+        assert abs(res.v_plus[j]) < 1e-12
+
+
+@pytest.mark.parametrize("item", EVENTS, ids=phase_id)
+def test_map_is_a_projection(item):
+    """A velocity already on the new constraint manifold goes through unchanged, with no impulse
+    and no loss; applying the map twice equals applying it once."""
+    m, k = item
+    bm = model(m)
+    q, v = pre_impact(bm, k)
+    _, cset, _, _ = event_args(bm, k)
+    data = bm.create_data()
+    w = project_velocity(bm, q, v, cset)
+    res = impact_map(bm, data, q, w, cset)
+    np.testing.assert_allclose(res.v_plus, w, atol=1e-12)
+    assert np.max(np.abs(res.impulse)) < 1e-12
+    assert abs(res.energy_loss) < 1e-12
+    first, held = apply_map(bm, k, q, v)
+    again = impact_map(bm, data, q, first.v_plus, held)
+    np.testing.assert_allclose(again.v_plus, first.v_plus, atol=1e-12)
+
+
+def test_touch_down_with_pulling_impulse_raises():
+    """kneed: the swing toe coming down onto the ground while moving forward, with the swing knee
+    bent 0.3 rad, would need the ground to pull the held old stance toe."""
+    bm = model("kneed")
+    k = 0
+    q, v = touch_down_state(bm, k, toe_velocity_target=(0.3, -0.3))
+    phase, cset, released, stops = event_args(bm, k)
+    raw = impact_map(bm, bm.create_data(), q, v, cset)
+    assert raw.toe_impulse("toe_left")[1] < -0.1  # the impulse really pulls
+    check_plastic_impact(bm, q, v, raw, cset)
+    with pytest.raises(ImpactError, match="pulling ground impulse"):
+        touch_down_map(bm, bm.create_data(), q, v, cset, "toe_right", released, stops)
+
+
+def test_semi_compass_released_toe_driven_into_ground_raises():
+    """semi_compass: at rest on a straight stance leg, the swing toe touching down would drive the
+    released old stance toe into the ground (the support transfer does not hold)."""
+    bm = model("semi_compass")
+    k = 1
+    q, v = touch_down_state(bm, k, toe_velocity_target=(0.0, -0.3), rates={"hip_left": 0.0})
+    phase, cset, released, stops = event_args(bm, k)
+    assert released == ("toe_left",)
+    raw = impact_map(bm, bm.create_data(), q, v, cset)
+    assert raw.toe_impulse("toe_right")[1] > 0  # not an adhesive impact ...
+    assert toe_velocity(bm, q, raw.v_plus, "toe_left")[1] < -1e-3  # ... but the old toe goes down
+    with pytest.raises(ImpactError, match="into the ground"):
+        touch_down_map(bm, bm.create_data(), q, v, cset, "toe_right", released, stops)
+    # the admissible state (stance leg rotating forward) passes
+    q2, v2 = touch_down_state(bm, k, **GOOD_TOUCH_DOWN["semi_compass"])
+    res, held = touch_down_map(bm, bm.create_data(), q2, v2, cset, "toe_right", released, stops)
+    assert toe_velocity(bm, q2, res.v_plus, "toe_left")[1] > 0
+
+
+@pytest.mark.parametrize("item", [e for e in EVENTS if model(e[0]).mechanism.phases[e[1]].end.kind != "touch_down"],
+                         ids=phase_id)
+def test_lock_moving_out_of_the_stop_raises(item):
+    m, k = item
+    bm = model(m)
+    phase, cset, _, _ = event_args(bm, k)
+    q, v = lock_state(bm, k, rate=+1.0)  # moving away from the stop
+    raw = impact_map(bm, bm.create_data(), q, v, cset)
+    assert raw.lock_impulse(phase.end.target) < 0
+    with pytest.raises(ImpactError, match="out of its stop"):
+        lock_map(bm, bm.create_data(), q, v, cset, phase.end.target)
+
+
+def test_springy_touch_down_holds_a_shin_pulled_beyond_its_stop():
+    """springy_shin: a retracting swing leg (toe moving back and down) would be pulled beyond the
+    shin's hard stop by the touch-down; the map holds the shin at the stop instead. (The window
+    of such states with every impulse pushing is narrow: a slightly faster extension makes the
+    rigid leg pull the new toe, an ImpactError.)"""
+    bm = model("springy_shin")
+    k = 1
+    joints = {**TD_JOINTS, "hip_left": -0.22, "knee_left": 0.22, "knee_right": 0.096}
+    q, v = touch_down_state(bm, k, toe_velocity_target=(-0.6, -0.214), joints=joints)
+    phase, cset, released, stops = event_args(bm, k)
+    assert stops == ("shin_right",) and "shin_right" not in cset.locked
+    j = bm.idx("shin_right")
+    assert q[j] == 0.0 and v[j] == 0.0
+    free = impact_map(bm, bm.create_data(), q, v, cset)
+    assert free.v_plus[j] < -1e-3  # the plain map would extend the shin through its stop
+    res, held = touch_down_map(bm, bm.create_data(), q, v, cset, "toe_right", released, stops)
+    assert held.locked == ("shin_right",) and held.contacts == cset.contacts
+    check_plastic_impact(bm, q, v, res, held)
+    assert abs(res.v_plus[j]) < 1e-12
+    assert res.lock_impulse("shin_right") > 0  # the stop pushes
+    for toe in held.contacts:
+        assert res.toe_impulse(toe)[1] >= 0
+    # the touch-down that compresses the shin keeps it free
+    q2, v2 = touch_down_state(bm, k, **GOOD_TOUCH_DOWN["springy_shin"])
+    res2, held2 = touch_down_map(bm, bm.create_data(), q2, v2, cset, "toe_right", released, stops)
+    assert held2 == cset and res2.v_plus[j] > 0

@@ -1,0 +1,336 @@
+"""Integration invariants and the hybrid simulator.
+
+- Passive phases (zero torque, zero damping) conserve kinetic + gravity + spring energy, and the
+  exact (non-stabilized) constrained dynamics keep the toes on their anchors and the locks held.
+- The hybrid simulator: a real take-off in double support, falls flagged (never raised), event
+  records consistent with the maps, relabelling of a step, Eq. 11 work, JSON round trip.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+from states import (
+    MECHANISMS, all_phases, double_support_state, energy, model, phase_id, single_support_state,
+)
+
+from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
+from biped.dynamics.phase import forward_dynamics
+from biped.dynamics.simulate import SimOptions, SimResult, simulate
+
+PHASES = all_phases()
+T_PASSIVE = 1.0  # s
+
+
+# ---- passive phases: energy and constraint drift ---------------------------------------------
+
+def undamped(bm):
+    """The same model with every spring damper set to zero (the passive invariant needs it)."""
+    return dataclasses.replace(bm, springs=tuple(dataclasses.replace(s, damping=0.0) for s in bm.springs))
+
+
+@lru_cache(maxsize=None)
+def passive_run(m: str, k: int):
+    """Integrate phase k alone (no events) for 1 s from a consistent state, zero torque.
+
+    Returns (t, E, toe residual, lock residual) along the integrator's own steps."""
+    bm = undamped(model(m))
+    cset = bm.mechanism.phases[k].constraints
+    if len(cset.contacts) == 1:
+        q0, v0 = single_support_state(bm, cset)
+    else:
+        q0, v0 = double_support_state(bm, cset)
+    data = bm.create_data()
+    n = bm.nv
+    zero = np.zeros(n)
+
+    def rhs(t, x):
+        return np.concatenate([x[n:], forward_dynamics(bm, data, x[:n], x[n:], zero, cset).qdd])
+
+    sol = solve_ivp(rhs, (0.0, T_PASSIVE), np.concatenate([q0, v0]), method="DOP853", rtol=1e-11, atol=1e-11)
+    assert sol.status == 0, sol.message
+    anchors = anchors_of(bm, data, q0, cset)
+    E = np.array([energy(bm, data, x[:n], x[n:]) for x in sol.y.T])
+    res = np.array([constraint_residual(bm, data, x[:n], cset, anchors) for x in sol.y.T])
+    nt = 2 * len(cset.contacts)
+    return sol.t, E, res[:, :nt], res[:, nt:], sol.y
+
+
+@pytest.mark.parametrize("item", PHASES, ids=phase_id)
+def test_passive_phase_conserves_energy(item):
+    m, k = item
+    t, E, _, _, y = passive_run(*item)
+    assert t[-1] == pytest.approx(T_PASSIVE)
+    drift = np.max(np.abs(E - E[0])) / abs(E[0])
+    assert drift < 1e-6, f"relative energy drift {drift:.2e}"
+    # the run is not trivial: kinetic and potential energy are exchanged
+    bm = model(m)
+    n = bm.nv
+    data = bm.create_data()
+    ke = [0.5 * x[n:] @ pin.crba(bm.model, data, x[:n]) @ x[n:] for x in y.T[:: max(1, len(t) // 50)]]
+    assert max(ke) - min(ke) > 0.05
+
+
+@pytest.mark.parametrize("item", PHASES, ids=phase_id)
+def test_passive_phase_keeps_its_constraints(item):
+    t, _, toe_res, lock_res, _ = passive_run(*item)
+    assert np.max(np.abs(toe_res)) < 1e-6
+    if lock_res.size:
+        assert np.max(np.abs(lock_res)) < 1e-6
+
+
+def test_energy_check_sees_damping():
+    """The energy invariant is not vacuous: with shin damping it is violated."""
+    bm = model("springy_shin")
+    bm = dataclasses.replace(bm, springs=tuple(dataclasses.replace(s, damping=5.0) for s in bm.springs))
+    cset = bm.mechanism.phases[0].constraints
+    q0, v0 = single_support_state(bm, cset)
+    data = bm.create_data()
+    n = bm.nv
+
+    def rhs(t, x):
+        return np.concatenate([x[n:], forward_dynamics(bm, data, x[:n], x[n:], np.zeros(n), cset).qdd])
+
+    sol = solve_ivp(rhs, (0.0, 0.2), np.concatenate([q0, v0]), method="DOP853", rtol=1e-10, atol=1e-10)
+    E = np.array([energy(bm, data, x[:n], x[n:]) for x in sol.y.T])
+    assert np.max(np.abs(E - E[0])) / abs(E[0]) > 1e-4
+    assert np.all(np.diff(E) <= 1e-9)  # damping only removes energy
+
+
+# ---- hybrid simulator: a real take-off ---------------------------------------------------------
+
+TAKE_OFF_T = 0.05  # s, the rear toe's normal force is driven to zero at this time
+TAKE_OFF_RATIO = 0.3  # f_x / f_z of the rear toe, inside the friction cone (mu = 0.8)
+
+
+def take_off_setup():
+    """kneed double support, the body moving forward over the front (right) leg, and a torque
+    that unloads the rear (left) toe linearly in time while keeping its force inside the
+    friction cone. The forces are affine in the torque, so the torque is solved at each call."""
+    bm = model("kneed")
+    cset = bm.mechanism.phases[1].constraints
+    q0, v0 = double_support_state(bm, cset, rates={"hip_left": -1.0, "hip_right": -1.0})
+    data = bm.create_data()
+    mot = bm.motor_indices
+    f0 = forward_dynamics(bm, data, q0, v0, np.zeros(bm.nv), cset).toe_force(cset, "toe_left")[1]
+
+    def torque(t, q, v, phase, step):
+        tau = np.zeros(bm.nv)
+        if phase.name != "double_support" or step != 0:
+            return tau
+        base = forward_dynamics(bm, data, q, v, tau, cset).forces[:2]
+        B = np.zeros((2, len(mot)))
+        for i, j in enumerate(mot):
+            e = np.zeros(bm.nv)
+            e[j] = 1.0
+            B[:, i] = forward_dynamics(bm, data, q, v, e, cset).forces[:2] - base
+        fz = f0 * (1.0 - t / TAKE_OFF_T)
+        tau[mot] = np.linalg.lstsq(B, np.array([TAKE_OFF_RATIO * fz, fz]) - base, rcond=None)[0]
+        return tau
+
+    return bm, cset, q0, v0, torque, f0
+
+
+@lru_cache(maxsize=None)
+def take_off_run(steps: int) -> tuple:
+    bm, cset, q0, v0, torque, f0 = take_off_setup()
+    return simulate(bm, q0, v0, torque, steps=steps, start_phase=1), (bm, cset, q0, v0, torque, f0)
+
+
+def test_take_off_ends_double_support():
+    res, (bm, cset, q0, v0, torque, f0) = take_off_run(1)
+    assert v0[bm.idx("base_x")] > 0.01  # moving forward
+    assert f0 > 5.0  # the rear toe starts loaded
+    assert not res.flags, res.flags
+    ev = res.events[0]
+    assert (ev.kind, ev.target, ev.step) == ("take_off", "toe_left", 0)
+    assert (ev.phase_before, ev.phase_after) == ("double_support", "single_support")
+    assert ev.t == pytest.approx(TAKE_OFF_T, abs=1e-9)
+    np.testing.assert_array_equal(ev.v_plus, ev.v_minus)  # no impulse at a take-off
+    assert ev.impulse.size == 0 and ev.energy_loss == 0.0
+    seg = res.segments[0]
+    assert seg.phase == "double_support" and seg.contacts == ("toe_left", "toe_right")
+    iz = seg.rows.index("toe_left.z")
+    fz = seg.forces[:, iz]
+    assert np.all(fz[:-1] > 0)  # loaded until the event ...
+    assert abs(fz[-1]) < 1e-6  # ... and unloaded at it
+    assert seg.t[-1] == ev.t
+    # the recorded forces are the dynamics' forces: they follow the prescribed unloading
+    np.testing.assert_allclose(fz, f0 * (1 - seg.t / TAKE_OFF_T), atol=1e-8)
+    np.testing.assert_allclose(seg.forces[:, seg.rows.index("toe_left.x")], TAKE_OFF_RATIO * fz, atol=1e-8)
+    # recompute the force at the event state independently of the recording
+    q_e, v_e = seg.q[-1], seg.v[-1]
+    f_e = forward_dynamics(bm, bm.create_data(), q_e, v_e, torque(ev.t, q_e, v_e, bm.mechanism.phases[1], 0), cset)
+    assert abs(f_e.toe_force(cset, "toe_left")[1]) < 1e-6
+    assert f_e.toe_force(cset, "toe_right")[1] > 0
+    # the constraint held through the phase
+    anchors = anchors_of(bm, bm.create_data(), q0, cset)
+    assert np.max(np.abs(constraint_residual(bm, bm.create_data(), q_e, cset, anchors))) < 1e-8
+    # bookkeeping
+    assert res.steps_completed == 1 and not res.fell
+    assert res.t_end == ev.t
+    q_sw, v_sw = bm.swap_state(q_e, v_e)
+    np.testing.assert_allclose(res.q_end, q_sw)
+    np.testing.assert_allclose(res.v_end, v_sw)
+    assert np.all(np.diff(seg.t) > 0)
+    assert res.work.shape == (len(bm.motors),) and np.all(res.work > 0)
+
+
+def test_unloading_with_tangential_force_is_a_slip_not_a_take_off():
+    """With a constant rear-knee torque the rear toe unloads while still pushed sideways: the
+    friction cone (|f_x| <= mu f_z) is left before f_z reaches zero, so the run is flagged as a
+    slip of the rear toe (never raised, no take-off)."""
+    bm = model("kneed")
+    cset = bm.mechanism.phases[1].constraints
+    q0, v0 = double_support_state(bm, cset, rates={"hip_left": -1.0, "hip_right": -1.0})
+
+    def torque(t, q, v, phase, step):
+        tau = np.zeros(bm.nv)
+        tau[bm.idx("knee_left")] = -0.5
+        return tau
+
+    res = simulate(bm, q0, v0, torque, steps=1, start_phase=1)
+    assert not res.events
+    assert [f.name for f in res.flags] == ["slip:toe_left"]
+    seg = res.segments[-1]
+    fx, fz = seg.forces[-1, seg.rows.index("toe_left.x")], seg.forces[-1, seg.rows.index("toe_left.z")]
+    assert fz > 0.1  # still loaded ...
+    assert abs(bm.friction * fz - abs(fx)) < 1e-6  # ... but on the cone's edge
+    assert res.flags[0].t == seg.t[-1] and res.steps_completed == 0
+
+
+def test_json_round_trip(tmp_path):
+    res, (bm, *_rest) = take_off_run(1)
+    d = res.to_dict()
+    assert d["schema"] == "biped-sim/1" and d["mechanism"] == "kneed"
+    assert d["joints"] == list(bm.joint_names) and d["motors"] == list(bm.motors)
+    assert d["steps_completed"] == 1 and d["fell"] is False and d["flags"] == []
+    assert [e["kind"] for e in d["events"]] == ["take_off"]
+    assert len(d["segments"]) == len(res.segments)
+    s0 = d["segments"][0]
+    assert np.asarray(s0["q"]).shape == res.segments[0].q.shape
+    assert np.asarray(s0["forces"]).shape == res.segments[0].forces.shape
+    text = json.dumps(d)
+    assert json.loads(text) == d
+    path = res.write_json(tmp_path / "out" / "run.json")
+    back = json.loads(path.read_text())
+    assert back == d
+    np.testing.assert_array_equal(np.asarray(back["segments"][0]["forces"]), res.segments[0].forces)
+    np.testing.assert_array_equal(np.asarray(back["work"]), res.work)
+
+
+def test_second_step_is_relabelled():
+    """Two steps: after the take-off the legs are relabelled. Without torque the lifted toe falls
+    straight back (an immediate touch-down at zero approach speed, no impulse, no loss); all
+    records of step 1 are in physical names."""
+    res, (bm, *_rest) = take_off_run(2)
+    kinds = [(e.kind, e.target, e.step) for e in res.events]
+    assert kinds[:2] == [("take_off", "toe_left", 0), ("touch_down", "toe_left", 1)]
+    seg = res.segments
+    assert [s.step for s in seg[:3]] == [0, 1, 1]
+    assert seg[1].phase == "single_support" and seg[1].contacts == ("toe_right",)
+    assert seg[2].phase == "double_support" and seg[2].contacts == ("toe_right", "toe_left")
+    assert seg[2].rows == ("toe_right.x", "toe_right.z", "toe_left.x", "toe_left.z")
+    td = res.events[1]
+    assert td.rows == ("toe_right.x", "toe_right.z", "toe_left.x", "toe_left.z")
+    assert np.max(np.abs(td.impulse)) < 1e-9 and abs(td.energy_loss) < 1e-12
+    # physical continuity across every boundary: q continuous, v jumps exactly by the event map
+    for a, b, e in zip(seg[:-1], seg[1:], res.events):
+        assert a.t[-1] == e.t == b.t[0]
+        np.testing.assert_allclose(b.q[0], a.q[-1], atol=1e-12)
+        np.testing.assert_allclose(a.v[-1], e.v_minus, atol=1e-12)
+        np.testing.assert_allclose(b.v[0], e.v_plus, atol=1e-12)
+    # physical names: the left toe is the one at x = 0 all along
+    data = bm.create_data()
+    for s in seg[:3]:
+        assert abs(bm.toe_position(data, s.q[0], "toe_left")[0]) < 1e-8
+    assert res.steps_completed == 1 and res.fell
+
+
+# ---- hybrid simulator: falls, event records, work --------------------------------------------
+
+# Single-support starts whose swing toe is above the ground, one per mechanism and phase.
+FALL_STARTS = [(m, k) for m, k in PHASES if len(model(m).mechanism.phases[k].contacts) == 1
+               and not (m == "semi_telescopic" and k == 2)]  # that straight swing leg starts below ground
+
+
+@pytest.mark.parametrize("item", FALL_STARTS, ids=phase_id)
+def test_passive_single_support_run_is_flagged_not_raised(item):
+    m, k = item
+    bm = model(m)
+    cset = bm.mechanism.phases[k].constraints
+    q0, v0 = single_support_state(bm, cset)
+    res = simulate(bm, q0, v0, steps=2, start_phase=k)
+    assert isinstance(res, SimResult)
+    assert res.fell and len(res.flags) == 1
+    flag = res.flags[0]
+    assert flag.name.split(":")[0] in ("fall", "scuff", "impact", "joint_limit", "toe_lift", "slip")
+    assert flag.message
+    assert flag.t == res.t_end == res.segments[-1].t[-1]
+    assert res.steps_completed == 0
+    ts = np.concatenate([s.t for s in res.segments])
+    assert np.all(np.diff(ts) >= 0)
+    st = res.stacked()
+    assert st["q"].shape == (len(ts), bm.nv) and np.all(np.isfinite(st["q"]))
+    # every recorded event map holds its constraint set (step 0: canonical = physical names)
+    data = bm.create_data()
+    for e in res.events:
+        nxt = [p for p in bm.mechanism.phases if p.name == e.phase_after][0].constraints
+        q_e = res.segments[res.events.index(e) + 1].q[0]
+        assert np.max(np.abs(jacobian_at(bm, data, q_e, nxt) @ e.v_plus)) < 1e-9
+        assert e.energy_loss >= 0
+
+
+def test_stop_strike_event_record():
+    """springy_shin: the swing shin springs back to its stop (joint_stop), a plastic stop strike."""
+    bm = model("springy_shin")
+    cset = bm.mechanism.phases[0].constraints
+    q0, v0 = single_support_state(bm, cset)
+    assert q0[bm.idx("shin_right")] > 0  # compressed: it springs back
+    res = simulate(bm, q0, v0, steps=1, start_phase=0)
+    ev = res.events[0]
+    assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_right", "single_support")
+    j = bm.idx("shin_right")
+    seg0, seg1 = res.segments[0], res.segments[1]
+    assert abs(seg0.q[-1, j]) < 1e-10 and ev.v_minus[j] < 0  # at the stop, moving into it
+    assert ev.v_plus[j] == pytest.approx(0.0, abs=1e-12) and ev.impulse[ev.rows.index("shin_right")] > 0
+    assert ev.energy_loss > 0
+    assert seg1.locked == ("shin_right",)
+    np.testing.assert_allclose(seg1.v[0], ev.v_plus, atol=1e-12)
+    anchors = anchors_of(bm, bm.create_data(), seg1.q[0], seg1_cset := bm.mechanism.phases[1].constraints)
+    assert abs(anchors["shin_right"]) < 1e-10
+    for qq in seg1.q:  # the lock holds through the next phase
+        assert abs(constraint_residual(bm, bm.create_data(), qq, seg1_cset, anchors)[-1]) < 1e-9
+
+
+def test_work_matches_trapezoid_of_recorded_power():
+    """Eq. 11, W_i = int |qdot_i tau_i| dt, integrated by the simulator vs the trapezoid rule on
+    the recorded samples (sample_dt = 1e-4 s), for a PD torque holding the start posture."""
+    bm = model("kneed")
+    cset = bm.mechanism.phases[0].constraints
+    q0, v0 = single_support_state(bm, cset)
+    mot = bm.motor_indices
+
+    def pd(t, q, v, phase, step):
+        tau = np.zeros(bm.nv)
+        tau[mot] = -8.0 * (q[mot] - q0[mot]) - 0.3 * v[mot]
+        return tau
+
+    res = simulate(bm, q0, v0, pd, steps=1, options=SimOptions(sample_dt=1e-4, max_phase_time=0.3))
+    assert res.t_end > 0.05
+    W = np.zeros(len(mot))
+    for s in res.segments:
+        if len(s.t) > 1:
+            W += np.trapezoid(np.abs(s.v[:, mot] * s.tau[:, mot]), s.t, axis=0)
+    assert np.all(W > 1e-3)
+    np.testing.assert_allclose(res.work, W, rtol=1e-3)
+    assert res.total_work == pytest.approx(W.sum(), rel=1e-3)
+    # the tau recorded is the one the PD law gives at the recorded states (motors of the phase)
+    s = res.segments[0]
+    np.testing.assert_allclose(s.tau[5], pd(s.t[5], s.q[5], s.v[5], bm.mechanism.phases[0], 0), atol=1e-12)
