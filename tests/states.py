@@ -183,3 +183,26 @@ def lock_state(bm: BipedModel, k: int, rate: float):
 def impact_events():
     """(mechanism, phase index) of every phase that ends in an impact (touch-down, knee lock, stop)."""
     return [(m, k) for m, k in all_phases() if model(m).mechanism.phases[k].end.kind != "take_off"]
+
+
+class BudgetExceeded(RuntimeError):
+    """A test integration took far more right-hand-side evaluations than it should."""
+
+
+def budgeted(fn, limit: int = 200_000):
+    """Wrap a right-hand side or torque callable so that a broken dynamics (stiff, stalling)
+    fails the test instead of hanging it: raises after ``limit`` calls."""
+    count = [0]
+
+    def wrapped(*args):
+        count[0] += 1
+        if count[0] > limit:
+            raise BudgetExceeded(f"more than {limit} evaluations")
+        return fn(*args)
+
+    wrapped.calls = count
+    return wrapped
+
+
+def zero_torque_budgeted(limit: int = 200_000):
+    return budgeted(lambda t, q, v, phase, step: np.zeros_like(q), limit)

@@ -10,6 +10,7 @@ import pytest
 from scipy.optimize import root
 from states import (
     MECHANISMS, WEIGHT, all_phases, double_support_state, model, phase_id, single_support_state,
+    zero_torque_budgeted,
 )
 
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
@@ -266,7 +267,7 @@ def test_nan_state_is_a_state_error(mech, which):
     with pytest.raises(StateError, match="not finite"):
         bm.check_state(q, v)
     with pytest.raises(StateError, match="not finite"):
-        simulate(bm, q, v)
+        simulate(bm, q, v, zero_torque_budgeted(20_000))
     with pytest.raises(StateError):
         check_consistent(bm, bm.create_data(), q, v, cset)
 
@@ -278,7 +279,7 @@ def test_wrong_size_is_a_state_error(mech):
     with pytest.raises(StateError, match="shape"):
         bm.check_state(q[:-1], v)
     with pytest.raises(StateError, match="shape"):
-        simulate(bm, q, v[:-1])
+        simulate(bm, q, v[:-1], zero_torque_budgeted(20_000))
 
 
 @pytest.mark.parametrize("item", PHASES, ids=phase_id)
@@ -292,13 +293,13 @@ def test_state_off_the_constraints_is_a_state_error(item):
     with pytest.raises(StateError, match="from the ground"):
         check_consistent(bm, data, lifted, v, cset)
     with pytest.raises(StateError):
-        simulate(bm, lifted, v, start_phase=k)
+        simulate(bm, lifted, v, zero_torque_budgeted(20_000), start_phase=k)
     moving = v.copy()
     moving[bm.idx("base_z")] += 1e-3  # the toe moves
     with pytest.raises(StateError, match="velocity violates"):
         check_consistent(bm, data, q, moving, cset)
     with pytest.raises(StateError):
-        simulate(bm, q, moving, start_phase=k)
+        simulate(bm, q, moving, zero_torque_budgeted(20_000), start_phase=k)
     for j in cset.locked:
         vj = v.copy()
         vj[bm.idx(j)] = 0.01

@@ -17,7 +17,8 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 from states import (
-    MECHANISMS, all_phases, double_support_state, energy, model, phase_id, single_support_state,
+    JOINTS, all_phases, budgeted, double_support_state, energy, model, phase_id, single_support_state,
+    zero_torque_budgeted,
 )
 
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
@@ -53,7 +54,8 @@ def passive_run(m: str, k: int):
     def rhs(t, x):
         return np.concatenate([x[n:], forward_dynamics(bm, data, x[:n], x[n:], zero, cset).qdd])
 
-    sol = solve_ivp(rhs, (0.0, T_PASSIVE), np.concatenate([q0, v0]), method="DOP853", rtol=1e-11, atol=1e-11)
+    sol = solve_ivp(budgeted(rhs), (0.0, T_PASSIVE), np.concatenate([q0, v0]), method="DOP853",
+                    rtol=1e-11, atol=1e-11)
     assert sol.status == 0, sol.message
     anchors = anchors_of(bm, data, q0, cset)
     E = np.array([energy(bm, data, x[:n], x[n:]) for x in sol.y.T])
@@ -97,7 +99,7 @@ def test_energy_check_sees_damping():
     def rhs(t, x):
         return np.concatenate([x[n:], forward_dynamics(bm, data, x[:n], x[n:], np.zeros(n), cset).qdd])
 
-    sol = solve_ivp(rhs, (0.0, 0.2), np.concatenate([q0, v0]), method="DOP853", rtol=1e-10, atol=1e-10)
+    sol = solve_ivp(budgeted(rhs), (0.0, 0.2), np.concatenate([q0, v0]), method="DOP853", rtol=1e-10, atol=1e-10)
     E = np.array([energy(bm, data, x[:n], x[n:]) for x in sol.y.T])
     assert np.max(np.abs(E - E[0])) / abs(E[0]) > 1e-4
     assert np.all(np.diff(E) <= 1e-9)  # damping only removes energy
@@ -112,7 +114,8 @@ TAKE_OFF_RATIO = 0.3  # f_x / f_z of the rear toe, inside the friction cone (mu 
 def take_off_setup():
     """kneed double support, the body moving forward over the front (right) leg, and a torque
     that unloads the rear (left) toe linearly in time while keeping its force inside the
-    friction cone. The forces are affine in the torque, so the torque is solved at each call."""
+    friction cone. The forces are affine in the torque, so the torque is solved at each call.
+    (A passive or constant-torque unloading slips first: see the slip test below.)"""
     bm = model("kneed")
     cset = bm.mechanism.phases[1].constraints
     q0, v0 = double_support_state(bm, cset, rates={"hip_left": -1.0, "hip_right": -1.0})
@@ -122,7 +125,11 @@ def take_off_setup():
 
     def torque(t, q, v, phase, step):
         tau = np.zeros(bm.nv)
-        if phase.name != "double_support" or step != 0:
+        if step == 1:  # a constant torque in the next step (canonical names: physical hip_right, knee_left)
+            tau[bm.idx("hip_left")] = 0.3
+            tau[bm.idx("knee_right")] = -0.2
+            return tau
+        if phase.name != "double_support":
             return tau
         base = forward_dynamics(bm, data, q, v, tau, cset).forces[:2]
         B = np.zeros((2, len(mot)))
@@ -140,7 +147,9 @@ def take_off_setup():
 @lru_cache(maxsize=None)
 def take_off_run(steps: int) -> tuple:
     bm, cset, q0, v0, torque, f0 = take_off_setup()
-    return simulate(bm, q0, v0, torque, steps=steps, start_phase=1), (bm, cset, q0, v0, torque, f0)
+    opts = SimOptions(sample_dt=1e-4)
+    res = simulate(bm, q0, v0, budgeted(torque), steps=steps, start_phase=1, options=opts)
+    return res, (bm, cset, q0, v0, torque, f0)
 
 
 def test_take_off_ends_double_support():
@@ -195,7 +204,7 @@ def test_unloading_with_tangential_force_is_a_slip_not_a_take_off():
         tau[bm.idx("knee_left")] = -0.5
         return tau
 
-    res = simulate(bm, q0, v0, torque, steps=1, start_phase=1)
+    res = simulate(bm, q0, v0, budgeted(torque), steps=1, start_phase=1)
     assert not res.events
     assert [f.name for f in res.flags] == ["slip:toe_left"]
     seg = res.segments[-1]
@@ -226,9 +235,10 @@ def test_json_round_trip(tmp_path):
 
 
 def test_second_step_is_relabelled():
-    """Two steps: after the take-off the legs are relabelled. Without torque the lifted toe falls
-    straight back (an immediate touch-down at zero approach speed, no impulse, no loss); all
-    records of step 1 are in physical names."""
+    """Two steps: after the take-off the legs are relabelled. With the unloading torque replaced
+    by a constant torque the lifted toe falls straight back (an immediate touch-down at zero
+    approach speed, no impulse, no loss); all records of step 1 are in physical names, the work
+    included."""
     res, (bm, *_rest) = take_off_run(2)
     kinds = [(e.kind, e.target, e.step) for e in res.events]
     assert kinds[:2] == [("take_off", "toe_left", 0), ("touch_down", "toe_left", 1)]
@@ -251,13 +261,21 @@ def test_second_step_is_relabelled():
     for s in seg[:3]:
         assert abs(bm.toe_position(data, s.q[0], "toe_left")[0]) < 1e-8
     assert res.steps_completed == 1 and res.fell
+    # step 1's torque is on canonical hip_left / knee_right = physical hip_right / knee_left
+    s2 = seg[2]
+    assert len(s2.t) > 100
+    np.testing.assert_allclose(s2.tau[:, bm.idx("hip_right")], 0.3)
+    np.testing.assert_allclose(s2.tau[:, bm.idx("knee_left")], -0.2)
+    assert np.all(s2.tau[:, [bm.idx("hip_left"), bm.idx("knee_right")]] == 0.0)
+    mot = bm.motor_indices
+    W = sum(np.trapezoid(np.abs(s.v[:, mot] * s.tau[:, mot]), s.t, axis=0) for s in seg if len(s.t) > 1)
+    np.testing.assert_allclose(res.work, W, rtol=1e-3)
 
 
 # ---- hybrid simulator: falls, event records, work --------------------------------------------
 
-# Single-support starts whose swing toe is above the ground, one per mechanism and phase.
-FALL_STARTS = [(m, k) for m, k in PHASES if len(model(m).mechanism.phases[k].contacts) == 1
-               and not (m == "semi_telescopic" and k == 2)]  # that straight swing leg starts below ground
+# Every single-support phase as a start (its swing toe above the ground).
+FALL_STARTS = [(m, k) for m, k in PHASES if len(model(m).mechanism.phases[k].contacts) == 1]
 
 
 @pytest.mark.parametrize("item", FALL_STARTS, ids=phase_id)
@@ -265,8 +283,12 @@ def test_passive_single_support_run_is_flagged_not_raised(item):
     m, k = item
     bm = model(m)
     cset = bm.mechanism.phases[k].constraints
-    q0, v0 = single_support_state(bm, cset)
-    res = simulate(bm, q0, v0, steps=2, start_phase=k)
+    joints = dict(JOINTS)
+    if "knee_right" in cset.locked:  # a straight swing leg clears the ground only when swung further
+        joints["hip_right"] = -0.4
+    q0, v0 = single_support_state(bm, cset, joints)
+    assert bm.toe_position(bm.create_data(), q0, "toe_right")[1] > 1e-3
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=2, start_phase=k)
     assert isinstance(res, SimResult)
     assert res.fell and len(res.flags) == 1
     flag = res.flags[0]
@@ -293,7 +315,7 @@ def test_stop_strike_event_record():
     cset = bm.mechanism.phases[0].constraints
     q0, v0 = single_support_state(bm, cset)
     assert q0[bm.idx("shin_right")] > 0  # compressed: it springs back
-    res = simulate(bm, q0, v0, steps=1, start_phase=0)
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=0)
     ev = res.events[0]
     assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_right", "single_support")
     j = bm.idx("shin_right")
@@ -303,10 +325,11 @@ def test_stop_strike_event_record():
     assert ev.energy_loss > 0
     assert seg1.locked == ("shin_right",)
     np.testing.assert_allclose(seg1.v[0], ev.v_plus, atol=1e-12)
-    anchors = anchors_of(bm, bm.create_data(), seg1.q[0], seg1_cset := bm.mechanism.phases[1].constraints)
+    cset1 = bm.mechanism.phases[1].constraints
+    anchors = anchors_of(bm, bm.create_data(), seg1.q[0], cset1)
     assert abs(anchors["shin_right"]) < 1e-10
     for qq in seg1.q:  # the lock holds through the next phase
-        assert abs(constraint_residual(bm, bm.create_data(), qq, seg1_cset, anchors)[-1]) < 1e-9
+        assert abs(constraint_residual(bm, bm.create_data(), qq, cset1, anchors)[-1]) < 1e-9
 
 
 def test_work_matches_trapezoid_of_recorded_power():
@@ -322,7 +345,7 @@ def test_work_matches_trapezoid_of_recorded_power():
         tau[mot] = -8.0 * (q[mot] - q0[mot]) - 0.3 * v[mot]
         return tau
 
-    res = simulate(bm, q0, v0, pd, steps=1, options=SimOptions(sample_dt=1e-4, max_phase_time=0.3))
+    res = simulate(bm, q0, v0, budgeted(pd), steps=1, options=SimOptions(sample_dt=1e-4, max_phase_time=0.3))
     assert res.t_end > 0.05
     W = np.zeros(len(mot))
     for s in res.segments:
