@@ -16,8 +16,15 @@ Flags (each ends the simulation, marked as a failure):
 - ``toe_lift``: a toe in contact other than the take-off target gets f_z < 0 (the ground would pull).
 - ``slip``: a contact leaves the friction cone, mu f_z - |f_x| < 0.
 - ``scuff``: a toe not in contact, and not the touch-down target, goes below the ground.
-- ``joint_limit``: a free joint leaves its range (knee hyperextension or over-flexion, shin
-  through its stop or bottoming out, hip range) unless that crossing is the phase's ending event.
+- ``joint_limit``: a free joint leaves its range (knee hyperextension or over-flexion, a spring
+  bottoming out, hip range) unless that crossing is the phase's ending event.
+
+Mode switches inside a phase (the springy shin's hard stop is unilateral):
+
+- ``stop:<shin>``: a free springy shin reaches its stop (compression 0) while extending; the
+  simulator applies a plastic stop strike and holds the shin at the stop.
+- ``release:<shin>``: the force of a held stop reaches zero (the stop would have to pull); the
+  simulator frees the shin again, without an impulse.
 """
 
 from __future__ import annotations
@@ -39,19 +46,24 @@ class Evaluation:
     v: np.ndarray
     forces: dict[str, np.ndarray]  # contact toe -> (f_x, f_z) N
     toe_z: dict[str, float]  # every toe -> height m
+    locks: dict[str, float] | None = None  # locked joint -> generalized force of its lock (N m, N)
 
 
 @dataclass(frozen=True)
 class Guard:
     name: str  # e.g. "touch_down:toe_right", "slip:toe_left"
-    kind: str  # "end" or "flag"
+    kind: str  # "end", "flag", "stop" or "release"
     fn: Callable[[Evaluation], float]
     direction: float = -1.0
     message: str = ""
 
 
-def phase_guards(bm: BipedModel, phase: Phase, fall_height: float) -> list[Guard]:
-    """The ending guard and the failure flags of ``phase``."""
+def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: tuple[str, ...] = ()) -> list[Guard]:
+    """The ending guard, the failure flags and the stop switches of ``phase``.
+
+    ``held_stops`` are springy shins held at their stop in the current mode (they are also in
+    ``phase.locked``); they get a release guard instead of limit guards.
+    """
     guards: list[Guard] = []
     end = phase.end
     if end.kind == "touch_down":
@@ -75,11 +87,18 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float) -> list[Guard
     for toe in bm.toe_frame:
         if toe not in phase.contacts and not (end.kind == "touch_down" and end.target == toe):
             guards.append(Guard(f"scuff:{toe}", "flag", lambda e, t=toe: e.toe_z[t], message=f"{toe} went through the ground"))
+    for name in held_stops:
+        guards.append(Guard(f"release:{name}", "release", lambda e, n=name: e.locks[n],
+                            message=f"the stop of {name} would have to pull"))
+    springy = {s.joint for s in bm.springs}
     for j, name in enumerate(bm.joint_names):
         if name.startswith("base_") or name in phase.locked:
             continue
         lo, hi = float(bm.lower_limit[j]), float(bm.upper_limit[j])
-        if not (end.kind in ("knee_lock", "joint_stop") and end.target == name):
+        if name in springy and not (end.kind == "joint_stop" and end.target == name):
+            guards.append(Guard(f"stop:{name}", "stop", lambda e, j=j, lo=lo: e.q[j] - lo,
+                                message=f"{name} reached its stop"))
+        elif not (end.kind in ("knee_lock", "joint_stop") and end.target == name):
             guards.append(Guard(f"joint_limit:{name}:lower", "flag", lambda e, j=j, lo=lo: e.q[j] - lo,
                                 message=f"{name} passed its lower limit {lo}"))
         guards.append(Guard(f"joint_limit:{name}:upper", "flag", lambda e, j=j, hi=hi: hi - e.q[j],

@@ -45,6 +45,11 @@ class ImpactResult:
         i = self.rows.index(f"{toe}.x")
         return self.impulse[i: i + 2]
 
+    def friction_ratio(self, toe: str) -> float:
+        """|L_x| / L_z of a toe's impulse (inf when L_z <= 0); the toe slides if it exceeds mu."""
+        lam_x, lam_z = self.toe_impulse(toe)
+        return float(abs(lam_x) / lam_z) if lam_z > 0 else float("inf")
+
     def lock_impulse(self, joint: str) -> float:
         return float(self.impulse[self.rows.index(joint)])
 
@@ -84,7 +89,9 @@ def touch_down_map(
     """Touch-down of ``new_toe``: a plastic impact onto ``cset`` with the checks the model needs.
 
     - Every contact held through the impact must get a non-negative normal impulse: a negative
-      one would mean the ground pulls the toe (an adhesive impact), which is an :class:`ImpactError`.
+      one would mean the ground pulls the toe (an adhesive impact), an :class:`ImpactError`.
+    - Whether the new toe's impulse lies in the friction cone is the caller's check
+      (:meth:`ImpactResult.friction_ratio`): the simulator flags an impact that would slide.
     - A toe released at the impact (``released_toes``, e.g. the old stance toe of semi_compass)
       must not be driven into the ground: its post-impact vertical velocity must be >= 0, else
       :class:`ImpactError` (the instantaneous support transfer does not hold).
@@ -101,12 +108,7 @@ def touch_down_map(
         if not pulled:
             break
         held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
-    for toe in held.contacts:
-        lam_z = res.toe_impulse(toe)[1]
-        if lam_z < -tol:
-            raise ImpactError(
-                f"{bm.name}: touch-down of {new_toe} needs a pulling ground impulse {lam_z:.4g} N s on {toe}"
-            )
+    _check_contact_impulses(bm, res, held.contacts, f"touch-down of {new_toe}", tol)
     if released_toes:
         pin.computeJointJacobians(bm.model, data, q)
         pin.updateFramePlacements(bm.model, data)
@@ -128,10 +130,20 @@ def lock_map(
     """Knee strike or shin stop strike: the joint reaches its lower limit and is held there.
 
     The lock impulse must push the joint back into its range (>= 0); otherwise the joint was not
-    moving into its stop and the event is an :class:`ImpactError`.
+    moving into its stop and the event is an :class:`ImpactError`. The stance toe's impulse is not
+    checked here: it is tiny (a light shin or a knee strikes) beside the finite ground force that
+    acts through any real impact's duration, which the rigid impact model leaves out.
     """
     res = impact_map(bm, data, q, v_minus, cset)
     lam = res.lock_impulse(joint)
     if lam < -tol:
         raise ImpactError(f"{bm.name}: lock of {joint} needs an impulse out of its stop ({lam:.4g})")
     return res
+
+
+def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[str, ...], what: str, tol: float) -> None:
+    """Held toes need a non-negative normal impulse."""
+    for toe in contacts:
+        lam_z = res.toe_impulse(toe)[1]
+        if lam_z < -tol:
+            raise ImpactError(f"{bm.name}: {what} needs a pulling ground impulse {lam_z:.4g} N s on {toe}")

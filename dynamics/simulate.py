@@ -15,6 +15,7 @@ names). Only the phase's motors are applied; the rest are zeroed.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -166,14 +167,14 @@ class _PhaseODE:
     """Right-hand side and guards of one phase, evaluating the dynamics once per (t, x)."""
 
     def __init__(self, bm: BipedModel, data: pin.Data, phase: Phase, torque: TorqueFn, step: int,
-                 anchors: dict[str, float], opts: SimOptions):
+                 anchors: dict[str, float], opts: SimOptions, held: tuple[str, ...] = ()):
         self.bm, self.data, self.phase, self.torque, self.step = bm, data, phase, torque, step
         self.anchors, self.opts = anchors, opts
         self.n = bm.nv
         self.mask = np.zeros(bm.nv)
         self.mask[[bm.idx(m) for m in phase.motors]] = 1.0
         self.motor_idx = bm.motor_indices
-        self.guards: list[Guard] = phase_guards(bm, phase, opts.fall_height)
+        self.guards: list[Guard] = phase_guards(bm, phase, opts.fall_height, held)
         self._key: tuple | None = None
         self._val: tuple | None = None
 
@@ -190,7 +191,9 @@ class _PhaseODE:
             pin.updateFramePlacements(bm.model, self.data)
         forces = {toe: acc.toe_force(self.phase.constraints, toe) for toe in self.phase.contacts}
         toe_z = {toe: float(self.data.oMf[fid].translation[2]) for toe, fid in bm.toe_frame.items()}
-        ev = Evaluation(q, v, forces, toe_z)
+        nc = 2 * len(self.phase.contacts)
+        locks = {j: float(acc.forces[nc + i]) for i, j in enumerate(self.phase.locked)}
+        ev = Evaluation(q, v, forces, toe_z, locks)
         self._key, self._val = key, (tau, acc, ev)
         return self._val
 
@@ -271,9 +274,14 @@ def simulate(
     for step in range(steps):
         for k in range(k0, len(mech.phases)):
             phase = mech.phases[k]
-            seg, t, q, v, w, hit = _run_phase(bm, data, phase, torque, step, anchors, opts, t, q, v)
+            try:
+                segs, inner, t, q, v, w, hit = _run_phase(bm, data, phase, torque, step, anchors, opts, t, q, v)
+            except (ImpactError, SingularConstraintError) as exc:
+                result.flags.append(Flag(t, step, phase.name, "impact:stop", str(exc)))
+                return _finish(result, work, q, v, t)
             work += _motor_work_physical(bm, step, w)
-            result.segments.append(seg)
+            result.segments.extend(segs)
+            result.events.extend(inner)
             if hit is not None:  # a failure flag
                 result.flags.append(Flag(t, step, phase.name, hit.name, hit.message))
                 return _finish(result, work, q, v, t)
@@ -305,50 +313,105 @@ def _finish(result: SimResult, work, q, v, t) -> SimResult:
     return result
 
 
+_MAX_MODE_SWITCHES = 40  # stop strikes + releases inside one phase before it counts as chatter
+_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "end": 2}
+
+
 def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, t0, q0, v0):
-    """Integrate one phase to its end event or a flag. Returns (segment, t, q, v, work, flag)."""
-    ode = _PhaseODE(bm, data, phase, torque, step, anchors, opts)
+    """Integrate one phase to its end event or a flag, switching springy stops on and off.
+
+    A phase runs as a sequence of *modes*: its own constraint set plus the springy shins that are
+    held at their stop at the moment. Returns (segments, stop events, t, q, v, work, flag).
+    """
     n = bm.nv
-    x0 = np.concatenate([q0, v0, np.zeros(len(bm.motors))])
+    segments: list[Segment] = []
+    inner: list[EventRecord] = []
+    work = np.zeros(len(bm.motors))
+    held: tuple[str, ...] = ()
+    t, q, v = t0, q0, v0
+    for _ in range(_MAX_MODE_SWITCHES):
+        mode = phase if not held else dataclasses.replace(
+            phase, constraints=ConstraintSet(phase.contacts, phase.locked + held))
+        mode_anchors = {**anchors, **{j: float(bm.lower_limit[bm.idx(j)]) for j in held}}
+        ode = _PhaseODE(bm, data, mode, torque, step, mode_anchors, opts, held)
+        x0 = np.concatenate([q, v, np.zeros(len(bm.motors))])
+        hit, t_end, x_end, seg = _integrate_mode(bm, ode, phase, step, opts, t, x0)
+        segments.append(seg)
+        work += x_end[2 * n:]
+        t, q, v = t_end, x_end[:n].copy(), x_end[n: 2 * n].copy()
+        if hit is None:
+            return segments, inner, t, q, v, work, None
+        if hit.kind == "flag":
+            return segments, inner, t, q, v, work, hit
+        if hit.kind == "end":
+            if t == t0 and not phase.may_be_empty and phase.end.kind != "take_off":
+                flag = Guard(f"empty_phase:{phase.name}", "flag", lambda e: 0.0,
+                             message=f"{phase.name} ended the instant it began ({hit.name})")
+                return segments, inner, t, q, v, work, flag
+            return segments, inner, t, q, v, work, None
+        joint = hit.name.split(":", 1)[1]
+        if hit.kind == "stop":
+            cset = ConstraintSet(phase.contacts, phase.locked + held + (joint,))
+            res = lock_map(bm, data, q, v, cset, joint)
+            v_new, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
+            held = held + (joint,)
+        else:
+            v_new, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
+            held = tuple(j for j in held if j != joint)
+        inner.append(EventRecord(
+            step=step, t=t, kind=f"stop_{'strike' if hit.kind == 'stop' else 'release'}",
+            target=_physical(bm, step, joint), phase_before=phase.name, phase_after=phase.name,
+            v_minus=_to_physical(bm, step, v), v_plus=_to_physical(bm, step, v_new), impulse=np.asarray(impulse),
+            rows=tuple(_physical_row(step, r) for r in rows), energy_loss=float(loss),
+        ))
+        v = v_new
+    flag = Guard("stop_chatter", "flag", lambda e: 0.0,
+                 message=f"over {_MAX_MODE_SWITCHES} stop switches in {phase.name}")
+    return segments, inner, t, q, v, work, flag
+
+
+def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOptions, t0: float, x0: np.ndarray):
+    """One mode: returns (guard hit or None, t_end, x_end, segment). None = stalled is a flag too."""
+    n = bm.nv
     g0, g1 = ode.lookahead(t0, x0)
     tol = 1e-12
-    crossed = [(g, a, b) for g, a, b in zip(ode.guards, g0, g1) if a < -1e-9 or (a <= tol and b < a)]
-    flags_now = [g for g, _, _ in crossed if g.kind == "flag"]
-    ends_now = [g for g, _, _ in crossed if g.kind == "end"]
-    if ends_now and phase.end.kind == "take_off":
+    crossed = [g for g, a, b in zip(ode.guards, g0, g1) if a < -1e-9 or (a <= tol and b < a)]
+    end_now = any(g.kind == "end" for g in crossed)
+    if end_now and phase.end.kind == "take_off":
         # A toe that is released at once (its normal force is already <= 0) cannot slip.
-        flags_now = [g for g in flags_now if g.name != f"slip:{phase.end.target}"]
-    if flags_now:
-        return _segment(bm, ode, step, [t0], [x0]), t0, q0, v0, np.zeros(len(bm.motors)), flags_now[0]
-    if ends_now:
-        if phase.end.kind == "touch_down" and g0[0] < -1e-9:
+        crossed = [g for g in crossed if g.name != f"slip:{phase.end.target}"]
+    if crossed:
+        hit = min(crossed, key=lambda g: _PRIORITY[g.kind])
+        if hit.kind == "end" and phase.end.kind == "touch_down" and g0[0] < -1e-9:
             raise StateError(f"{bm.name}: {phase.end.target} starts {g0[0]:.3e} m below the ground")
-        return _segment(bm, ode, step, [t0], [x0]), t0, q0, v0, np.zeros(len(bm.motors)), None
+        return hit, t0, x0, _segment(bm, ode, step, [t0], [x0])
     sol = solve_ivp(
         ode.rhs, (t0, t0 + opts.max_phase_time), x0, method=opts.method, rtol=opts.rtol, atol=opts.atol,
         max_step=opts.max_step, events=ode.event_functions(), dense_output=True,
     )
     if sol.status == -1:
         raise RuntimeError(f"{bm.name}: integration failed in {phase.name}: {sol.message}")
-    hit_guard = None
     if sol.status == 1:
-        idx = [i for i, te in enumerate(sol.t_events) if len(te)]
-        # Simultaneous crossings: a failure flag wins over the ending event.
-        idx.sort(key=lambda i: (ode.guards[i].kind != "flag", sol.t_events[i][0]))
-        i = idx[0]
-        t_end = float(sol.t_events[i][0])
+        hits = [(float(te[0]), _PRIORITY[ode.guards[i].kind], i) for i, te in enumerate(sol.t_events) if len(te)]
+        t_end, _, i = min(hits)
         x_end = sol.y_events[i][0]
-        if ode.guards[i].kind == "flag":
-            hit_guard = ode.guards[i]
+        hit = ode.guards[i]
+        if hit.name == f"slip:{phase.end.target}" and phase.end.kind == "take_off":
+            # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone.
+            fz = ode.evaluate(t_end, x_end)[2].forces[phase.end.target][1]
+            if abs(fz) <= _TAKE_OFF_FORCE_TOL:
+                hit = next(g for g in ode.guards if g.kind == "end")
     else:
         t_end = float(sol.t[-1])
         x_end = sol.y[:, -1]
-        hit_guard = Guard("stalled", "flag", lambda e: 0.0, message=f"{phase.name} lasted over {opts.max_phase_time} s")
+        hit = Guard("stalled", "flag", lambda e: 0.0, message=f"{phase.name} lasted over {opts.max_phase_time} s")
     ts = _sample_times(t0, t_end, opts.sample_dt)
     xs = [sol.sol(tt) for tt in ts[:-1]] + [x_end]
     xs[0] = x0
-    seg = _segment(bm, ode, step, ts, xs)
-    return seg, t_end, x_end[:n].copy(), x_end[n: 2 * n].copy(), x_end[2 * n:].copy(), hit_guard
+    return hit, t_end, x_end, _segment(bm, ode, step, ts, xs)
+
+
+_TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip guard hit with |f_z| below this is the take-off itself
 
 
 def _sample_times(t0: float, t1: float, dt: float) -> list[float]:
@@ -393,6 +456,12 @@ def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchor
         released = tuple(c for c in phase.contacts if c not in cset.contacts)
         stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
         res, _held = touch_down_map(bm, data, q, v, cset, ev.target, released, stops)
+        ratio = res.friction_ratio(ev.target)
+        if ratio > bm.friction:
+            raise ImpactError(
+                f"{bm.name}: touch-down of {ev.target} needs a tangential impulse {ratio:.3g} times its normal "
+                f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
+            )
         v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
     else:
         res = lock_map(bm, data, q, v, mech.impact_constraints(k), ev.target)

@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 from states import (
-    JOINTS, all_phases, budgeted, double_support_state, energy, model, phase_id, single_support_state,
+    JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id, single_support_state,
     zero_torque_budgeted,
 )
 
@@ -127,7 +127,7 @@ def take_off_setup():
         tau = np.zeros(bm.nv)
         if step == 1:  # a constant torque in the next step (canonical names: physical hip_right, knee_left)
             tau[bm.idx("hip_left")] = 0.3
-            tau[bm.idx("knee_right")] = -0.2
+            tau[bm.idx("knee_right")] = 0.5
             return tau
         if phase.name != "double_support":
             return tau
@@ -235,41 +235,49 @@ def test_json_round_trip(tmp_path):
 
 
 def test_second_step_is_relabelled():
-    """Two steps: after the take-off the legs are relabelled. With the unloading torque replaced
-    by a constant torque the lifted toe falls straight back (an immediate touch-down at zero
-    approach speed, no impulse, no loss); all records of step 1 are in physical names, the work
-    included."""
+    """Two steps: after the take-off the legs are relabelled. Step 1 applies a constant stance-hip
+    torque and a swing-knee flexion torque, so the lifted toe rises and single support runs until
+    the robot falls; all records of step 1 are in physical names, the work included."""
     res, (bm, *_rest) = take_off_run(2)
     kinds = [(e.kind, e.target, e.step) for e in res.events]
-    assert kinds[:2] == [("take_off", "toe_left", 0), ("touch_down", "toe_left", 1)]
+    assert kinds[0] == ("take_off", "toe_left", 0)
     seg = res.segments
-    assert [s.step for s in seg[:3]] == [0, 1, 1]
+    assert [s.step for s in seg[:2]] == [0, 1]
     assert seg[1].phase == "single_support" and seg[1].contacts == ("toe_right",)
-    assert seg[2].phase == "double_support" and seg[2].contacts == ("toe_right", "toe_left")
-    assert seg[2].rows == ("toe_right.x", "toe_right.z", "toe_left.x", "toe_left.z")
-    td = res.events[1]
-    assert td.rows == ("toe_right.x", "toe_right.z", "toe_left.x", "toe_left.z")
-    assert np.max(np.abs(td.impulse)) < 1e-9 and abs(td.energy_loss) < 1e-12
-    # physical continuity across every boundary: q continuous, v jumps exactly by the event map
-    for a, b, e in zip(seg[:-1], seg[1:], res.events):
-        assert a.t[-1] == e.t == b.t[0]
-        np.testing.assert_allclose(b.q[0], a.q[-1], atol=1e-12)
-        np.testing.assert_allclose(a.v[-1], e.v_minus, atol=1e-12)
-        np.testing.assert_allclose(b.v[0], e.v_plus, atol=1e-12)
-    # physical names: the left toe is the one at x = 0 all along
+    assert seg[1].rows == ("toe_right.x", "toe_right.z")
+    # physical continuity across the take-off: q and v continuous (no impulse)
+    a, b, e = seg[0], seg[1], res.events[0]
+    assert a.t[-1] == e.t == b.t[0]
+    np.testing.assert_allclose(b.q[0], a.q[-1], atol=1e-12)
+    np.testing.assert_allclose(b.v[0], a.v[-1], atol=1e-12)
+    # physical names: the left toe is the one at x = 0 all along, the right toe rises in step 1
     data = bm.create_data()
-    for s in seg[:3]:
+    for s in seg[:2]:
         assert abs(bm.toe_position(data, s.q[0], "toe_left")[0]) < 1e-8
+    assert max(bm.toe_position(data, q, "toe_left")[1] for q in seg[1].q) > 1e-3
     assert res.steps_completed == 1 and res.fell
     # step 1's torque is on canonical hip_left / knee_right = physical hip_right / knee_left
-    s2 = seg[2]
-    assert len(s2.t) > 100
-    np.testing.assert_allclose(s2.tau[:, bm.idx("hip_right")], 0.3)
-    np.testing.assert_allclose(s2.tau[:, bm.idx("knee_left")], -0.2)
-    assert np.all(s2.tau[:, [bm.idx("hip_left"), bm.idx("knee_right")]] == 0.0)
+    s1 = seg[1]
+    assert len(s1.t) > 100
+    np.testing.assert_allclose(s1.tau[:, bm.idx("hip_right")], 0.3)
+    np.testing.assert_allclose(s1.tau[:, bm.idx("knee_left")], 0.5)
+    assert np.all(s1.tau[:, [bm.idx("hip_left"), bm.idx("knee_right")]] == 0.0)
     mot = bm.motor_indices
     W = sum(np.trapezoid(np.abs(s.v[:, mot] * s.tau[:, mot]), s.t, axis=0) for s in seg if len(s.t) > 1)
     np.testing.assert_allclose(res.work, W, rtol=1e-3)
+
+
+def test_immediate_re_touch_down_is_an_empty_phase_flag():
+    """A lifted toe that comes straight back down (the step-1 torque is dropped) ends single
+    support the instant it starts: flagged as an empty phase, not counted as a step."""
+    bm, cset, q0, v0, torque, f0 = take_off_setup()
+
+    def dropped(t, q, v, phase, step):
+        return np.zeros(bm.nv) if step == 1 else torque(t, q, v, phase, step)
+
+    res = simulate(bm, q0, v0, budgeted(dropped), steps=2, start_phase=1, options=SimOptions(sample_dt=1e-4))
+    assert [e.kind for e in res.events] == ["take_off"]
+    assert res.fell and res.flags[0].name == "empty_phase:single_support" and res.flags[0].step == 1
 
 
 # ---- hybrid simulator: falls, event records, work --------------------------------------------
@@ -357,3 +365,44 @@ def test_work_matches_trapezoid_of_recorded_power():
     # the tau recorded is the one the PD law gives at the recorded states (motors of the phase)
     s = res.segments[0]
     np.testing.assert_allclose(s.tau[5], pd(s.t[5], s.q[5], s.v[5], bm.mechanism.phases[0], 0), atol=1e-12)
+
+
+# ---- the springy shin's unilateral stop inside a phase ----------------------------------------
+
+def test_stance_shin_reaching_its_stop_strikes_then_releases_under_load():
+    """springy_shin single support with the stance spring nearly unloaded and extending fast: the
+    shin hits its stop (plastic stop strike, its rate becomes 0 and the impulse pushes it back into
+    range), then the weight compresses it again, so the held stop is released (its force would
+    have to pull) without an impulse. No joint-limit flag: the stop is a mode, not a failure."""
+    bm = model("springy_shin")
+    k = 1
+    cset = bm.mechanism.phases[k].constraints
+    joints = dict(JOINTS, shin_left=0.0005)
+    rates = dict(RATES, shin_left=-0.5)
+    q0, v0 = single_support_state(bm, cset, joints, rates)
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k, options=SimOptions(sample_dt=1e-4))
+    kinds = [(e.kind, e.target) for e in res.events]
+    assert kinds[:2] == [("stop_strike", "shin_left"), ("stop_release", "shin_left")]
+    strike, release = res.events[0], res.events[1]
+    i = bm.idx("shin_left")
+    assert strike.v_minus[i] < -0.1 and abs(strike.v_plus[i]) < 1e-12
+    assert strike.impulse[list(strike.rows).index("shin_left")] > 0.0
+    assert strike.energy_loss > 0.0
+    assert release.impulse.size == 0 and np.array_equal(release.v_minus, release.v_plus)
+    assert not any(f.name.startswith("joint_limit:shin") for f in res.flags)
+    # while held, the recorded stop force is >= 0 (it only pushes), and reaches ~0 at the release
+    held = [s for s in res.segments if "shin_left" in s.locked]
+    assert held, "a segment with the stop held"
+    col = list(held[0].rows).index("shin_left")
+    assert np.all(held[0].forces[:, col] >= -1e-9) or len(held[0].t) == 1
+    # after the release the shin compresses again
+    after = res.segments[res.segments.index(held[0]) + 1]
+    assert after.q[-1, i] > 0.0
+
+
+def test_take_off_wins_a_tie_with_the_slip_guard():
+    """When the rear toe unloads inside the cone, mu f_z - |f_x| and f_z reach zero together; the
+    event must be the take-off (the unloaded toe needs no friction), not a slip."""
+    res, (bm, cset, *_rest) = take_off_run(1)
+    assert res.events[0].kind == "take_off"
+    assert not any(f.name.startswith("slip:toe_left") for f in res.flags)
