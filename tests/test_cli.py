@@ -1,0 +1,54 @@
+"""The `biped` command end to end: info, urdf, simulate, and its errors."""
+
+import json
+
+import pytest
+
+from biped.control.cli import main
+from biped.dynamics.model import load_model
+from biped.robots.generate import MECHANISMS
+
+
+def test_info_prints_the_schedule_with_dofs(capsys):
+    assert main(["info", "--mechanism", "semi_telescopic"]) == 0
+    out = capsys.readouterr().out
+    assert "single_support_kneed     n = 4, m = 3" in out
+    assert "double_support           n = 2" in out
+    assert "4.076000 kg" in out
+
+
+def test_bad_parameter_file_is_a_one_line_error_naming_the_field(tmp_path, capsys):
+    from biped.robots.params import DEFAULT_PARAMS
+
+    text = DEFAULT_PARAMS.read_text().replace("mass = 0.55 ", "# mass removed ")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    assert main(["info", "--params", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "thigh.mass" in err and "Traceback" not in err
+
+
+def test_urdf_command_writes_four_files(tmp_path):
+    assert main(["urdf", "--out", str(tmp_path)]) == 0
+    assert sorted(p.stem for p in tmp_path.glob("*.urdf")) == sorted(MECHANISMS)
+
+
+# The mechanisms whose committed demo step completes (see README, "The demonstration step").
+COMPLETE = ["springy_shin"]
+
+
+@pytest.mark.parametrize("mech", COMPLETE)
+def test_simulate_walks_the_demo_step_and_writes_its_trajectory(mech, tmp_path, capsys):
+    out = tmp_path / "run.json"
+    assert main(["simulate", "--mechanism", mech, "--out", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert rec["schema"] == "biped-sim/1" and rec["mechanism"] == mech
+    assert rec["steps_completed"] == 1 and not rec["fell"] and rec["flags"] == []
+    kinds = [e["kind"] for e in rec["events"]]
+    assert "touch_down" in kinds
+    assert rec["segments"][-1]["phase"] == load_model(mech).mechanism.phases[-1].name
+    # samples are at most 1 ms apart and time never goes back
+    for s in rec["segments"]:
+        t = s["t"]
+        assert all(b - a <= 1e-3 + 1e-12 and b >= a for a, b in zip(t, t[1:]))
+    assert "COT (Eq. 12)" in capsys.readouterr().out
