@@ -147,3 +147,30 @@ def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[s
         lam_z = res.toe_impulse(toe)[1]
         if lam_z < -tol:
             raise ImpactError(f"{bm.name}: {what} needs a pulling ground impulse {lam_z:.4g} N s on {toe}")
+
+
+def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np.ndarray) -> ImpactResult | None:
+    """The map of the event that ends phase ``k`` of the mechanism's schedule, at (q, v-).
+
+    ``None`` for a take-off (no impulse: the velocity is unchanged). A touch-down is checked as in
+    :func:`touch_down_map` and its new toe's impulse must also lie in the friction cone; a lock
+    as in :func:`lock_map`. Raises :class:`ImpactError` where the event cannot happen as modelled.
+    """
+    mech = bm.mechanism
+    phase = mech.phases[k]
+    ev = phase.end
+    if ev.kind == "take_off":
+        return None
+    cset = mech.impact_constraints(k)
+    if ev.kind == "touch_down":
+        released = tuple(c for c in phase.contacts if c not in cset.contacts)
+        stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
+        res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops)
+        ratio = res.friction_ratio(ev.target)
+        if ratio > bm.friction:
+            raise ImpactError(
+                f"{bm.name}: touch-down of {ev.target} needs a tangential impulse {ratio:.3g} times its normal "
+                f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
+            )
+        return res
+    return lock_map(bm, data, q, v_minus, cset, ev.target)

@@ -28,7 +28,7 @@ from scipy.integrate import solve_ivp
 
 from biped.dynamics.constraints import anchors_of
 from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards
-from biped.dynamics.impact import ImpactError, lock_map, touch_down_map
+from biped.dynamics.impact import ImpactError, event_map, lock_map
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics, row_names
 from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
@@ -449,22 +449,10 @@ def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchor
     ev = phase.end
     nxt = mech.next_constraints(k)
     after = mech.phases[k + 1].name if k + 1 < len(mech.phases) else mech.phases[0].name
-    if ev.kind == "take_off":
+    res = event_map(bm, data, k, q, v)
+    if res is None:
         v_plus, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
-    elif ev.kind == "touch_down":
-        cset = mech.impact_constraints(k)
-        released = tuple(c for c in phase.contacts if c not in cset.contacts)
-        stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
-        res, _held = touch_down_map(bm, data, q, v, cset, ev.target, released, stops)
-        ratio = res.friction_ratio(ev.target)
-        if ratio > bm.friction:
-            raise ImpactError(
-                f"{bm.name}: touch-down of {ev.target} needs a tangential impulse {ratio:.3g} times its normal "
-                f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
-            )
-        v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
     else:
-        res = lock_map(bm, data, q, v, mech.impact_constraints(k), ev.target)
         v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
     new_anchors = {kk: val for kk, val in anchors.items() if kk in nxt.contacts or kk in nxt.locked}
     fresh = anchors_of(bm, data, q, nxt)

@@ -1,0 +1,113 @@
+"""Gait files (biped-gait/1): round trip, validation naming the field, claims recomputed."""
+
+import copy
+import json
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from biped.control.gaitfile import (
+    SCHEMA, GaitFileError, check_claims, gait_from_dict, gait_from_result, read_gait, recompute_error,
+    sample_energy, write_gait,
+)
+from biped.control.keyframe_pd import KeyframePD, load_demo_step
+from biped.control.periodicity import periodic_error, relabelled_end_state
+from biped.dynamics.model import load_model
+from biped.dynamics.simulate import simulate
+
+
+@lru_cache(maxsize=None)
+def demo_gait():
+    bm = load_model("springy_shin")
+    ctl = KeyframePD(bm, load_demo_step(bm))
+    q, v = ctl.initial_state()
+    res = simulate(bm, q, v, ctl, steps=1)
+    assert res.steps_completed == 1
+    return bm, res, gait_from_result(bm, res, "robots/urdf/springy_shin.urdf")
+
+
+def raw():
+    return copy.deepcopy(demo_gait()[2].to_dict())
+
+
+def test_round_trip_keeps_every_field(tmp_path):
+    bm, res, g = demo_gait()
+    path = write_gait(g, tmp_path / "g.json")
+    g2 = read_gait(path)
+    assert g2.to_dict() == json.loads(json.dumps(g.to_dict()))
+    assert json.loads(path.read_text())["schema"] == SCHEMA
+    check_claims(g2, bm.total_mass)
+
+
+def test_claims_match_the_simulation():
+    bm, res, g = demo_gait()
+    # energy by the trapezoid rule over 1 ms samples vs the simulator's integrated Eq. 11
+    assert g.energy == pytest.approx(res.total_work, rel=2e-3)
+    assert g.stride > 0.1 and g.velocity == pytest.approx(g.stride / g.period)
+    assert g.cot == pytest.approx(g.energy / (bm.total_mass * bm.gravity * g.stride))
+    assert [p.name for p in g.phases] == [p.name for p in bm.mechanism.phases]
+    assert g.phases[0].locked == () and g.phases[1].locked == ("shin_right",)
+
+
+def test_a_tampered_claim_is_caught():
+    bm, _res, g = demo_gait()
+    d = raw()
+    d["cot"] *= 0.97  # e.g. a smoothed |power| that under-reports the exact COT
+    with pytest.raises(GaitFileError, match="cot"):
+        check_claims(gait_from_dict(d), bm.total_mass)
+    d = raw()
+    d["phases"][1]["tau"][10][2] += 0.5
+    with pytest.raises(GaitFileError, match="energy"):
+        check_claims(gait_from_dict(d), bm.total_mass)
+
+
+@pytest.mark.parametrize("edit,field", [
+    (lambda d: d.update(schema="biped-gait/0"), "schema"),
+    (lambda d: d.pop("stride"), "stride"),
+    (lambda d: d.update(cot=float("nan")), "cot"),
+    (lambda d: d.update(actuated=["hip_left", "elbow"]), "actuated"),
+    (lambda d: d["springs"][0].update(joint="nope"), r"springs\[0\].joint"),
+    (lambda d: d["phases"][1].pop("tau"), r"phases\[1\] \(single_support\).tau"),
+    (lambda d: d["phases"][1]["q"][3].append(0.0), r"phases\[1\] \(single_support\).q"),
+    (lambda d: d["phases"][1]["locked"].append("wrist"), "locked"),
+    (lambda d: d["phases"][1]["tau"][5].__setitem__(0, 1.0), "unactuated"),
+    (lambda d: d["phases"][1]["t"].__setitem__(5, d["phases"][1]["t"][4]), "increase"),
+    (lambda d: [d["phases"][1][k].pop(5) for k in ("t", "q", "v", "tau")], "1 ms"),
+    (lambda d: d.update(phases=[]), "phases"),
+])
+def test_malformed_files_name_the_field(edit, field):
+    d = raw()
+    edit(d)
+    with pytest.raises(GaitFileError, match=field):
+        gait_from_dict(d)
+
+
+def test_read_errors(tmp_path):
+    with pytest.raises(GaitFileError, match="no such"):
+        read_gait(tmp_path / "none.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{ not json")
+    with pytest.raises(GaitFileError, match="JSON"):
+        read_gait(bad)
+
+
+def test_error_is_recomputed_from_the_samples():
+    bm, _res, g = demo_gait()
+    assert recompute_error(g, bm) == pytest.approx(g.error)
+    assert g.error > 0.1  # the demo step is not periodic
+
+
+def test_relabelling_twice_is_a_double_stride_shift_after_a_take_off():
+    """kneed ends on a take-off (no impulse): relabelling twice returns the state, base_x moved
+    back by two strides."""
+    bm = load_model("kneed")
+    rng = np.random.default_rng(1)
+    q, v = rng.standard_normal(bm.nv), rng.standard_normal(bm.nv)
+    q1, v1 = relabelled_end_state(bm, q, v, 0.3)
+    q2, v2 = relabelled_end_state(bm, q1, v1, 0.3)
+    e = np.zeros(bm.nv)
+    e[bm.idx("base_x")] = 0.6
+    np.testing.assert_allclose(q2, q - e, atol=1e-15)
+    np.testing.assert_allclose(v2, v, atol=1e-15)
+    assert periodic_error(bm, q1, v1, q, v, 0.3) == pytest.approx(0.0, abs=1e-14)
