@@ -1,10 +1,11 @@
 """Random search for a demonstration step: the initial state and PD targets of robots/demo_steps.
 
-The demo controller (control/keyframe_pd.py) is parametrised by 17 numbers: the initial stance
+The demo controller (control/keyframe_pd.py) is parametrised by 18 numbers: the initial stance
 and swing leg angles and the stance hip rate, the swing toe path (duration, mid-swing point and
 clearance, landing point, how far below the ground it aims, retraction), the PD gains, the
 double-support push of the rear knee and, for the semi mechanisms, the knee overextension that
-drives the swing knee into its lock. Candidates are drawn uniformly from fixed ranges with a
+drives the swing knee into its lock and the time the straight swing takes to reach its landing
+point. Candidates are drawn uniformly from fixed ranges with a
 seeded generator; each is simulated for up to two steps, and the search stops at the first that
 completes a step without a flag (with more than 20 ms of double support where the schedule has
 one). The winner is written as a demo-step TOML file.
@@ -27,9 +28,10 @@ from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.simulate import SimOptions, simulate
 from biped.robots.generate import MECHANISMS
 
-NAMES = ("a0", "kst", "ar", "kr", "w0", "Tsw", "fm", "xm", "clr", "xe", "drop", "rr", "kp", "kd", "dsk", "dst", "over")
-LOW = np.array([0.10, 0.05, 0.10, 0.1, -2.5, 0.22, 0.3, -0.08, 0.03, 0.06, 0.0, 0.0, 30, 0.5, 0.2, 0.05, 0.02])
-HIGH = np.array([0.35, 0.35, 0.40, 0.7, -0.6, 0.50, 0.7, 0.08, 0.12, 0.22, 0.04, 0.06, 120, 4.0, 1.2, 0.30, 0.3])
+NAMES = ("a0", "kst", "ar", "kr", "w0", "Tsw", "fm", "xm", "clr", "xe", "drop", "rr", "kp", "kd", "dsk", "dst", "over",
+         "tl")
+LOW = np.array([0.10, 0.05, 0.10, 0.1, -2.5, 0.22, 0.3, -0.08, 0.03, 0.06, 0.0, 0.0, 30, 0.5, 0.2, 0.05, 0.02, 0.03])
+HIGH = np.array([0.35, 0.35, 0.40, 0.7, -0.6, 0.50, 0.7, 0.08, 0.12, 0.22, 0.04, 0.12, 120, 4.0, 1.2, 0.30, 0.3, 0.30])
 
 
 def _track(joint, keys, kp, kd, relative=False) -> Track:
@@ -53,7 +55,7 @@ def make_demo(bm: BipedModel, p: np.ndarray) -> DemoStep:
     land = (P["xe"], -(L + P["drop"]))
     retract = (P["xe"] - P["rr"], -(L + P["drop"]))
     path = [(0, 0, 0), (P["fm"] * T, P["xm"], -(L - P["clr"])), (T, *land), (T + 0.15, *retract)]
-    straight = [(0, 0, 0), (0.5 * T, *land), (0.5 * T + 0.15, *retract)]
+    straight = [(0, 0, 0), (P["tl"], *land), (P["tl"] + 0.15, *retract)]
     tracks, toes = {}, {}
     for ph in bm.mechanism.phases:
         tr = []
