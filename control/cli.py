@@ -115,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo", default=None, metavar="FILE", help="demo-step file (initial state + PD keyframes)")
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
+
+    from biped.viz.cli import register
+
+    register(sub)
     return ap
 
 

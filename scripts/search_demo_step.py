@@ -8,7 +8,7 @@ drives the swing knee into its lock and the time the straight swing takes to rea
 point. Candidates are drawn uniformly from fixed ranges with a
 seeded generator; each is simulated for up to two steps, and the search stops at the first that
 completes a step without a flag (with more than 20 ms of double support where the schedule has
-one). The winner is written as a demo-step TOML file.
+one, and a forward hip advance of at least 5 cm). The winner is written as a demo-step TOML file.
 
     python scripts/search_demo_step.py --mechanism springy_shin --seed 1 --out robots/demo_steps/springy_shin.toml
 
@@ -32,6 +32,9 @@ NAMES = ("a0", "kst", "ar", "kr", "w0", "Tsw", "fm", "xm", "clr", "xe", "drop", 
          "tl")
 LOW = np.array([0.10, 0.05, 0.10, 0.1, -2.5, 0.22, 0.3, -0.08, 0.03, 0.06, 0.0, 0.0, 30, 0.5, 0.2, 0.05, 0.02, 0.03])
 HIGH = np.array([0.35, 0.35, 0.40, 0.7, -0.6, 0.50, 0.7, 0.08, 0.12, 0.22, 0.04, 0.12, 120, 4.0, 1.2, 0.30, 0.3, 0.30])
+
+
+MIN_STRIDE = 0.05  # m: an accepted step walks forward at least this far
 
 
 def _track(joint, keys, kp, kd, relative=False) -> Track:
@@ -119,7 +122,11 @@ def score(bm: BipedModel, demo: DemoStep, opts: SimOptions) -> tuple[int, object
     ds = [len(s.t) for s in res.segments if s.phase.startswith("double") and s.step == 0]
     events = [e for e in res.events if not e.kind.startswith("stop_")]
     long_ds = (sum(ds) > 20) if any(p.name.startswith("double") for p in bm.mechanism.phases) else True
-    return len(events) + 5 * res.steps_completed + (3 if ds and long_ds else 0), (res, long_ds)
+    ix = bm.idx("base_x")
+    step0 = [s for s in res.segments if s.step == 0]
+    forward = step0[-1].q[-1, ix] - step0[0].q[0, ix] >= MIN_STRIDE
+    ok = long_ds and forward
+    return len(events) + 5 * res.steps_completed + (3 if ds and long_ds else 0) + (2 if forward else 0), (res, ok)
 
 
 def main(argv: list[str] | None = None) -> int:
