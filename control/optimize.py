@@ -1,0 +1,218 @@
+"""Driver of the gait NLP: IPOPT (cyipopt) with progress, checkpoints and a clear failure.
+
+IPOPT is used because the NLP is large and sparse (hundreds of variables and constraints, a
+banded Jacobian): an interior-point method with a sparse linear solver handles it where dense
+SLSQP gets slow. ``cyipopt-wheels`` bundles IPOPT and installs with pip alone.
+
+Progress: one line per iteration (iteration, COT, largest constraint violation, dual
+infeasibility). Checkpoints: the current iterate is written every ``checkpoint_every``
+iterations (and at the end) to an ``.npz`` file; :func:`optimize` resumes from it when the file
+exists and was written for the same NLP size. Deterministic: IPOPT and the guess have no
+randomness.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from biped.control.transcription import GaitNLP
+
+
+class OptimizationFailed(RuntimeError):
+    """IPOPT did not converge to a feasible point; ``result`` holds the last iterate."""
+
+    def __init__(self, message: str, result: "OptimizationResult"):
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class OptimizationResult:
+    z: np.ndarray
+    status: int  # IPOPT status (0 = solved, 1 = solved to acceptable level)
+    message: str
+    iterations: int
+    wall_time: float  # s
+    cot: float  # objective on the node grid
+    violation: float  # largest constraint or bound violation
+    history: list[dict] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.status in (0, 1)
+
+
+class _Ipopt:
+    def __init__(self, nlp: GaitNLP, progress, checkpoint: Path | None, every: int):
+        self.nlp, self.progress, self.checkpoint, self.every = nlp, progress, checkpoint, every
+        self.history: list[dict] = []
+        self.problem = None
+        self.t0 = time.perf_counter()
+
+    def objective(self, z):
+        return self.nlp.objective(z)
+
+    def gradient(self, z):
+        return self.nlp.gradient(z)
+
+    def constraints(self, z):
+        return self.nlp.constraints(z)
+
+    def jacobian(self, z):
+        return self.nlp.jacobian(z)
+
+    def jacobianstructure(self):
+        return self.nlp.jacobianstructure()
+
+    def intermediate(self, alg_mod, iter_count, obj_value, inf_pr, inf_du, mu, d_norm, reg, alpha_du, alpha_pr, ls):
+        rec = {"iter": int(iter_count), "cot": float(obj_value), "inf_pr": float(inf_pr), "inf_du": float(inf_du),
+               "time": time.perf_counter() - self.t0}
+        self.history.append(rec)
+        if self.progress:
+            self.progress(f"  iter {iter_count:4d}  COT {obj_value:10.5f}  violation {inf_pr:9.2e}  "
+                          f"dual {inf_du:9.2e}  {rec['time']:6.1f} s")
+        if self.checkpoint is not None and iter_count % self.every == 0 and self.problem is not None:
+            try:
+                z = np.asarray(self.problem.get_current_iterate()["x"], dtype=float)
+                save_checkpoint(self.checkpoint, z, self.nlp)
+            except Exception:  # a checkpoint must never stop the solve
+                pass
+        return True
+
+
+def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: Path, nlp: GaitNLP) -> np.ndarray | None:
+    """The saved iterate, or None if there is none for this NLP (other mechanism or size)."""
+    if not path.is_file():
+        return None
+    with np.load(path) as d:
+        if int(d["n"]) != nlp.n or str(d["mechanism"]) != nlp.bm.name or int(d["m"]) != nlp.m:
+            return None
+        return np.asarray(d["z"], dtype=float)
+
+
+def optimize(
+    nlp: GaitNLP,
+    z0: np.ndarray,
+    max_iter: int = 1000,
+    tol: float = 1e-8,
+    constr_tol: float = 1e-10,
+    checkpoint: str | Path | None = None,
+    checkpoint_every: int = 10,
+    progress: Callable[[str], None] | None = print,
+) -> OptimizationResult:
+    """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed."""
+    import cyipopt
+
+    ck = Path(checkpoint) if checkpoint is not None else None
+    if ck is not None:
+        resumed = load_checkpoint(ck, nlp)
+        if resumed is not None:
+            if progress:
+                progress(f"  resuming from checkpoint {ck}")
+            z0 = resumed
+    z0 = np.clip(np.asarray(z0, dtype=float), nlp.lower, nlp.upper)
+    cb = _Ipopt(nlp, progress, ck, checkpoint_every)
+    prob = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=nlp.lower, ub=nlp.upper, cl=nlp.cl, cu=nlp.cu)
+    cb.problem = prob
+    for key, val in {
+        "hessian_approximation": "limited-memory",
+        "limited_memory_max_history": 20,
+        "tol": tol,
+        "constr_viol_tol": constr_tol,
+        "acceptable_tol": 1e-6,
+        "acceptable_constr_viol_tol": 1e-9,
+        "max_iter": max_iter,
+        "print_level": 0,
+        "mu_strategy": "adaptive",
+        "nlp_scaling_method": "gradient-based",
+    }.items():
+        prob.add_option(key, val)
+    t0 = time.perf_counter()
+    z, info = prob.solve(z0)
+    wall = time.perf_counter() - t0
+    res = OptimizationResult(
+        z=np.asarray(z), status=int(info["status"]), message=info["status_msg"].decode() if isinstance(
+            info["status_msg"], bytes) else str(info["status_msg"]),
+        iterations=len(cb.history), wall_time=wall, cot=float(info["obj_val"]), violation=nlp.violation(np.asarray(z)),
+        history=cb.history,
+    )
+    if ck is not None:
+        save_checkpoint(ck, res.z, nlp)
+    if not res.success:
+        worst = ", ".join(f"{n} {v:.2e}" for n, v in nlp.worst_rows(res.z, 3))
+        raise OptimizationFailed(f"{nlp.bm.name}: IPOPT did not converge ({res.message}); worst rows: {worst}", res)
+    return res
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One solve of the pipeline: its objective weights and its shooting accuracy."""
+
+    name: str
+    cot_weight: float
+    torque_weight: float
+    substeps: int
+    max_iter: int
+    power_smoothing: float = 2e-3  # W
+
+
+DEFAULT_STAGES = (
+    Stage("feasible", cot_weight=0.0, torque_weight=1e-2, substeps=3, max_iter=400),
+    Stage("min_cot_smooth", cot_weight=1.0, torque_weight=1e-4, substeps=3, max_iter=600, power_smoothing=0.1),
+    Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=800, power_smoothing=5e-3),
+    Stage("refine", cot_weight=1.0, torque_weight=1e-5, substeps=10, max_iter=400, power_smoothing=5e-3),
+)
+
+
+def set_works(nlp: GaitNLP, z: np.ndarray) -> np.ndarray:
+    """The segment-work variables at the works the segments integrate to (J)."""
+    z = z.copy()
+    for w_idx, w in zip(nlp.W_idx, nlp.segment_works(z)):
+        z[w_idx] = w
+    return z
+
+
+def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
+                  progress: Callable[[str], None] | None = print):
+    """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
+
+    Returns (nlp of the last stage, z, list of per-stage OptimizationResult). Raises
+    OptimizationFailed if a stage fails (its checkpoint keeps the last iterate for a resume).
+    """
+    import dataclasses
+
+    from biped.control.initial_guess import kinematic_guess
+    from biped.control.transcription import TranscriptionOptions
+
+    base = opts or TranscriptionOptions()
+    results = []
+    z = z0
+    nlp = None
+    for k, st in enumerate(stages):
+        nlp = GaitNLP(bm, dataclasses.replace(base, cot_weight=st.cot_weight, torque_weight=st.torque_weight,
+                                              substeps=st.substeps, power_smoothing=st.power_smoothing))
+        if z is None:
+            z = kinematic_guess(nlp)
+        z = set_works(nlp, z)
+        ck = Path(checkpoint_dir) / f"{bm.name}.{k}-{st.name}.npz" if checkpoint_dir is not None else None
+        if progress:
+            progress(f"{bm.name}: stage {k + 1}/{len(stages)} '{st.name}' ({nlp.n} variables, {nlp.m} constraints)")
+        res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress)
+        if progress:
+            progress(f"  {res.message} after {res.iterations} iterations, {res.wall_time:.1f} s; "
+                     f"COT on nodes {nlp.cot_on_nodes(res.z):.5f}, violation {res.violation:.1e}")
+        results.append(res)
+        z = res.z
+    return nlp, z, results

@@ -1,0 +1,491 @@
+"""Our gait NLP: multiple shooting over the mechanism's phase sequence, with exact periodicity.
+
+Per phase p of the schedule (one step, left leg in stance):
+
+- a duration T_p (s);
+- states x_{p,0..S} = [q, v] at S + 1 equally spaced nodes;
+- motor torques u_{p,0..S} at the same nodes (N m), linear in time between nodes: the torque
+  knots sit on the nodes, so the exported samples (a 1 kHz grid plus every node time) carry the
+  applied torque exactly under linear interpolation;
+- the motor work W_{p,i} of each segment (J), integrated along the shooting integrator as an
+  extra state, W' = sum_m sqrt((qdot_m u_m)^2 + eps^2): Eq. 11 with |.| smoothed by eps (W),
+  which over-reports by at most eps per motor; the objective is sum(W) / (m g stride), Eq. 12.
+  The exported gait reports the exact COT of its samples.
+
+Constraints (all as equalities or inequalities of a sparse NLP):
+
+- shooting defects x_{p,i+1} = RK4(x_{p,i}; u linear; T_p / S) with the phase's constrained
+  dynamics (``substeps`` RK4 steps per segment);
+- the start state's stance toe is at x = 0 (the rest of phase 0's constraints follows from
+  periodicity: the start is the end state's new support, held by the dynamics);
+- each phase ends on its event: touch-down toe height 0 (moving down), take-off normal force 0,
+  knee lock at 0 (extending); the next phase starts from the event map of the end state
+  (plastic impact or identity); the impacts' impulses are admissible (normal >= 0, the new toe's
+  inside the friction cone, a released toe not driven into the ground);
+- periodicity: the relabelled (legs swapped, base_x shifted by the stride) post-map end state
+  equals the start state: exact equality, no penalty;
+- average speed = stride / sum(T_p) = the target (m/s);
+- path constraints at the nodes: normal forces >= 0, friction cone, swing toes above the ground,
+  and as bounds: torque and rate limits, knee >= 0 (no hyperextension), spring in its stroke.
+
+Jacobians are forward differences of small dense blocks (one per segment, event, node), so the
+sparsity is exact; the Hessian is IPOPT's limited-memory approximation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from biped.dynamics.impact import impact_map
+from biped.dynamics.model import BipedModel
+from biped.dynamics.phase import forward_dynamics
+from biped.robots.mechanisms import Phase, swap_name as _swap
+
+_FD_EPS = 1e-7
+
+
+@dataclass(frozen=True)
+class TranscriptionOptions:
+    speed: float = 0.6  # m/s, average forward speed
+    segments: int = 12  # shooting segments per phase
+    substeps: int = 4  # RK4 steps per segment
+    min_duration: float = 0.02  # s, per phase
+    max_duration: float = 0.8  # s, per phase
+    cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
+    torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
+    power_smoothing: float = 2e-3  # W, eps of the smoothed |power|
+
+
+@dataclass
+class _Block:
+    """Rows of the constraint vector that depend on a few variables only."""
+
+    rows: np.ndarray  # row indices in the constraint vector
+    cols: np.ndarray  # variable indices
+    fn: Callable[[np.ndarray], np.ndarray]  # values of the rows from z[cols]
+    linear: np.ndarray | None = None  # constant Jacobian (rows x cols) if the block is linear
+
+
+class GaitNLP:
+    """The NLP of one mechanism's periodic step; IPOPT-style callbacks on a flat vector z."""
+
+    def __init__(self, bm: BipedModel, opts: TranscriptionOptions | None = None):
+        self.bm = bm
+        self.opts = opts or TranscriptionOptions()
+        self.data = bm.create_data()
+        mech = bm.mechanism
+        if any(p.may_be_empty for p in mech.phases):
+            raise NotImplementedError(
+                f"{bm.name}: phases that may be empty (the springy swing-shin return) are not transcribed yet"
+            )
+        self.phases: tuple[Phase, ...] = mech.phases
+        self.nv = bm.nv
+        self.nx = 2 * bm.nv
+        S = self.opts.segments
+        # ---- variable layout ---------------------------------------------------------
+        n = 0
+        self.T_idx, self.X_idx, self.U_idx, self.W_idx, self.motor_idx = [], [], [], [], []
+        for ph in self.phases:
+            nm = len(ph.motors)
+            self.T_idx.append(n)
+            n += 1
+            self.X_idx.append(np.arange(n, n + (S + 1) * self.nx).reshape(S + 1, self.nx))
+            n += (S + 1) * self.nx
+            self.U_idx.append(np.arange(n, n + (S + 1) * nm).reshape(S + 1, nm))
+            n += (S + 1) * nm
+            self.W_idx.append(np.arange(n, n + S))
+            n += S
+            self.motor_idx.append(np.array([bm.idx(m) for m in ph.motors], dtype=int))
+        self.n = n
+        self._build_bounds()
+        self._build_constraints()
+
+    # ---- variables ----------------------------------------------------------------------
+    def _build_bounds(self) -> None:
+        bm, o = self.bm, self.opts
+        lo = np.full(self.n, -np.inf)
+        hi = np.full(self.n, np.inf)
+        qlo, qhi = bm.lower_limit.copy(), bm.upper_limit.copy()
+        for j in ("base_x", "base_z"):
+            qlo[bm.idx(j)], qhi[bm.idx(j)] = -np.inf, np.inf
+        vlim = np.full(bm.nv, np.inf)
+        vlim[bm.motor_indices] = bm.velocity_limit
+        for p in range(len(self.phases)):
+            lo[self.T_idx[p]], hi[self.T_idx[p]] = o.min_duration, o.max_duration
+            X = self.X_idx[p]
+            lo[X[:, : bm.nv]] = qlo
+            hi[X[:, : bm.nv]] = qhi
+            lo[X[:, bm.nv:]] = -vlim
+            hi[X[:, bm.nv:]] = vlim
+            # Joints pinned at a limit by the constraints themselves (locked, or the joint of the
+            # phase's lock event at its end node, or just unlocked at the first node) get no
+            # position bound there: an equality-pinned variable sitting on its bound is degenerate
+            # for an interior-point method. Between the nodes the bounds hold as usual.
+            ph = self.phases[p]
+            prev = self.phases[p - 1] if p > 0 else None
+            prev_locked = prev.locked if prev is not None else bm.mechanism.next_constraints(len(self.phases) - 1).locked
+            prev_locked = tuple(prev_locked) if prev is not None else tuple(
+                j for j in self.phases[-1].locked) + tuple(bm.mechanism.impact_constraints(len(self.phases) - 1).locked)
+            for j in ph.locked:
+                lo[X[:, bm.idx(j)]], hi[X[:, bm.idx(j)]] = -np.inf, np.inf
+            if ph.end.kind in ("knee_lock", "joint_stop"):
+                lo[X[-1, bm.idx(ph.end.target)]] = -np.inf
+            for j in prev_locked:
+                jj = j if prev is not None else _swap(j)
+                if jj in bm.index:
+                    lo[X[0, bm.idx(jj)]] = -np.inf
+            lo[self.U_idx[p]] = -bm.torque_limit
+            hi[self.U_idx[p]] = bm.torque_limit
+            lo[self.W_idx[p]] = 0.0
+        self.lower, self.upper = lo, hi
+
+    def unpack(self, z: np.ndarray):
+        """Per phase: (T, X (S+1, nx), U (S+1, nm))."""
+        return [(float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]) for p in range(len(self.phases))]
+
+    def full_tau(self, p: int, u: np.ndarray) -> np.ndarray:
+        tau = np.zeros(self.nv)
+        tau[self.motor_idx[p]] = u
+        return tau
+
+    # ---- dynamics pieces ------------------------------------------------------------------
+    def xdot(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        nv = self.nv
+        acc = forward_dynamics(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u), self.phases[p].constraints)
+        return np.concatenate([x[nv:], acc.qdd])
+
+    def rk4_segment(self, p: int, x: np.ndarray, u0: np.ndarray, u1: np.ndarray, h: float,
+                    with_work: bool = False):
+        """Integrate one segment of duration h with u linear from u0 to u1 (RK4, substeps).
+
+        With ``with_work`` also returns the segment's smoothed motor work (J)."""
+        m = self.opts.substeps
+        dt = h / m
+        mi = self.motor_idx[p]
+        nv = self.nv
+        eps2 = self.opts.power_smoothing ** 2
+
+        def pw(xx, u):
+            return float(np.sum(np.sqrt((xx[nv:][mi] * u) ** 2 + eps2)))
+
+        w = 0.0
+        for k in range(m):
+            a, b = k / m, (k + 0.5) / m
+            c = (k + 1) / m
+            ua, ub, uc = u0 + a * (u1 - u0), u0 + b * (u1 - u0), u0 + c * (u1 - u0)
+            k1 = self.xdot(p, x, ua)
+            x2 = x + 0.5 * dt * k1
+            k2 = self.xdot(p, x2, ub)
+            x3 = x + 0.5 * dt * k2
+            k3 = self.xdot(p, x3, ub)
+            x4 = x + dt * k3
+            k4 = self.xdot(p, x4, uc)
+            if with_work:
+                w += dt / 6.0 * (pw(x, ua) + 2 * pw(x2, ub) + 2 * pw(x3, ub) + pw(x4, uc))
+            x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return (x, w) if with_work else x
+
+    def forces(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        nv = self.nv
+        return forward_dynamics(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u),
+                                self.phases[p].constraints).forces
+
+    def toe_state(self, x: np.ndarray, toe: str) -> tuple[np.ndarray, np.ndarray]:
+        """Toe (x, z) position (m) and velocity (m/s)."""
+        bm, nv = self.bm, self.nv
+        fid = bm.toe_frame[toe]
+        pin.forwardKinematics(bm.model, self.data, x[:nv], x[nv:])
+        pin.updateFramePlacement(bm.model, self.data, fid)
+        pos = self.data.oMf[fid].translation[[0, 2]].copy()
+        vel = pin.getFrameVelocity(bm.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear[[0, 2]]
+        return pos, vel.copy()
+
+    def event_velocity(self, p: int, x: np.ndarray) -> tuple[np.ndarray, object]:
+        """v+ of the event that ends phase p (impact map or identity), without admissibility checks."""
+        nv = self.nv
+        ev = self.phases[p].end
+        if ev.kind == "take_off":
+            return x[nv:].copy(), None
+        cset = self.bm.mechanism.impact_constraints(p)
+        res = impact_map(self.bm, self.data, x[:nv], x[nv:], cset)
+        return res.v_plus, res
+
+    # ---- constraints -------------------------------------------------------------------------
+    def _build_constraints(self) -> None:
+        bm, S, nx, nv = self.bm, self.opts.segments, self.nx, self.nv
+        blocks: list[_Block] = []
+        cl: list[float] = []
+        cu: list[float] = []
+        self.row_names: list[str] = []
+
+        def add(names, cols, fn, lo, hi, linear=None):
+            r0 = len(cl)
+            rows = np.arange(r0, r0 + len(names))
+            blocks.append(_Block(rows, np.asarray(cols, dtype=int), fn, linear))
+            cl.extend(np.broadcast_to(lo, len(names)).tolist())
+            cu.extend(np.broadcast_to(hi, len(names)).tolist())
+            self.row_names.extend(names)
+
+        P = len(self.phases)
+        for p, ph in enumerate(self.phases):
+            X, U, Wk, it = self.X_idx[p], self.U_idx[p], self.W_idx[p], self.T_idx[p]
+            nm = len(ph.motors)
+            # shooting defects: [x_{i+1}, W_i] - RK4(x_i, u_i, u_{i+1}, T/S) = 0 (RK part + linear part)
+            for i in range(S):
+                cols = np.concatenate([X[i], U[i], U[i + 1], [it]])
+
+                def rk(zz, p=p, nm=nm):
+                    x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: nx + 2 * nm], zz[-1]
+                    xe, w = self.rk4_segment(p, x, u0, u1, T / S, with_work=True)
+                    return -np.concatenate([xe, [w]])
+
+                names = [f"defect[{ph.name},{i}].{k}" for k in range(nx)] + [f"work[{ph.name},{i}]"]
+                add(names, cols, rk, 0.0, 0.0)
+                rows = blocks[-1].rows
+                blocks.append(_Block(rows[:nx], X[i + 1], lambda zz: zz, np.eye(nx)))
+                blocks.append(_Block(rows[nx:], np.array([Wk[i]]), lambda zz: zz, np.eye(1)))
+            # path constraints at nodes
+            cs = ph.constraints
+            for i in range(S + 1):
+                last = i == S
+                cols = np.concatenate([X[i], U[i]])
+                names, lo = [], []
+                for toe in cs.contacts:
+                    if not (last and ph.end.kind == "take_off" and ph.end.target == toe):
+                        names.append(f"fz[{ph.name},{i}].{toe}")
+                    names += [f"cone+[{ph.name},{i}].{toe}", f"cone-[{ph.name},{i}].{toe}"]
+                # A toe that has just left the ground sits at z = 0 at node 0 by the constraints
+                # (it was in contact); its height bound there would be degenerate, so it starts at i = 1.
+                prev_contacts = (self.phases[p - 1].contacts if p > 0
+                                 else tuple(_swap(c) for c in self.phases[-1].contacts))
+                free_toes = [t for t in bm.toe_frame if t not in cs.contacts
+                             and not (ph.end.kind == "touch_down" and ph.end.target == t and last)
+                             and not (i == 0 and t in prev_contacts)]
+                names += [f"toe_z[{ph.name},{i}].{t}" for t in free_toes]
+
+                def path(zz, p=p, ph=ph, last=last, free_toes=free_toes, nm=nm):
+                    x, u = zz[:nx], zz[nx: nx + nm]
+                    out = []
+                    if ph.constraints.contacts:
+                        f = self.forces(p, x, u)
+                        mu = bm.friction
+                        for k, toe in enumerate(ph.constraints.contacts):
+                            fx, fz = f[2 * k], f[2 * k + 1]
+                            if not (last and ph.end.kind == "take_off" and ph.end.target == toe):
+                                out.append(fz)
+                            out += [mu * fz - fx, mu * fz + fx]
+                    for t in free_toes:
+                        out.append(self.toe_state(x, t)[0][1])
+                    return np.asarray(out)
+
+                add(names, cols, path, 0.0, np.inf)
+            # event at the end of the phase
+            xe = X[S]
+            ev = ph.end
+            if ev.kind == "touch_down":
+                def g_td(zz, t=ev.target):
+                    pos, vel = self.toe_state(zz, t)
+                    return np.array([pos[1], -vel[1]])
+
+                add([f"event[{ph.name}].toe_z", f"event[{ph.name}].toe_vz_down"], xe, g_td, [0.0, 0.0], [0.0, np.inf])
+            elif ev.kind == "take_off":
+                k = ph.constraints.contacts.index(ev.target)
+
+                def g_to(zz, p=p, k=k, nm=nm):
+                    return np.array([self.forces(p, zz[:nx], zz[nx:])[2 * k + 1]])
+
+                add([f"event[{ph.name}].fz"], np.concatenate([xe, U[S]]), g_to, 0.0, 0.0)
+            else:
+                j = bm.idx(ev.target)
+
+                def g_lock(zz, j=j):
+                    return np.array([zz[j], -zz[nv + j]])
+
+                add([f"event[{ph.name}].{ev.target}", f"event[{ph.name}].{ev.target}_rate"], xe, g_lock,
+                    [0.0, 0.0], [0.0, np.inf])
+            # impact admissibility
+            if ev.kind != "take_off":
+                cset = bm.mechanism.impact_constraints(p)
+                released = [c for c in ph.contacts if c not in cset.contacts] if ev.kind == "touch_down" else []
+                names = []
+                held = cset.contacts if ev.kind == "touch_down" else ()
+                for toe in held:
+                    names.append(f"impulse_z[{ph.name}].{toe}")
+                    if ev.kind == "touch_down" and toe == ev.target:
+                        names += [f"impulse_cone+[{ph.name}].{toe}", f"impulse_cone-[{ph.name}].{toe}"]
+                names += [f"released_vz[{ph.name}].{t}" for t in released]
+                if ev.kind != "touch_down":
+                    names.append(f"lock_impulse[{ph.name}].{ev.target}")
+
+                def adm(zz, p=p, ev=ev, held=held, released=released):
+                    v_plus, res = self.event_velocity(p, zz)
+                    out = []
+                    for toe in held:
+                        lx, lz = res.toe_impulse(toe)
+                        out.append(lz)
+                        if ev.kind == "touch_down" and toe == ev.target:
+                            out += [bm.friction * lz - lx, bm.friction * lz + lx]
+                    for t in released:
+                        out.append(self.toe_state(np.concatenate([zz[:nv], v_plus]), t)[1][1])
+                    if ev.kind != "touch_down":
+                        out.append(res.lock_impulse(ev.target))
+                    return np.asarray(out)
+
+                add(names, xe, adm, 0.0, np.inf)
+            # the next phase starts from the event map of this end state
+            if p + 1 < P:
+                x_next = self.X_idx[p + 1][0]
+
+                def emap(zz, p=p):
+                    v_plus, _ = self.event_velocity(p, zz)
+                    return -np.concatenate([zz[:nv], v_plus])
+
+                names = [f"map[{ph.name}].{k}" for k in range(nx)]
+                add(names, xe, emap, 0.0, 0.0)
+                blocks.append(_Block(blocks[-1].rows, x_next, lambda zz: zz, np.eye(nx)))
+        # The start state's stance toe sits at x = 0. Its height, its velocity and the locked
+        # joints follow from periodicity (they are the end state's new support, held by the
+        # dynamics since its event), so imposing them again would make the equalities redundant.
+        ph0 = self.phases[0]
+        x0 = self.X_idx[0][0]
+        toe0 = ph0.contacts[0]
+
+        def start(zz, toe0=toe0):
+            return np.array([self.toe_state(zz, toe0)[0][0]])
+
+        add([f"start.{toe0}.x"], x0, start, 0.0, 0.0)
+        # periodicity: relabel(map(x_end)) - x_start = 0 (base_x excluded: it defines the stride)
+        xe = self.X_idx[P - 1][S]
+        keep = [k for k in range(nx) if k != bm.idx("base_x")]
+        names = [f"periodic.{k}" for k in keep]
+
+        def periodic(zz):
+            xend, xst = zz[:nx], zz[nx:]
+            v_plus, _ = self.event_velocity(P - 1, xend)
+            q1, v1 = bm.swap_state(xend[:nv], v_plus)
+            return (np.concatenate([q1, v1]) - xst)[keep]
+
+        add(names, np.concatenate([xe, x0]), periodic, 0.0, 0.0)
+        # average speed: stride - speed * sum(T) = 0
+        ib = bm.idx("base_x")
+        cols = np.concatenate([[self.X_idx[P - 1][S][ib], self.X_idx[0][0][ib]], self.T_idx])
+        lin = np.concatenate([[1.0, -1.0], -self.opts.speed * np.ones(P)])[None, :]
+        add(["speed"], cols, lambda zz, lin=lin: lin @ zz, 0.0, 0.0, linear=lin)
+        self.blocks = blocks
+        self.cl, self.cu = np.asarray(cl), np.asarray(cu)
+        self.m = len(cl)
+        rows, cols = [], []
+        for b in blocks:
+            rr, cc = np.meshgrid(b.rows, b.cols, indexing="ij")
+            rows.append(rr.ravel())
+            cols.append(cc.ravel())
+        self._jrows = np.concatenate(rows)
+        self._jcols = np.concatenate(cols)
+
+    # ---- IPOPT callbacks -----------------------------------------------------------------------
+    def _stride(self, z: np.ndarray) -> float:
+        ib = self.bm.idx("base_x")
+        return float(z[self.X_idx[-1][-1][ib]] - z[self.X_idx[0][0][ib]])
+
+    def work(self, z: np.ndarray) -> float:
+        """Sum of the segment works (J): Eq. 11 with the smoothed |power|."""
+        return float(sum(z[w].sum() for w in self.W_idx))
+
+    def segment_works(self, z: np.ndarray) -> list[np.ndarray]:
+        """The works the RK4 segments give at z (to initialise the W variables)."""
+        out = []
+        S = self.opts.segments
+        for p in range(len(self.phases)):
+            T, X, U = float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]
+            out.append(np.array([self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, with_work=True)[1]
+                                 for i in range(S)]))
+        return out
+
+    def torque_effort(self, z: np.ndarray) -> float:
+        """Trapezoid of sum(u^2) over the nodes (N^2 m^2 s)."""
+        S = self.opts.segments
+        w = np.ones(S + 1)
+        w[0] = w[-1] = 0.5
+        return float(sum(z[self.T_idx[p]] / S * (w @ (z[self.U_idx[p]] ** 2).sum(axis=1))
+                         for p in range(len(self.phases))))
+
+    def cot_on_nodes(self, z: np.ndarray) -> float:
+        """The objective's COT: sum(W) / (m g stride)."""
+        bm = self.bm
+        return self.work(z) / (bm.total_mass * bm.gravity * max(self._stride(z), 1e-3))
+
+    def objective(self, z: np.ndarray) -> float:
+        o = self.opts
+        val = o.cot_weight * self.cot_on_nodes(z) if o.cot_weight else 0.0
+        return val + (o.torque_weight * self.torque_effort(z) if o.torque_weight else 0.0)
+
+    def gradient(self, z: np.ndarray) -> np.ndarray:
+        o = self.opts
+        g = o.cot_weight * self._cot_gradient(z) if o.cot_weight else np.zeros(self.n)
+        if o.torque_weight:
+            S = o.segments
+            w = np.ones(S + 1)
+            w[0] = w[-1] = 0.5
+            for p in range(len(self.phases)):
+                U = z[self.U_idx[p]]
+                g[self.U_idx[p]] += o.torque_weight * 2.0 * z[self.T_idx[p]] / S * w[:, None] * U
+                g[self.T_idx[p]] += o.torque_weight * float(w @ (U**2).sum(axis=1)) / S
+        return g
+
+    def _cot_gradient(self, z: np.ndarray) -> np.ndarray:
+        bm = self.bm
+        mg = bm.total_mass * bm.gravity
+        stride = max(self._stride(z), 1e-3)
+        g = np.zeros(self.n)
+        for w in self.W_idx:
+            g[w] = 1.0 / (mg * stride)
+        if self._stride(z) > 1e-3:
+            ib = bm.idx("base_x")
+            d = -self.work(z) / (mg * stride**2)
+            g[self.X_idx[-1][-1][ib]] += d
+            g[self.X_idx[0][0][ib]] -= d
+        return g
+
+    def constraints(self, z: np.ndarray) -> np.ndarray:
+        c = np.zeros(self.m)
+        for b in self.blocks:
+            c[b.rows] += b.fn(z[b.cols]) if b.linear is None else b.linear @ z[b.cols]
+        return c
+
+    def jacobianstructure(self):
+        return self._jrows, self._jcols
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        vals = []
+        for b in self.blocks:
+            if b.linear is not None:
+                vals.append(np.asarray(b.linear).ravel())
+                continue
+            zz = z[b.cols].astype(float)
+            f0 = b.fn(zz)
+            J = np.empty((len(b.rows), len(b.cols)))
+            for k in range(len(b.cols)):
+                step = _FD_EPS * max(1.0, abs(zz[k]))
+                zk = zz.copy()
+                zk[k] += step
+                J[:, k] = (b.fn(zk) - f0) / step
+            vals.append(J.ravel())
+        return np.concatenate(vals)
+
+    def violation(self, z: np.ndarray) -> float:
+        """Largest constraint violation (mixed units) and bound violation."""
+        c = self.constraints(z)
+        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
+        vb = np.maximum(self.lower - z, 0.0) + np.maximum(z - self.upper, 0.0)
+        return float(max(v.max(initial=0.0), vb.max(initial=0.0)))
+
+    def worst_rows(self, z: np.ndarray, k: int = 5) -> list[tuple[str, float]]:
+        c = self.constraints(z)
+        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
+        order = np.argsort(-v)[:k]
+        return [(self.row_names[i], float(v[i])) for i in order if v[i] > 0]
+
