@@ -185,11 +185,12 @@ def set_works(nlp: GaitNLP, z: np.ndarray) -> np.ndarray:
 
 
 def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
-                  progress: Callable[[str], None] | None = print):
+                  progress: Callable[[str], None] | None = print, intermediate_violation: float = 1e-3):
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
 
     Returns (nlp of the last stage, z, list of per-stage OptimizationResult). Raises
-    OptimizationFailed if a stage fails (its checkpoint keeps the last iterate for a resume).
+    OptimizationFailed if the last stage fails, or an earlier one ends with a violation above
+    ``intermediate_violation`` (its checkpoint keeps the last iterate for a resume).
     """
     import dataclasses
 
@@ -209,7 +210,17 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
         ck = Path(checkpoint_dir) / f"{bm.name}.{k}-{st.name}.npz" if checkpoint_dir is not None else None
         if progress:
             progress(f"{bm.name}: stage {k + 1}/{len(stages)} '{st.name}' ({nlp.n} variables, {nlp.m} constraints)")
-        res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress)
+        final = k == len(stages) - 1
+        try:
+            res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress)
+        except OptimizationFailed as exc:
+            # An intermediate stage is a continuation step: an unfinished but nearly feasible
+            # iterate is a fine start for the next one. The last stage must converge.
+            if final or exc.result.violation > intermediate_violation:
+                raise
+            res = exc.result
+            if progress:
+                progress(f"  stage '{st.name}' stopped unconverged ({res.message}); continuing from its iterate")
         if progress:
             progress(f"  {res.message} after {res.iterations} iterations, {res.wall_time:.1f} s; "
                      f"COT on nodes {nlp.cot_on_nodes(res.z):.5f}, violation {res.violation:.1e}")
