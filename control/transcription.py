@@ -58,6 +58,7 @@ class TranscriptionOptions:
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
     power_smoothing: float = 2e-3  # W, eps of the smoothed |power|
+    impulse_margin: float = 1e-4  # N s, normal impulses of held toes at least this (robust to re-simulation)
 
 
 @dataclass
@@ -335,7 +336,9 @@ class GaitNLP:
                         out.append(res.lock_impulse(ev.target))
                     return np.asarray(out)
 
-                add(names, xe, adm, 0.0, np.inf)
+                lo_adm = np.zeros(len(names))
+                lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.opts.impulse_margin
+                add(names, xe, adm, lo_adm, np.inf)
             # the next phase starts from the event map of this end state
             if p + 1 < P:
                 x_next = self.X_idx[p + 1][0]
