@@ -7,6 +7,8 @@ Subcommands:
 - ``biped urdf [--out DIR]``: regenerate the four URDF files from a parameter file.
 - ``biped simulate --mechanism NAME``: simulate the mechanism's demonstration step(s) from its
   documented initial state with the keyframe PD controller and write the trajectory (JSON).
+- ``biped optimize --mechanism NAME``: the staged gait NLP (IPOPT), exported as a gait file
+  with its re-simulation and path checks; resumes from its checkpoints when run again.
 
 Every subcommand takes ``--params FILE`` (a robot parameter file; default: TARMER). Bad input
 (unknown mechanism, malformed file, inconsistent state) ends with a one-line error and exit 2.
@@ -95,6 +97,47 @@ def _cmd_simulate(args) -> int:
     return 1 if res.fell else 0
 
 
+def _cmd_optimize(args) -> int:
+    from biped.control.export import export_gait
+    from biped.control.gait_check import path_violations, resimulation_error
+    from biped.control.gaitfile import write_gait
+    from biped.control.optimize import OptimizationFailed, optimize_gait
+    from biped.control.transcription import TranscriptionOptions
+    from biped.dynamics.model import load_model
+
+    bm = load_model(args.mechanism, load_params(args.params))
+    opts = TranscriptionOptions(speed=args.speed, segments=args.segments)
+    t0 = time.perf_counter()
+    try:
+        nlp, z, results = optimize_gait(bm, opts, checkpoint_dir=args.checkpoint_dir, progress=print)
+    except OptimizationFailed as exc:
+        print(f"biped: optimization failed: {exc}", file=sys.stderr)
+        print(f"  the last iterate is in {args.checkpoint_dir}; run the same command again to resume", file=sys.stderr)
+        return 3
+    except NotImplementedError as exc:
+        print(f"biped: error: {exc}", file=sys.stderr)
+        return 2
+    wall = time.perf_counter() - t0
+    urdf = f"robots/urdf/{bm.name}.urdf"
+    gait, defect = export_gait(nlp, z, urdf, extra={
+        "solver": "ipopt (cyipopt), staged", "iterations": sum(r.iterations for r in results),
+        "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
+    })
+    resim = resimulation_error(bm, gait)
+    viol = path_violations(bm, gait)
+    gait.extra["resimulation_error"] = {"position": resim.position, "velocity": resim.velocity}
+    gait.extra["path_violations"] = viol
+    out = write_gait(gait, args.out)
+    durations = ", ".join(f"{p.name} {p.t[-1] - p.t[0]:.4f} s" for p in gait.phases)
+    print(f"{bm.name}: COT {gait.cot:.4f} (exact, from the samples), error {gait.error:.2e}, "
+          f"speed {gait.velocity:.4f} m/s, stride {gait.stride:.4f} m, period {gait.period:.4f} s ({durations})")
+    print(f"  wall time {wall:.1f} s; shooting defect vs accurate integration {defect:.1e}; "
+          f"20 ms re-simulation error {resim.position:.1e} m/rad, {resim.velocity:.1e} m/s, rad/s")
+    print("  path constraints on the samples: " + ", ".join(f"{k} {v:.1e}" for k, v in viol.items()))
+    print(f"  wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="biped", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -116,6 +159,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
 
+    p = sub.add_parser("optimize", help="optimize a periodic minimum-COT gait and write its gait file")
+    _add_common(p)
+    p.add_argument("--speed", type=float, default=0.6, help="average speed, m/s (default 0.6)")
+    p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
+    p.add_argument("--out", default=None, help="gait file (default gaits/<mechanism>.json)")
+    p.add_argument("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
+    p.set_defaults(func=_cmd_optimize)
+
     from biped.viz.cli import register
 
     register(sub)
@@ -125,7 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if getattr(args, "out", "x") is None:
-        args.out = f"runs/{args.mechanism}_step.json"
+        args.out = (f"gaits/{args.mechanism}.json" if args.command == "optimize"
+                    else f"runs/{args.mechanism}_step.json")
     try:
         return args.func(args)
     except (ParamsError, ScheduleError, ValueError, KeyError) as exc:
