@@ -52,3 +52,8 @@ def test_simulate_walks_the_demo_step_and_writes_its_trajectory(mech, tmp_path, 
         t = s["t"]
         assert all(b - a <= 1e-3 + 1e-12 and b >= a for a, b in zip(t, t[1:]))
     assert "COT (Eq. 12)" in capsys.readouterr().out
+
+
+def test_optimize_refuses_a_mechanism_it_cannot_transcribe_yet(capsys):
+    assert main(["optimize", "--mechanism", "springy_shin"]) == 2
+    assert "swing-shin return" in capsys.readouterr().err

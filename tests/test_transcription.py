@@ -97,3 +97,23 @@ def test_feasibility_stage_finds_an_exactly_periodic_gait():
     g, defect = export_gait(nlp, z, "robots/urdf/kneed.urdf")
     assert g.error < 1e-6
     assert g.velocity == pytest.approx(0.6, rel=1e-6)
+
+
+def test_an_unconverged_solve_fails_clearly_and_its_checkpoint_resumes(tmp_path):
+    from biped.control.optimize import OptimizationFailed, load_checkpoint, optimize
+
+    bm = load_model("semi_compass")
+    nlp = GaitNLP(bm, TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0))
+    z0 = set_works(nlp, kinematic_guess(nlp))
+    ck = tmp_path / "ck.npz"
+    with pytest.raises(OptimizationFailed, match="did not converge") as info:
+        optimize(nlp, z0, max_iter=3, checkpoint=ck, progress=None)
+    saved = load_checkpoint(ck, nlp)
+    assert saved is not None and np.array_equal(saved, info.value.result.z)
+    lines = []
+    with pytest.raises(OptimizationFailed):
+        optimize(nlp, z0, max_iter=1, checkpoint=ck, progress=lines.append)
+    assert any("resuming from checkpoint" in s for s in lines)
+    # a checkpoint of another problem size is ignored, not loaded
+    other = GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1))
+    assert load_checkpoint(ck, other) is None
