@@ -105,11 +105,19 @@ def _cmd_optimize(args) -> int:
     from biped.control.transcription import TranscriptionOptions
     from biped.dynamics.model import load_model
 
+    from biped.control.optimize import DEFAULT_STAGES
+
     bm = load_model(args.mechanism, load_params(args.params))
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments)
+    by_name = {st.name: st for st in DEFAULT_STAGES}
+    names = args.stages.split(",") if args.stages else list(by_name)
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"--stages: unknown stage {unknown[0]!r}; stages are {', '.join(by_name)}")
     t0 = time.perf_counter()
     try:
-        nlp, z, results = optimize_gait(bm, opts, checkpoint_dir=args.checkpoint_dir, progress=print)
+        nlp, z, results = optimize_gait(bm, opts, stages=tuple(by_name[n] for n in names),
+                                        checkpoint_dir=args.checkpoint_dir, progress=print)
     except OptimizationFailed as exc:
         print(f"biped: optimization failed: {exc}", file=sys.stderr)
         print(f"  the last iterate is in {args.checkpoint_dir}; run the same command again to resume", file=sys.stderr)
@@ -165,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
     p.add_argument("--out", default=None, help="gait file (default gaits/<mechanism>.json)")
     p.add_argument("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
+    p.add_argument("--stages", default=None,
+                   help="comma-separated subset of the solve stages, in order (default: all: "
+                        "feasible,min_cot_smooth,min_cot,refine)")
     p.set_defaults(func=_cmd_optimize)
 
     from biped.viz.cli import register
