@@ -128,7 +128,7 @@ def _cmd_optimize(args) -> int:
     wall = time.perf_counter() - t0
     urdf = f"robots/urdf/{bm.name}.urdf"
     gait, defect = export_gait(nlp, z, urdf, extra={
-        "solver": "ipopt (cyipopt), staged", "iterations": sum(r.iterations for r in results),
+        "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
     })
     resim = resimulation_error(bm, gait)
