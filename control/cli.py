@@ -75,10 +75,18 @@ def _cmd_simulate(args) -> int:
     from biped.dynamics.simulate import SimOptions, simulate
 
     bm = load_model(args.mechanism, load_params(args.params))
-    controller = KeyframePD(bm, load_demo_step(bm, args.demo))
+    if args.gait:
+        from biped.control.gait_replay import GaitReplay
+        from biped.control.gaitfile import read_gait
+
+        controller = GaitReplay(bm, read_gait(args.gait))
+        source = f"the first sample of {args.gait}, replaying its torques open loop"
+    else:
+        controller = KeyframePD(bm, load_demo_step(bm, args.demo))
+        source = "its documented initial state (demo step)"
     q0, v0 = controller.initial_state()
     opts = SimOptions(sample_dt=args.sample_dt)
-    print(f"simulating {args.steps} step(s) of {bm.name} from its documented initial state ...", flush=True)
+    print(f"simulating {args.steps} step(s) of {bm.name} from {source} ...", flush=True)
     t_wall = time.perf_counter()
     res = simulate(bm, q0, v0, controller, steps=args.steps, options=opts, progress=lambda s: print("  " + s, flush=True))
     t_wall = time.perf_counter() - t_wall
@@ -164,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=1, help="number of steps (default 1)")
     p.add_argument("--out", default=None, help="trajectory JSON (default runs/<mechanism>_step.json)")
     p.add_argument("--demo", default=None, metavar="FILE", help="demo-step file (initial state + PD keyframes)")
+    p.add_argument("--gait", default=None, metavar="FILE",
+                   help="replay a gait file open loop instead (its first sample, its torques)")
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
 

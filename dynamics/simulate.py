@@ -375,14 +375,17 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
     n = bm.nv
     g0, g1 = ode.lookahead(t0, x0)
     tol = 1e-12
-    crossed = [g for g, a, b in zip(ode.guards, g0, g1) if a < -1e-9 or (a <= tol and b < a)]
+    # A guard that starts a hair below zero (within the 1e-6 constraint tolerance, e.g. a just
+    # lifted toe at -4e-7 m) but is moving back up has not crossed; anything further below has.
+    crossed = [g for g, a, b in zip(ode.guards, g0, g1)
+               if a < -_ENTRY_TOL or (a < -1e-9 and b <= a) or (a <= tol and b < a)]
     end_now = any(g.kind == "end" for g in crossed)
     if end_now and phase.end.kind == "take_off":
         # A toe that is released at once (its normal force is already <= 0) cannot slip.
         crossed = [g for g in crossed if g.name != f"slip:{phase.end.target}"]
     if crossed:
         hit = min(crossed, key=lambda g: _PRIORITY[g.kind])
-        if hit.kind == "end" and phase.end.kind == "touch_down" and g0[0] < -1e-9:
+        if hit.kind == "end" and phase.end.kind == "touch_down" and g0[0] < -_ENTRY_TOL:
             raise StateError(f"{bm.name}: {phase.end.target} starts {g0[0]:.3e} m below the ground")
         return hit, t0, x0, _segment(bm, ode, step, [t0], [x0])
     sol = solve_ivp(
@@ -397,9 +400,18 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
         x_end = sol.y_events[i][0]
         hit = ode.guards[i]
         if hit.name == f"slip:{phase.end.target}" and phase.end.kind == "take_off":
-            # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone.
-            fz = ode.evaluate(t_end, x_end)[2].forces[phase.end.target][1]
-            if abs(fz) <= _TAKE_OFF_FORCE_TOL:
+            # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone; a
+            # cone exit in the last microseconds of unloading is the take-off, not a slip.
+            target = phase.end.target
+            fz = ode.evaluate(t_end, x_end)[2].forces[target][1]
+            dt = min(1e-5, 0.5 * (t_end - t0)) if t_end > t0 else 0.0
+            if dt > 0:
+                fz_before = ode.evaluate(t_end - dt, sol.sol(t_end - dt))[2].forces[target][1]
+                rate = (fz - fz_before) / dt
+            else:
+                rate = 0.0
+            unloads_now = rate < 0 and fz / -rate <= _TAKE_OFF_TIME_TOL
+            if abs(fz) <= _TAKE_OFF_FORCE_TOL or unloads_now:
                 hit = next(g for g in ode.guards if g.kind == "end")
     else:
         t_end = float(sol.t[-1])
@@ -411,7 +423,9 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
     return hit, t_end, x_end, _segment(bm, ode, step, ts, xs)
 
 
-_TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip guard hit with |f_z| below this is the take-off itself
+_TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip of the unloading toe with |f_z| below this is its take-off
+_TAKE_OFF_TIME_TOL = 1e-5  # s: ... and so is one whose f_z, at its current rate, reaches zero this soon
+_ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
 
 
 def _sample_times(t0: float, t1: float, dt: float) -> list[float]:

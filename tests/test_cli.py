@@ -57,3 +57,23 @@ def test_simulate_walks_the_demo_step_and_writes_its_trajectory(mech, tmp_path, 
 def test_optimize_refuses_a_mechanism_it_cannot_transcribe_yet(capsys):
     assert main(["optimize", "--mechanism", "springy_shin"]) == 2
     assert "swing-shin return" in capsys.readouterr().err
+
+
+def test_the_committed_kneed_gait_replays_open_loop_through_a_whole_step(tmp_path):
+    """The gait file's trajectory is the dynamics' own: replayed open loop from its first sample
+    through the hybrid simulator (events detected, not taken from the file) it completes the step
+    with the file's phase durations and COT."""
+    from biped.control.gaitfile import read_gait
+
+    out = tmp_path / "replay.json"
+    assert main(["simulate", "--mechanism", "kneed", "--gait", "gaits/kneed.json", "--out", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    gait = read_gait("gaits/kneed.json")
+    assert rec["steps_completed"] == 1 and not rec["fell"]
+    assert [e["kind"] for e in rec["events"]] == ["touch_down", "take_off"]
+    ends = [p.t[-1] for p in gait.phases]
+    assert [e["t"] for e in rec["events"]] == pytest.approx(ends, abs=1e-3)
+    stride = rec["segments"][-1]["q"][-1][0] - rec["segments"][0]["q"][0][0]
+    assert stride == pytest.approx(gait.stride, rel=1e-3)
+    cot = sum(rec["work"]) / (4.076 * 9.81 * stride)
+    assert cot == pytest.approx(gait.cot, rel=1e-2)

@@ -44,7 +44,7 @@ def test_claims_match_the_simulation():
     bm, res, g = demo_gait()
     # energy by the trapezoid rule over 1 ms samples vs the simulator's integrated Eq. 11
     assert g.energy == pytest.approx(res.total_work, rel=2e-3)
-    assert g.stride > 0.1 and g.velocity == pytest.approx(g.stride / g.period)
+    assert g.stride >= 0.05 and g.velocity == pytest.approx(g.stride / g.period)  # the demo search accepts >= 5 cm
     assert g.cot == pytest.approx(g.energy / (bm.total_mass * bm.gravity * g.stride))
     assert [p.name for p in g.phases] == [p.name for p in bm.mechanism.phases]
     assert g.phases[0].locked == () and g.phases[1].locked == ("shin_right",)
