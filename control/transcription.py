@@ -59,6 +59,7 @@ class TranscriptionOptions:
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
     power_smoothing: float = 2e-3  # W, eps of the smoothed |power|
     impulse_margin: float = 1e-4  # N s, normal impulses of held toes at least this (robust to re-simulation)
+    release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
 
 
 @dataclass
@@ -160,10 +161,11 @@ class GaitNLP:
         return np.concatenate([x[nv:], acc.qdd])
 
     def rk4_segment(self, p: int, x: np.ndarray, u0: np.ndarray, u1: np.ndarray, h: float,
-                    with_work: bool = False):
+                    with_work: bool = False, inner: list | None = None):
         """Integrate one segment of duration h with u linear from u0 to u1 (RK4, substeps).
 
-        With ``with_work`` also returns the segment's smoothed motor work (J)."""
+        With ``with_work`` also returns the segment's smoothed motor work (J); ``inner``, if given,
+        receives the states at the interior substep ends."""
         m = self.opts.substeps
         dt = h / m
         mi = self.motor_idx[p]
@@ -188,6 +190,8 @@ class GaitNLP:
             if with_work:
                 w += dt / 6.0 * (pw(x, ua) + 2 * pw(x2, ub) + 2 * pw(x3, ub) + pw(x4, uc))
             x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if inner is not None and k < m - 1:
+                inner.append(x)
         return (x, w) if with_work else x
 
     def forces(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -239,14 +243,29 @@ class GaitNLP:
             for i in range(S):
                 cols = np.concatenate([X[i], U[i], U[i + 1], [it]])
 
-                def rk(zz, p=p, nm=nm):
+                # path constraints inside the segment, at the interior RK4 substep ends: free knees
+                # above their limit, toes off the ground above it (they would leak between nodes)
+                knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in ph.locked]
+                toes_in = [t for t in bm.toe_frame if t not in ph.contacts
+                           and not (i == 0 and t in (self.phases[p - 1].contacts if p > 0
+                                                     else tuple(_swap(c) for c in self.phases[-1].contacts)))]
+                n_inner = self.opts.substeps - 1
+                inner_names = [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}" for k in range(n_inner) for j in knees]
+                inner_names += [f"inner[{ph.name},{i},{k}].{t}_z" for k in range(n_inner) for t in toes_in]
+
+                def rk(zz, p=p, nm=nm, knees=knees, toes_in=toes_in):
                     x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: nx + 2 * nm], zz[-1]
-                    xe, w = self.rk4_segment(p, x, u0, u1, T / S, with_work=True)
-                    return -np.concatenate([xe, [w]])
+                    inner: list = []
+                    xe, w = self.rk4_segment(p, x, u0, u1, T / S, with_work=True, inner=inner)
+                    path = [xi[j] - bm.lower_limit[j] for xi in inner for j in knees]
+                    path += [self.toe_state(xi, t)[0][1] for xi in inner for t in toes_in]
+                    return np.concatenate([-xe, [-w], path])
 
                 names = [f"defect[{ph.name},{i}].{k}" for k in range(nx)] + [f"work[{ph.name},{i}]"]
-                add(names, cols, rk, 0.0, 0.0)
-                rows = blocks[-1].rows
+                lo_rk = np.concatenate([np.zeros(nx + 1), np.zeros(len(inner_names))])
+                hi_rk = np.concatenate([np.zeros(nx + 1), np.full(len(inner_names), np.inf)])
+                add(names + inner_names, cols, rk, lo_rk, hi_rk)
+                rows = blocks[-1].rows[: nx + 1]
                 blocks.append(_Block(rows[:nx], X[i + 1], lambda zz: zz, np.eye(nx)))
                 blocks.append(_Block(rows[nx:], np.array([Wk[i]]), lambda zz: zz, np.eye(1)))
             # path constraints at nodes
@@ -284,6 +303,21 @@ class GaitNLP:
                     return np.asarray(out)
 
                 add(names, cols, path, 0.0, np.inf)
+            # a knee released at the phase start (locked before, free now, at its limit with zero
+            # rate) must accelerate into flexion, or it would lock again at once
+            before = (self.phases[p - 1].locked + (bm.mechanism.impact_constraints(p - 1).locked)) if p > 0 else \
+                tuple(_swap(j) for j in self.phases[-1].locked + bm.mechanism.impact_constraints(len(self.phases) - 1).locked)
+            released = [j for j in dict.fromkeys(before) if j not in ph.locked and j.startswith("knee_")]
+            if released:
+                idxs = [bm.idx(j) for j in released]
+
+                def release(zz, p=p, idxs=idxs, nm=nm):
+                    x, u = zz[:nx], zz[nx:]
+                    qdd = self.xdot(p, x, u)[nv:]
+                    return qdd[idxs]
+
+                add([f"release[{ph.name}].{j}" for j in released], np.concatenate([X[0], U[0]]), release,
+                    self.opts.release_acceleration, np.inf)
             # event at the end of the phase
             xe = X[S]
             ev = ph.end
