@@ -16,7 +16,7 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from biped.control.gaitfile import Gait, GaitPhase, recompute_error, sample_figures
+from biped.control.gaitfile import Gait, GaitPhase, gait_from_samples
 from biped.control.transcription import GaitNLP
 
 
@@ -65,15 +65,6 @@ def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = Non
         tau[:, nlp.motor_idx[p]] = us
         phases.append(GaitPhase(ph.name, ph.contacts, ph.locked, ts, xs[:, :nv], xs[:, nv:], tau))
         t += T
-    g = Gait(
-        mechanism=bm.name, urdf=urdf, gravity=bm.gravity, friction=bm.friction, torque_limit=bm.torque_limit,
-        velocity=0.0, stride=0.0, period=0.0, energy=0.0, cot=0.0, error=0.0, joints=tuple(bm.joint_names),
-        actuated=tuple(bm.motors),
-        springs=[{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest, "damping": s.damping} for s in bm.springs],
-        phases=phases, extra=dict(extra or {}),
-    )
-    for key, val in sample_figures(g, bm.total_mass).items():
-        setattr(g, key, val)
-    g.error = recompute_error(g, bm)
+    g = gait_from_samples(bm, phases, urdf, extra)
     g.extra["integration_defect"] = defect
     return g, defect

@@ -283,6 +283,11 @@ def gait_from_result(bm, result, urdf: str, extra: dict[str, Any] | None = None)
     sched = {p.name: p for p in bm.mechanism.phases}
     for p in phases:
         p.locked = sched[p.name].locked
+    return gait_from_samples(bm, phases, urdf, extra)
+
+
+def gait_from_samples(bm, phases: list[GaitPhase], urdf: str, extra: dict[str, Any] | None = None) -> Gait:
+    """A gait of ``bm`` from its phases' samples; every figure is recomputed from them."""
     g = Gait(
         mechanism=bm.name, urdf=urdf, gravity=bm.gravity, friction=bm.friction, torque_limit=bm.torque_limit,
         velocity=0.0, stride=0.0, period=0.0, energy=0.0, cot=0.0, error=0.0, joints=tuple(bm.joint_names),
@@ -290,8 +295,7 @@ def gait_from_result(bm, result, urdf: str, extra: dict[str, Any] | None = None)
         springs=[{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest, "damping": s.damping} for s in bm.springs],
         phases=phases, extra=dict(extra or {}),
     )
-    fig = sample_figures(g, bm.total_mass)
-    for key, val in fig.items():
+    for key, val in sample_figures(g, bm.total_mass).items():
         setattr(g, key, val)
     g.error = recompute_error(g, bm)
     return g
