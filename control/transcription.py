@@ -273,7 +273,7 @@ class GaitNLP:
             for i in range(S + 1):
                 last = i == S
                 cols = np.concatenate([X[i], U[i]])
-                names, lo = [], []
+                names = []
                 for toe in cs.contacts:
                     if not (last and ph.end.kind == "take_off" and ph.end.target == toe):
                         names.append(f"fz[{ph.name},{i}].{toe}")

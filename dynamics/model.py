@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from biped.robots.generate import MECHANISMS, SPRINGY, urdf_string
-from biped.robots.mechanisms import ConstraintSet, Mechanism, load_mechanism, swap_name
+from biped.robots.mechanisms import Mechanism, load_mechanism, swap_name
 from biped.robots.params import RobotParams, load_params
 
 TOES = ("toe_left", "toe_right")

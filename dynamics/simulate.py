@@ -372,7 +372,6 @@ def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, 
 
 def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOptions, t0: float, x0: np.ndarray):
     """One mode: returns (guard hit or None, t_end, x_end, segment). None = stalled is a flag too."""
-    n = bm.nv
     g0, g1 = ode.lookahead(t0, x0)
     tol = 1e-12
     # A guard that starts a hair below zero (within the 1e-6 constraint tolerance, e.g. a just

@@ -3,7 +3,6 @@
 import copy
 
 import numpy as np
-import pytest
 
 from biped.control.gait_check import path_violations, resimulate_from, resimulation_error
 from functools import lru_cache

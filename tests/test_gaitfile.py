@@ -9,7 +9,7 @@ import pytest
 
 from biped.control.gaitfile import (
     SCHEMA, GaitFileError, check_claims, gait_from_dict, gait_from_result, read_gait, recompute_error,
-    sample_energy, write_gait,
+    write_gait,
 )
 from biped.control.keyframe_pd import KeyframePD, load_demo_step
 from biped.control.periodicity import periodic_error, relabelled_end_state
