@@ -206,3 +206,22 @@ def budgeted(fn, limit: int = 200_000):
 
 def zero_torque_budgeted(limit: int = 200_000):
     return budgeted(lambda t, q, v, phase, step: np.zeros_like(q), limit)
+
+
+def phase_state(name: str, k: int):
+    """(bm, cset, q, v): a consistent state of phase k of mechanism ``name`` (one or two toes down)."""
+    bm = model(name)
+    cset = bm.mechanism.phases[k].constraints
+    if len(cset.contacts) == 1:
+        q, v = single_support_state(bm, cset)
+    else:
+        q, v = double_support_state(bm, cset)
+    return bm, cset, q, v
+
+
+def generic_torque(bm: BipedModel, phase) -> np.ndarray:
+    """A nonzero torque on the phase's motors (N m)."""
+    tau = np.zeros(bm.nv)
+    for i, m in enumerate(phase.motors):
+        tau[bm.idx(m)] = (0.7, -0.4, 0.3, 0.5)[i % 4]
+    return tau

@@ -7,7 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from states import (
-    all_phases, double_support_state, impact_events, model, phase_id, project_velocity, single_support_state,
+    all_phases, double_support_state, generic_torque, impact_events, model, phase_id, phase_state, project_velocity,
+    single_support_state,
 )
 
 from biped.dynamics.constraints import (
@@ -18,24 +19,6 @@ from biped.robots.mechanisms import ConstraintSet
 
 PHASES = all_phases()
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def phase_state(name: str, k: int):
-    bm = model(name)
-    cset = bm.mechanism.phases[k].constraints
-    if len(cset.contacts) == 1:
-        q, v = single_support_state(bm, cset)
-    else:
-        q, v = double_support_state(bm, cset)
-    return bm, cset, q, v
-
-
-def generic_torque(bm, phase) -> np.ndarray:
-    """A nonzero torque on the phase's motors (N m)."""
-    tau = np.zeros(bm.nv)
-    for i, m in enumerate(phase.motors):
-        tau[bm.idx(m)] = (0.7, -0.4, 0.3, 0.5)[i % 4]
-    return tau
 
 
 def all_sets():

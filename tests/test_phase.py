@@ -9,8 +9,8 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import root
 from states import (
-    MECHANISMS, WEIGHT, all_phases, double_support_state, model, phase_id, single_support_state,
-    zero_torque_budgeted,
+    MECHANISMS, WEIGHT, all_phases, double_support_state, generic_torque, model, phase_id, phase_state,
+    single_support_state, zero_torque_budgeted,
 )
 
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
@@ -21,23 +21,6 @@ from biped.robots.mechanisms import ConstraintSet
 
 PHASES = all_phases()
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def phase_state(name: str, k: int):
-    bm = model(name)
-    cset = bm.mechanism.phases[k].constraints
-    if len(cset.contacts) == 1:
-        q, v = single_support_state(bm, cset)
-    else:
-        q, v = double_support_state(bm, cset)
-    return bm, cset, q, v
-
-
-def generic_torque(bm, phase) -> np.ndarray:
-    tau = np.zeros(bm.nv)
-    for i, m in enumerate(phase.motors):
-        tau[bm.idx(m)] = (0.7, -0.4, 0.3, 0.5)[i % 4]
-    return tau
 
 
 @pytest.mark.parametrize("item", PHASES, ids=phase_id)
