@@ -191,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     from biped.viz.cli import register
 
     register(sub)
+    from biped.control.paper_cli import register as register_baseline
+    register_baseline(sub)
     return ap
 
 

@@ -1,0 +1,98 @@
+"""``biped baseline``: the paper's gait optimization (see :mod:`biped.control.paper_method`).
+
+    biped baseline --mechanism M [--runs N] [--out DIR] [--checkpoint-dir D]
+                   [--evals E] [--run-time S] [--method Nelder-Mead|Powell|SLSQP] [--seed demo|FILE]
+
+writes ``DIR/<mechanism>_progress.json`` (the progression: per run error, COT, speed, objective,
+wall time), ``DIR/<mechanism>_fig9.png`` (paper Fig. 9) and, if the best point completes a step,
+``DIR/<mechanism>_baseline.json`` (a ``biped-gait/1`` file re-simulated at the simulator's default
+accuracy). Completed runs are checkpointed in ``D``: an interrupted command run again resumes
+from its last completed run. Exit 0 when the best point completes a step, 1 when none did.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from biped.robots.generate import MECHANISMS
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            val = kind(text)
+        except ValueError:
+            raise __import__("argparse").ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not val > 0:
+            raise __import__("argparse").ArgumentTypeError(f"must be positive, got {text}")
+        return val
+    return parse
+
+
+def register(subparsers) -> None:
+    """Add ``baseline`` to an ``argparse`` subparsers object."""
+    from biped.control.paper_method import METHODS, BaselineOptions
+
+    d = BaselineOptions()
+    p = subparsers.add_parser("baseline", help="the paper's method: FOH torques, single shooting, successive runs")
+    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
+    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+    p.add_argument("--runs", type=_positive(int), default=d.runs, help=f"successive optimizations (default {d.runs})")
+    p.add_argument("--out", default="bench/baseline", metavar="DIR", help="output folder (default bench/baseline)")
+    p.add_argument("--checkpoint-dir", default=".checkpoints/baseline", metavar="D",
+                   help="where completed runs are saved for a resume (default .checkpoints/baseline)")
+    p.add_argument("--evals", type=_positive(int), default=d.evals_per_run,
+                   help=f"objective evaluations per run (default {d.evals_per_run})")
+    p.add_argument("--run-time", type=_positive(float), default=d.run_time,
+                   help=f"wall-time budget per run, s (default {d.run_time:g})")
+    p.add_argument("--method", default=d.method, choices=METHODS, help=f"scipy optimizer (default {d.method})")
+    p.add_argument("--seed", default="demo", metavar="demo|FILE",
+                   help="initial guess: the demonstration step (default) or a biped-gait/1 file")
+    p.set_defaults(func=cmd_baseline)
+
+
+def cmd_baseline(args) -> int:
+    from biped.control.gaitfile import write_gait
+    from biped.control.paper_method import BaselineOptions, layout_for, progress_document, run_baseline
+    from biped.control.paper_method import accurate_gait, gait_guess, json_safe
+    from biped.dynamics.model import load_model
+    from biped.robots.params import load_params
+    from biped.viz.progress_figure import write_progress_png
+
+    bm = load_model(args.mechanism, load_params(args.params))
+    opts = BaselineOptions(runs=args.runs, evals_per_run=args.evals, run_time=args.run_time, method=args.method)
+    guess = None
+    if args.seed != "demo":
+        from biped.control.gaitfile import read_gait
+
+        guess = gait_guess(bm, layout_for(bm, opts.knots), read_gait(args.seed), opts)
+    ck = Path(args.checkpoint_dir) / (args.mechanism if args.seed == "demo" else f"{args.mechanism}-seeded")
+    t0 = time.perf_counter()
+    result = run_baseline(bm, opts, checkpoint_dir=ck, progress=lambda s: print(s, flush=True), guess=guess)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    gait, ev = accurate_gait(bm, result, opts)
+    final = None
+    if gait is not None:
+        path = write_gait(gait, out / f"{bm.name}_baseline.json")
+        final = {"gait_file": str(path), "cot": gait.cot, "error": gait.error, "speed": gait.velocity,
+                 "stride": gait.stride, "period": gait.period, "energy": gait.energy,
+                 "durations": {p.name: float(p.t[-1] - p.t[0]) for p in gait.phases},
+                 "objective": ev.objective}
+    doc = progress_document(bm, result, opts, final)
+    doc["seed"] = args.seed
+    doc["command_wall_time"] = time.perf_counter() - t0
+    (out / f"{bm.name}_progress.json").write_text(json.dumps(json_safe(doc), indent=1))
+    png = write_progress_png(doc["runs"], out / f"{bm.name}_fig9.png",
+                             title=f"{bm.name}: paper's method, successive optimizations")
+    b = result.best
+    print(f"{bm.name}: best run {b.run}: " + (
+        f"COT {final['cot']:.4f}, error {final['error']:.3e}, speed {final['speed']:.3f} m/s "
+        f"(re-simulated at full accuracy; stride {final['stride']:.4f} m, period {final['period']:.4f} s)"
+        if final else f"no completed step ({b.message})"))
+    print(f"  {len(result.records) - 1} runs, {doc['wall_time']:.1f} s of optimization")
+    print(f"  wrote {out / (bm.name + '_progress.json')}, {png}" + (f", {final['gait_file']}" if final else ""))
+    return 0 if final else 1
+
