@@ -193,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     register(sub)
     from biped.control.paper_cli import register as register_baseline
     register_baseline(sub)
+    from biped.control.track_cli import register as register_track
+    register_track(sub)
     return ap
 
 

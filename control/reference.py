@@ -1,0 +1,165 @@
+"""The gait file as a tracking reference, re-timed to the measured events.
+
+:class:`GaitReference` holds, per phase of the schedule, the file's samples of q, v, a (the
+derivative of v, by finite differences of the samples), the feed-forward torque and the
+constraint forces that the file's own dynamics need at each sample (from
+:func:`biped.dynamics.phase.forward_dynamics`: toe forces in N, lock forces in N m / N). A
+reference sample is looked up by *phase time*: the time since the phase began, measured on the
+robot (the phase variable). Past the end of a file phase (the robot is late: the toe has not
+touched down yet) q is extrapolated along the last velocity for at most ``extrapolate`` s, then
+held; a is zero there.
+
+:class:`PhaseTracker` follows the robot through the schedule from its sensors: a touch-down when
+the swing toe's foot switch closes (after it was seen open in the phase), a take-off when the
+unloading toe's switch opens or when the file's phase time has run out (the controller then lifts
+the toe itself), a knee lock or shin stop when its latch reports it. It relabels the legs at each
+step's end, like the simulator, so the controller works in canonical names (stance = left).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from biped.control.gaitfile import Gait
+from biped.dynamics.model import BipedModel
+from biped.dynamics.phase import forward_dynamics
+from biped.robots.mechanisms import swap_name
+
+
+class ReferenceError(ValueError):
+    """The gait file does not fit the mechanism (names, schedule)."""
+
+
+@dataclass(frozen=True)
+class RefSample:
+    q: np.ndarray  # m, rad (canonical names)
+    v: np.ndarray  # m/s, rad/s
+    a: np.ndarray  # m/s^2, rad/s^2
+    tau: np.ndarray  # N m, full length
+    forces: np.ndarray  # constraint forces of the phase's rows (N, N m)
+
+
+class GaitReference:
+    """Per-phase reference tables of a gait file (canonical names: the file's step has the left leg in stance)."""
+
+    def __init__(self, bm: BipedModel, gait: Gait, extrapolate: float = 0.02):
+        if gait.mechanism != bm.name or tuple(gait.joints) != tuple(bm.joint_names):
+            raise ReferenceError(f"gait file is for {gait.mechanism} with joints {gait.joints}, not {bm.name} "
+                                 f"with {bm.joint_names}")
+        names = [p.name for p in bm.mechanism.phases]
+        if [p.name for p in gait.phases] != names:
+            raise ReferenceError(f"gait phases {[p.name for p in gait.phases]} are not {bm.name}'s schedule {names}")
+        self.bm, self.gait = bm, gait
+        self.extrapolate = float(extrapolate)
+        n = bm.nv
+        self.nv = n
+        data = bm.create_data()
+        self.t: list[np.ndarray] = []  # s since the phase start
+        self.table: list[np.ndarray] = []  # (N, 4 n + rows): q | v | a | tau | forces
+        self.rows: list[int] = []
+        self.duration: list[float] = []
+        self.stance_toe: list[np.ndarray] = []  # (x, z) of toe_left at the phase's first sample, m
+        for k, ph in enumerate(gait.phases):
+            cset = bm.mechanism.phases[k].constraints
+            t = ph.t - ph.t[0]
+            if len(t) >= 2:
+                a = np.gradient(ph.v, t, axis=0, edge_order=1)
+            else:
+                a = np.zeros_like(ph.v)
+            f = np.array([forward_dynamics(bm, data, q, v, tau, cset).forces
+                          for q, v, tau in zip(ph.q, ph.v, ph.tau)]).reshape(len(t), cset.rows)
+            self.t.append(t)
+            self.table.append(np.hstack([ph.q, ph.v, a, ph.tau, f]))
+            self.rows.append(cset.rows)
+            self.duration.append(float(t[-1]))
+            self.stance_toe.append(bm.toe_position(data, ph.q[0], "toe_left"))
+        self._zero_a = np.zeros(n)
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The file's first sample (canonical = physical at step 0)."""
+        first = self.gait.phases[0]
+        return first.q[0].copy(), first.v[0].copy()
+
+    def row(self, k: int, s: float) -> np.ndarray:
+        """The raw table row of phase k at phase time s (s): q | v | a | tau | forces, interpolated."""
+        t, tab = self.t[k], self.table[k]
+        n = self.nv
+        if s <= 0.0 or len(t) == 1:
+            return tab[0].copy()
+        if s >= t[-1]:
+            out = tab[-1].copy()
+            over = min(s - t[-1], self.extrapolate)
+            out[:n] += over * out[n: 2 * n]
+            out[2 * n: 3 * n] = 0.0
+            return out
+        i = int(np.searchsorted(t, s, side="right"))
+        w = (s - t[i - 1]) / (t[i] - t[i - 1])
+        return tab[i - 1] + w * (tab[i] - tab[i - 1])
+
+    def sample(self, k: int, s: float) -> RefSample:
+        r = self.row(k, s)
+        n = self.nv
+        return RefSample(r[:n], r[n: 2 * n], r[2 * n: 3 * n], r[3 * n: 4 * n], r[4 * n:])
+
+    @property
+    def mean_abs_power(self) -> float:
+        """W: the file's motor work (Eq. 11) over its period."""
+        return self.gait.energy / self.gait.period
+
+
+class PhaseTracker:
+    """Which phase of the schedule the robot is in, from its sensors, and since when.
+
+    ``k`` is the phase index, ``step`` the step count (odd steps have the legs relabelled),
+    ``t_start`` the measured time (s) at which phase ``k`` began.
+    """
+
+    def __init__(self, bm: BipedModel, reference: GaitReference, k: int = 0, t0: float = 0.0):
+        self.bm, self.ref = bm, reference
+        self.phases = bm.mechanism.phases
+        self.k, self.step, self.t_start = k, 0, float(t0)
+        self.seen_off = False  # the touch-down target's switch was seen open in this phase
+        self.transitions: list[tuple[float, int, str, str]] = []  # (t, step, phase left, cause)
+
+    def canonical(self, names: frozenset[str]) -> frozenset[str]:
+        return frozenset(swap_name(x) for x in names) if self.step % 2 else names
+
+    def update(self, t: float, contacts: frozenset[str], latched: frozenset[str]) -> bool:
+        """Advance through every phase whose end the sensors (physical names) show; True if the phase changed."""
+        c, lk = self.canonical(contacts), self.canonical(latched)
+        changed = False
+        for _ in range(len(self.phases) + 1):
+            ph = self.phases[self.k]
+            end = ph.end
+            cause = None
+            if end.kind == "touch_down":
+                if end.target not in c:
+                    self.seen_off = True
+                elif self.seen_off:
+                    cause = "switch"
+            elif end.kind == "take_off":
+                if end.target not in c:
+                    cause = "switch"
+                elif t - self.t_start >= self.ref.duration[self.k]:
+                    cause = "reference"
+            elif end.target in lk:
+                cause = "latch"
+            if cause is None:
+                break
+            self._advance(t, cause)
+            c, lk = self.canonical(contacts), self.canonical(latched)
+            changed = True
+        return changed
+
+    def _advance(self, t: float, cause: str) -> None:
+        self.transitions.append((t, self.step, self.phases[self.k].name, cause))
+        self.k += 1
+        if self.k == len(self.phases):
+            self.k = 0
+            self.step += 1
+        self.t_start = t
+        # after a controller-initiated take-off the lifting toe may still touch: it must be seen open
+        # before its switch can mean a touch-down
+        self.seen_off = cause != "reference"

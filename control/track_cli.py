@@ -1,0 +1,79 @@
+"""``biped track``: walk a gait file in closed loop with the ProxQP whole-body controller.
+
+    biped track --mechanism kneed --steps 20 --out run.json
+    biped track -m kneed --mass-scale 1.1 --push-time 0.5 --push-impulse 0.5 --ground-step-x 1.0 --ground-step-height 0.01
+
+Prints the run's summary; exit 0 when the asked steps were walked, 1 when the robot fell (the
+record is written either way), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from biped.robots.generate import MECHANISMS
+from biped.robots.params import load_params
+
+
+def register(subparsers) -> None:
+    """Add ``track`` to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser("track", help="walk a gait file in closed loop with the QP controller (1 kHz)")
+    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
+    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+    p.add_argument("--gait", default=None, metavar="FILE", help="gait file (default gaits/<mechanism>.json)")
+    p.add_argument("--steps", type=int, default=20, help="steps to walk (default 20)")
+    p.add_argument("--out", default="runs/{mechanism}_track.json", help="run record (default runs/<mechanism>_track.json)")
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="plant link masses x S (controller unaware)")
+    p.add_argument("--push-time", type=float, default=None, metavar="T", help="time of a hip push, s")
+    p.add_argument("--push-impulse", type=float, default=0.0, metavar="P", help="horizontal hip impulse, N s (+ forward)")
+    p.add_argument("--ground-step-x", type=float, default=math.inf, metavar="X", help="the ground changes height beyond x = X, m")
+    p.add_argument("--ground-step-height", type=float, default=0.0, metavar="H", help="... by H, m (+ up)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="std of q measurement noise, m and rad")
+    p.add_argument("--noise-rate", type=float, default=None, metavar="SIGMA_V",
+                   help="std of v measurement noise, m/s and rad/s (default 10 x SIGMA per s)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--realtime", action="store_true", help="pace the loop at 1 kHz on the wall clock, count deadline misses")
+    p.add_argument("--plant-dt", type=float, default=1e-4, help="plant RK4 step, s (default 1e-4)")
+    p.add_argument("--strict-impacts", action="store_true",
+                   help="a touch-down that would pull a held toe is a failure (the simulator's rule) instead of releasing it")
+    p.set_defaults(func=cmd_track)
+
+
+def cmd_track(args) -> int:
+    from biped.control.gaitfile import read_gait
+    from biped.control.tracking import Disturbances, TrackOptions, run_tracking, write_record
+
+    params = load_params(args.params)
+    gait = read_gait(args.gait or f"gaits/{args.mechanism}.json")
+    if gait.mechanism != args.mechanism:
+        raise ValueError(f"{args.gait}: a {gait.mechanism} gait, not {args.mechanism} (use --mechanism {gait.mechanism})")
+    if args.push_time is None and args.push_impulse != 0.0:
+        raise ValueError("--push-impulse needs --push-time")
+    dist = Disturbances(mass_scale=args.mass_scale, push_time=args.push_time, push_impulse=args.push_impulse,
+                        ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
+                        noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
+    opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
+                        release_pulling_toe=not args.strict_impacts)
+    print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
+    wall = time.perf_counter()
+    rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
+    wall = time.perf_counter() - wall
+    out = write_record(rec, args.out.format(mechanism=gait.mechanism))
+    s = rec["summary"]
+    print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {s['duration']:.3f} s simulated ({wall:.1f} s wall), "
+          f"{s['distance']:.3f} m at {s['speed']:.3f} m/s; fell: {s['fell']}")
+    if s["failure"]:
+        f = s["failure"]
+        print(f"  FAILURE {f['name']} at t = {f['t']:.4f} s in {f['phase']}: {f['message']}")
+    print(f"  tick (state in -> torque out) p50 {s['tick_us_p50']:.1f} us, p99 {s['tick_us_p99']:.1f} us; "
+          f"QP solve p50 {s['qp_solve_us_p50']:.1f} us; QP failures {s['qp_failures']}")
+    cot = f"{s['cot']:.4f}" if s["cot"] is not None else "n/a"
+    print(f"  COT {cot} (gait {s['gait_cot']:.4f}); mean |power| {s['mean_abs_power']:.3f} W "
+          f"(gait {s['gait_mean_abs_power']:.3f} W); max |f_x|/f_z {s['max_friction_ratio']:.3f} (mu {s['friction']})")
+    if s["instant_support_transfers"]:
+        print(f"  {s['instant_support_transfers']} touch-downs released the old toe at once (no double support)")
+    if args.realtime:
+        print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
+    print(f"  wrote {out}")
+    return 1 if s["fell"] or s["steps_completed"] < s["steps_asked"] else 0

@@ -1,0 +1,217 @@
+"""Closed-loop walking: the whole-body controller at 1 kHz on the stepping plant, with disturbances.
+
+:func:`run_tracking` builds the plant (:mod:`biped.dynamics.plant`, possibly with scaled link
+masses the controller does not know about) from the gait file's first sample, the controller
+(:mod:`biped.control.wbc`) on the nominal model, and runs the loop
+
+    measure (+ noise) -> controller.compute (timed: the per-tick compute) -> plant.advance(tau, 1 ms)
+
+until the plant has completed the asked number of steps, fails, or runs out of time. It returns a
+run record (schema ``biped-track/1``): per-tick times and tracking errors, torques and ground
+forces, the plant's events, the controller's phase switches and a ``summary``.
+
+Real-time mode paces the loop on the wall clock: tick i is released at t0 + i dt and its torque is
+due one period later; a later torque is a *deadline miss*. The simulated plant runs in the same
+thread and is slower than real time (RK4 at 0.1 ms), so when it overruns a slot the schedule is
+re-based to the present (counted as ``plant_overruns``, not as controller misses).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from biped.control.gaitfile import Gait
+from biped.control.reference import GaitReference
+from biped.control.wbc import WBCGains, WholeBodyController
+from biped.dynamics.energy import cost_of_transport
+from biped.dynamics.model import load_model
+from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
+from biped.robots.params import RobotParams, load_params
+
+SCHEMA = "biped-track/1"
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    mass_scale: float = 1.0  # plant link masses (and inertias) x this; the controller keeps the nominal model
+    push_time: float | None = None  # s
+    push_impulse: float = 0.0  # N s on the hip, + forward
+    ground_step_x: float = math.inf  # m
+    ground_step_height: float = 0.0  # m, + up
+    noise: float = 0.0  # std of the q measurement noise (m, rad)
+    noise_rate: float | None = None  # std of the v noise (m/s, rad/s); default 10 x noise / (1 s)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    steps: int = 20
+    control_dt: float = 1e-3  # s
+    plant_dt: float = 1e-4  # s
+    realtime: bool = False
+    max_time: float | None = None  # s of simulated time; default 1.5 x steps x period + 0.5
+    release_pulling_toe: bool = True  # see PlantOptions
+    gains: WBCGains = field(default_factory=WBCGains)
+
+
+def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: Disturbances | None = None,
+                 params: RobotParams | None = None, progress: Callable[[str], None] | None = None) -> dict:
+    """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
+    opts = options or TrackOptions()
+    dist = disturbances or Disturbances()
+    if opts.steps < 1:
+        raise ValueError(f"steps must be >= 1, got {opts.steps}")
+    if not opts.control_dt > 0 or not opts.plant_dt > 0 or opts.plant_dt > opts.control_dt:
+        raise ValueError(f"need 0 < plant dt ({opts.plant_dt}) <= control dt ({opts.control_dt})")
+    if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
+        raise ValueError("noise must be >= 0")
+    params = params if params is not None else load_params()
+    bm = load_model(gait.mechanism, params)
+    ref = GaitReference(bm, gait)
+    ctrl = WholeBodyController(bm, ref, opts.gains)
+    pbm = plant_model(gait.mechanism, params, dist.mass_scale)
+    q0, v0 = ref.initial_state()
+    ground = Ground(dist.ground_step_x, dist.ground_step_height)
+    plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
+                                            release_pulling_toe=opts.release_pulling_toe))
+    rng = np.random.default_rng(dist.seed)
+    sig_q = dist.noise
+    sig_v = 10.0 * dist.noise if dist.noise_rate is None else dist.noise_rate
+    dt = opts.control_dt
+    max_time = opts.max_time if opts.max_time is not None else 1.5 * opts.steps * gait.period + 0.5
+    n_ticks = int(math.ceil(max_time / dt))
+    motors = [bm.idx(m) for m in bm.motors]
+    toes = list(bm.toe_frame)
+    ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "qp_update_us", "qp_solve_us", "qp_iter", "qp_ok",
+                                              "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces")}
+    pushed = dist.push_time is None
+    misses = overruns = 0
+    wall0 = time.perf_counter()
+    for i in range(n_ticks):
+        if plant.failed is not None or plant.step >= opts.steps:
+            break
+        if not pushed and plant.t >= dist.push_time - 1e-12:
+            plant.push(dist.push_impulse)
+            pushed = True
+            if plant.failed is not None:
+                break
+        meas = plant.measure()
+        if sig_q > 0 or sig_v > 0:
+            meas.q = meas.q + rng.normal(0.0, sig_q, bm.nv) if sig_q > 0 else meas.q
+            meas.v = meas.v + rng.normal(0.0, sig_v, bm.nv) if sig_v > 0 else meas.v
+        if opts.realtime:
+            release = wall0 + i * dt
+            while time.perf_counter() < release:
+                pass
+        t_in = time.perf_counter()
+        tau = ctrl.compute(meas.t, meas.q, meas.v, meas.contacts, meas.latched)
+        t_out = time.perf_counter()
+        if opts.realtime and t_out > release + dt:
+            misses += 1
+        info = ctrl.info
+        q_true = plant.q
+        q_ref = info.q_ref[bm.swap_permutation] if info.step % 2 else info.q_ref
+        err = q_true - q_ref
+        forces = plant.toe_forces()
+        ticks["t"].append(meas.t)
+        ticks["tick_us"].append((t_out - t_in) * 1e6)
+        ticks["qp_update_us"].append(info.update_us)
+        ticks["qp_solve_us"].append(info.solve_us)
+        ticks["qp_iter"].append(info.iterations)
+        ticks["qp_ok"].append(info.ok)
+        ticks["phase"].append(info.k)
+        ticks["step"].append(info.step)
+        ticks["err_joint"].append(float(np.max(np.abs(err[motors]))))
+        ticks["err_hip_x"].append(float(err[bm.idx("base_x")]))
+        ticks["err_hip_z"].append(float(err[bm.idx("base_z")]))
+        ticks["tau"].append([float(tau[j]) for j in motors])
+        ticks["forces"].append([[float(x) for x in forces.get(t, (0.0, 0.0))] for t in toes])
+        steps_before = plant.step
+        plant.advance(tau, dt)
+        if progress and plant.step > steps_before:
+            progress(f"step {plant.step} done at t = {plant.t:.4f} s")
+        if opts.realtime and time.perf_counter() > wall0 + (i + 1) * dt:
+            overruns += 1
+            wall0 = time.perf_counter() - (i + 1) * dt  # re-base: the next tick is released now
+    return _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, overruns)
+
+
+def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, overruns) -> dict:
+    tick_us = np.asarray(ticks["tick_us"])
+    solve_ok = np.asarray([s for s, ok in zip(ticks["qp_solve_us"], ticks["qp_ok"]) if ok])
+    ix = pbm.idx("base_x")
+    q0 = ref.initial_state()[0]
+    distance = float(plant.q[ix] - q0[ix])
+    duration = float(plant.t)
+    work = float(np.sum(plant.work))
+    cot = cost_of_transport(work, pbm.total_mass, pbm.gravity, distance) if distance > 0 else None
+    mean_power = work / duration if duration > 0 else 0.0
+    gait_power = ref.mean_abs_power
+    ev_t = {}
+    for e in plant.events:
+        ev_t.setdefault(e.t, []).append(e.kind)
+    transfers = sum(1 for kinds in ev_t.values() if "touch_down" in kinds and "take_off" in kinds)
+
+    def pct(a, p):
+        return float(np.percentile(a, p)) if len(a) else None
+
+    summary = {
+        "steps_completed": int(plant.step),
+        "steps_asked": int(opts.steps),
+        "fell": plant.failed is not None,
+        "failure": asdict(plant.failed) if plant.failed is not None else None,
+        "ticks": int(len(tick_us)),
+        "tick_us_p50": pct(tick_us, 50),
+        "tick_us_p99": pct(tick_us, 99),
+        "tick_us_max": float(tick_us.max()) if len(tick_us) else None,
+        "qp_solve_us_p50": pct(solve_ok, 50),
+        "qp_solve_us_p99": pct(solve_ok, 99),
+        "qp_failures": int(ctrl.failures),
+        "qp_failure_reasons": dict(ctrl.statuses),
+        "max_friction_ratio": float(plant.max_friction_ratio),
+        "friction": float(pbm.friction),
+        "cot": cot,
+        "gait_cot": float(gait.cot),
+        "work": work,
+        "mean_abs_power": mean_power,
+        "gait_mean_abs_power": float(gait_power),
+        "power_ratio": mean_power / gait_power if gait_power > 0 else None,
+        "distance": distance,
+        "duration": duration,
+        "speed": distance / duration if duration > 0 else 0.0,
+        "gait_speed": float(gait.velocity),
+        "instant_support_transfers": int(transfers),
+        "max_err_joint": float(np.max(ticks["err_joint"])) if ticks["err_joint"] else None,
+        "deadline_misses": int(misses) if opts.realtime else None,
+        "plant_overruns": int(overruns) if opts.realtime else None,
+        "plant_mass": float(pbm.total_mass),
+    }
+    return {
+        "schema": SCHEMA,
+        "mechanism": gait.mechanism,
+        "joints": list(bm.joint_names),
+        "motors": list(bm.motors),
+        "toes": toes,
+        "options": {"steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
+                    "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe,
+                    "gains": asdict(opts.gains)},
+        "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
+        "summary": summary,
+        "events": [asdict(e) for e in plant.events],
+        "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.tracker.transitions],
+        "ticks": ticks,
+    }
+
+
+def write_record(record: dict, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record))
+    return path

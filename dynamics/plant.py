@@ -1,0 +1,504 @@
+"""A stepping plant for closed-loop control: the hybrid system advanced one control period at a time.
+
+A controller sampled at 1 kHz needs a plant it can step: ``advance(tau, 1e-3)`` holds the torque
+(zero-order hold, N m, physical joint names) and integrates the hybrid dynamics of the current
+phase with classical RK4 at a finer fixed step (``PlantOptions.dt``, default 0.1 ms). The
+project's own pieces do the physics:
+
+- :func:`biped.dynamics.phase.forward_dynamics` (the KKT dynamics with ground forces) is the
+  right-hand side, with the current mode's constraint set (the phase's contacts and locks plus
+  the springy shins held at their stop);
+- :func:`biped.dynamics.events.phase_guards` are the guards (end event, failure flags, stop
+  strikes and releases). A guard whose sign changes over a substep is located by re-integrating
+  that substep with a shorter RK4 step (Illinois root finding on the step length), so events
+  happen at their own time, not on the 0.1 ms grid;
+- :func:`biped.dynamics.impact.event_map` / :func:`~biped.dynamics.impact.lock_map` /
+  :func:`~biped.dynamics.impact.impact_map` are the plastic maps at events, stop strikes and pushes.
+
+As in :func:`biped.dynamics.simulate.simulate`, the state inside is in canonical names (stance leg
+= left) and the legs are relabelled after each step's closing event; everything the plant takes
+or returns (torques, :class:`Measurement`, events) is in *physical* names.
+
+Disturbances: a plant model with scaled link masses (:func:`plant_model`, the controller keeps
+the nominal one), a horizontal hip push (:meth:`Plant.push`: a velocity jump that keeps the held
+contacts, M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0), and a ground step (:class:`Ground`: toe
+heights are measured from the ground under the toe). A failure (fall, slip, a pulling toe, a toe
+through the ground, a stubbed step edge, an impossible impact) stops the plant with a
+:class:`PlantFlag`; it never raises.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards
+from biped.dynamics.impact import ImpactError, ImpactResult, event_map, impact_map, lock_map, touch_down_map
+from biped.dynamics.model import BipedModel, load_model
+from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
+from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
+from biped.robots.params import RobotParams, load_params, params_from_dict
+
+_ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
+_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "end": 2}
+_TAKE_OFF_TIE = 1e-5  # s: a slip of the unloading toe this close to its take-off is the take-off
+_MAX_SWITCHES = 40  # stop strikes / releases / phase ends inside one advance() before it counts as chatter
+
+
+@dataclass(frozen=True)
+class Ground:
+    """Flat ground at z = 0 that rises (or drops, negative height) by ``step_height`` m beyond x = ``step_x`` m."""
+
+    step_x: float = math.inf
+    step_height: float = 0.0
+
+    def height(self, x: float) -> float:
+        """m, ground height under world x (m)."""
+        return self.step_height if x >= self.step_x else 0.0
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    dt: float = 1e-4  # s, RK4 step
+    fall_height: float = 0.2  # m above the ground under the hip
+    ground: Ground = field(default_factory=Ground)
+    event_tol: float = 1e-10  # s, bracket width at which an event time is located
+    # A touch-down whose plastic impact would need a pulling impulse on a held toe releases that toe
+    # instead (the unilateral-contact solution), when the next phase is that toe's take-off: double
+    # support then lasts zero time. False = the simulator's rule (an ImpactError, a failure).
+    release_pulling_toe: bool = True
+
+
+@dataclass
+class Measurement:
+    """What the robot's sensors give the controller, in physical names.
+
+    ``contacts``: toes touching the ground (foot switches); ``latched``: joints held by a knee
+    lock or a shin's hard stop (latch / end-stop switches).
+    """
+
+    t: float  # s
+    q: np.ndarray  # m, rad
+    v: np.ndarray  # m/s, rad/s
+    contacts: frozenset[str]
+    latched: frozenset[str]
+
+
+@dataclass
+class PlantEvent:
+    t: float  # s
+    step: int
+    kind: str  # touch_down, take_off, knee_lock, joint_stop, stop_strike, stop_release, push
+    target: str  # physical name
+    phase_before: str
+    phase_after: str
+    impulse: list[float]  # N s (toe rows), N m s / N s (lock rows)
+    rows: list[str]  # physical row names of the impulse
+    energy_loss: float  # J
+
+
+@dataclass
+class PlantFlag:
+    t: float  # s
+    step: int
+    phase: str
+    name: str
+    message: str
+
+
+def scaled_params(params: RobotParams, mass_scale: float) -> RobotParams:
+    """The same robot with every body's mass and rotational inertia times ``mass_scale`` (uniform density change).
+
+    Lengths, CoM positions, springs, motors and the environment are unchanged. Built through
+    :func:`biped.robots.params.params_from_dict`, so the result is validated like a parameter file.
+    """
+    if not (math.isfinite(mass_scale) and mass_scale > 0.0):
+        raise ValueError(f"mass scale must be a positive number, got {mass_scale}")
+    raw = params.as_dict()
+    for section in ("torso", "thigh", "shin"):
+        for key in ("mass", "inertia", "inertia_axial"):
+            if key in raw[section]:
+                raw[section][key] *= mass_scale
+    for key in ("upper_mass", "upper_inertia", "lower_mass", "lower_inertia", "inertia_axial"):
+        raw["springy_shin"][key] *= mass_scale
+    return params_from_dict(raw, source=f"{params.source} (masses x {mass_scale:g})")
+
+
+def plant_model(mechanism: str, params: RobotParams | None = None, mass_scale: float = 1.0) -> BipedModel:
+    """The plant's model: the mechanism built from ``params`` (default TARMER) with link masses x ``mass_scale``."""
+    params = params if params is not None else load_params()
+    return load_model(mechanism, params if mass_scale == 1.0 else scaled_params(params, mass_scale))
+
+
+class Plant:
+    """The hybrid system of one mechanism, stepped by a controller. Build from a canonical start state.
+
+    ``q0, v0`` must satisfy phase ``start_phase``'s constraints (otherwise
+    :class:`~biped.dynamics.model.StateError`); the first step is step 0, so physical = canonical
+    names at the start.
+    """
+
+    def __init__(self, bm: BipedModel, q0: np.ndarray, v0: np.ndarray, options: PlantOptions | None = None,
+                 start_phase: int = 0, t0: float = 0.0):
+        self.bm = bm
+        self.opts = options or PlantOptions()
+        if not self.opts.dt > 0:
+            raise ValueError(f"plant step must be positive, got {self.opts.dt} s")
+        mech = bm.mechanism
+        if not 0 <= start_phase < len(mech.phases):
+            raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")
+        q, v = bm.check_state(q0, v0)
+        self.data = bm.create_data()
+        cset0 = mech.phases[start_phase].constraints
+        # the constraints hold on the ground under the stance toe: check them with that height removed
+        toe_x = float(bm.toe_position(self.data, q, cset0.contacts[0])[0])
+        q_flat = q.copy()
+        q_flat[bm.idx("base_z")] -= self.opts.ground.height(toe_x)
+        check_consistent(bm, self.data, q_flat, v, cset0)
+        n = bm.nv
+        self._n = n
+        self._x = np.concatenate([q, v, np.zeros(len(bm.motors))])
+        self.t = float(t0)
+        self.step = 0
+        self.k = start_phase
+        self.held: tuple[str, ...] = ()
+        self.failed: PlantFlag | None = None
+        self.events: list[PlantEvent] = []
+        self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
+        self.max_friction_ratio = 0.0  # largest |f_x| / f_z of a held toe seen so far
+        self._tau = np.zeros(n)  # canonical applied torque (before the mode's motor mask)
+        self._motor_swap = np.array([bm.motors.index(swap_name(m)) for m in bm.motors], dtype=int)
+        self._ix = bm.idx("base_x")
+        self._set_mode()
+
+    # ---- state ------------------------------------------------------------------------------
+    @property
+    def phase(self) -> Phase:
+        return self.bm.mechanism.phases[self.k]
+
+    @property
+    def q(self) -> np.ndarray:
+        """Physical q (m, rad)."""
+        return self._physical(self._x[: self._n])
+
+    @property
+    def v(self) -> np.ndarray:
+        """Physical v (m/s, rad/s)."""
+        return self._physical(self._x[self._n: 2 * self._n])
+
+    def canonical_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._x[: self._n].copy(), self._x[self._n: 2 * self._n].copy()
+
+    def measure(self) -> Measurement:
+        """The sensors now: physical state, toes on the ground, latched joints."""
+        return Measurement(self.t, self.q, self.v, frozenset(self._name(c) for c in self._mode.contacts),
+                           frozenset(self._name(j) for j in self._mode.locked))
+
+    def toe_forces(self) -> dict[str, np.ndarray]:
+        """Ground force on each toe in contact (N, world x and z; physical names) at the current state and torque."""
+        ev = self._ev
+        return {self._name(t): f.copy() for t, f in ev.forces.items()}
+
+    # ---- stepping ---------------------------------------------------------------------------
+    def advance(self, tau: np.ndarray, duration: float) -> list[PlantEvent]:
+        """Hold ``tau`` (physical, full length, N m; only the current mode's motors act) for ``duration`` s.
+
+        Returns the events of the interval. After a failure the plant stops (``failed`` is set)
+        and further calls return ``[]``.
+        """
+        if self.failed is not None:
+            return []
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (self._n,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f"{self.bm.name}: torque must be {self._n} finite numbers, got {tau!r}")
+        self._tau = tau[self.bm.swap_permutation] if self.step % 2 else tau.copy()
+        self._ev_refresh()
+        n_before = len(self.events)
+        t_end = self.t + duration
+        switches = 0
+        while self.failed is None and t_end - self.t > 1e-12:
+            h = min(self.opts.dt, t_end - self.t)
+            if self._substep(h):
+                switches += 1
+                if switches > _MAX_SWITCHES:
+                    self._fail("chatter", f"over {_MAX_SWITCHES} mode switches in {duration} s")
+            if self.failed is None:
+                self._track_friction()
+        return self.events[n_before:]
+
+    def push(self, impulse: float) -> PlantEvent | None:
+        """A horizontal impulse on the hip (N s, + forward), keeping the held contacts and locks.
+
+        The velocity jumps as a plastic impact with the generalized impulse ``impulse`` on base_x:
+        M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0. A push whose ground impulse would pull a toe
+        or leave the friction cone is a failure (the toe would lift or slide).
+        """
+        if self.failed is not None:
+            return None
+        bm, n = self.bm, self._n
+        q, v = self._x[:n], self._x[n: 2 * n]
+        dv = np.zeros(n)
+        dv[self._ix] = impulse
+        M = pin.crba(bm.model, self.data, q)
+        v_free = v + np.linalg.solve(M, dv)
+        try:
+            res = impact_map(bm, self.data, q, v_free, self._mode)
+        except SingularConstraintError as exc:
+            self._fail("push", str(exc))
+            return None
+        for toe in self._mode.contacts:
+            lx, lz = res.toe_impulse(toe)
+            if lz < -1e-12:
+                self._fail("push_lift", f"the push needs a pulling ground impulse {lz:.3g} N s on {self._name(toe)}")
+                return None
+            if abs(lx) > bm.friction * lz + 1e-12:
+                self._fail("push_slip", f"the push needs a ground impulse outside the friction cone on {self._name(toe)} "
+                                        f"(|{lx:.3g}| > {bm.friction} x {lz:.3g} N s): the toe would slide")
+                return None
+        self._x[n: 2 * n] = res.v_plus
+        ev = self._record("push", "base_x", self.phase.name, res.impulse, res.rows, res.energy_loss)
+        self._ev_refresh()
+        return ev
+
+    # ---- internals --------------------------------------------------------------------------
+    def _name(self, name: str) -> str:
+        return swap_name(name) if self.step % 2 else name
+
+    def _physical(self, a: np.ndarray) -> np.ndarray:
+        return a[self.bm.swap_permutation].copy() if self.step % 2 else a.copy()
+
+    def _set_mode(self) -> None:
+        ph = self.phase
+        self._mode = ConstraintSet(ph.contacts, ph.locked + self.held)
+        mode_phase = ph if not self.held else dataclasses.replace(ph, constraints=self._mode)
+        self._guards: list[Guard] = phase_guards(self.bm, mode_phase, self.opts.fall_height, self.held)
+        self._mask = np.zeros(self._n)
+        self._mask[[self.bm.idx(m) for m in ph.motors]] = 1.0
+        self._motor_mask = self._mask[self.bm.motor_indices]
+        self._ev_refresh()
+
+    def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, Evaluation]:
+        """(xdot, guard evaluation) at the augmented state x under the held torque."""
+        bm, n = self.bm, self._n
+        q, v = x[:n], x[n: 2 * n]
+        tau = self._tau * self._mask
+        acc = forward_dynamics(bm, self.data, q, v, tau, self._mode)
+        ground = self.opts.ground
+        toe_z = {}
+        for toe, fid in bm.toe_frame.items():
+            p = self.data.oMf[fid].translation
+            toe_z[toe] = float(p[2]) - ground.height(float(p[0]))
+        mode = self._mode
+        forces = {toe: acc.forces[2 * i: 2 * i + 2] for i, toe in enumerate(mode.contacts)}
+        nc = 2 * len(mode.contacts)
+        locks = {j: float(acc.forces[nc + i]) for i, j in enumerate(mode.locked)}
+        q_guard = q.copy()
+        q_guard[bm.idx("base_z")] -= ground.height(float(q[self._ix]))
+        ev = Evaluation(q_guard, v, forces, toe_z, locks)
+        mi = bm.motor_indices
+        power = np.abs(v[mi] * tau[mi])
+        return np.concatenate([v, acc.qdd, power]), ev
+
+    def _ev_refresh(self) -> None:
+        self._f0, self._ev = self._evaluate(self._x)
+        self._g0 = guard_values(self._guards, self._ev)
+
+    def _rk4(self, x0: np.ndarray, k1: np.ndarray, h: float) -> np.ndarray:
+        k2 = self._evaluate(x0 + 0.5 * h * k1)[0]
+        k3 = self._evaluate(x0 + 0.5 * h * k2)[0]
+        k4 = self._evaluate(x0 + h * k3)[0]
+        return x0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _guard_at(self, x0: np.ndarray, k1: np.ndarray, s: float, i: int) -> float:
+        x = self._rk4(x0, k1, s) if s > 0 else x0
+        return float(self._guards[i].fn(self._evaluate(x)[1]))
+
+    def _root(self, x0: np.ndarray, k1: np.ndarray, h: float, i: int, g0: float, g1: float) -> float:
+        """Step length s in [0, h] at which guard i reaches zero (Illinois regula falsi)."""
+        if g0 <= 0.0:
+            return 0.0
+        a, b, ga, gb = 0.0, h, g0, g1
+        side = 0
+        for _ in range(60):
+            if b - a <= self.opts.event_tol:
+                break
+            s = (a * gb - b * ga) / (gb - ga)
+            if not a < s < b:
+                s = 0.5 * (a + b)
+            gs = self._guard_at(x0, k1, s, i)
+            if gs > 0.0:
+                a, ga = s, gs
+                if side == -1:
+                    gb *= 0.5
+                side = -1
+            else:
+                b, gb = s, gs
+                if side == 1:
+                    ga *= 0.5
+                side = 1
+        return b
+
+    def _substep(self, h: float) -> bool:
+        """One RK4 substep of length h; returns True if an event (mode switch) happened in it."""
+        x0, k1, g0 = self._x, self._f0, self._g0
+        x1 = self._rk4(x0, k1, h)
+        f1, ev1 = self._evaluate(x1)
+        g1 = guard_values(self._guards, ev1)
+        crossed = np.flatnonzero((g1 < -_ENTRY_TOL) | ((g1 < 0.0) & (g1 < g0)))
+        if len(crossed) == 0:
+            self._accept(x1, h, f1, ev1, g1)
+            return False
+        roots = [(self._root(x0, k1, h, int(i), float(g0[i]), float(g1[i])), _PRIORITY[self._guards[i].kind], int(i))
+                 for i in crossed]
+        s, _, i = min(roots)
+        hit = self._guards[i]
+        end = self.phase.end
+        if hit.name == f"slip:{end.target}" and end.kind == "take_off":
+            # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone: a
+            # cone exit in the last microseconds of unloading is the take-off, not a slip.
+            for s2, _, i2 in roots:
+                if self._guards[i2].kind == "end" and s2 - s <= _TAKE_OFF_TIE:
+                    hit = self._guards[i2]
+        x = self._rk4(x0, k1, s) if s > 0 else x0.copy()
+        f, ev = self._evaluate(x)
+        self._accept(x, s, f, ev, guard_values(self._guards, ev))
+        if hit.kind == "end" and end.kind == "touch_down":
+            z = ev.toe_z[end.target]
+            if abs(z) > 1e-6:  # the height jumped through zero: the toe met the step's edge, not its top
+                self._fail(f"stub:{end.target}", f"{self._name(end.target)} hit the edge of the ground step")
+                return True
+        if hit.kind == "flag":
+            self._fail(hit.name, hit.message)
+        elif hit.kind == "end":
+            self._end_phase()
+        else:
+            self._switch_stop(hit)
+        return True
+
+    def _accept(self, x, h, f, ev, g) -> None:
+        n = self._n
+        dw = x[2 * n:] - self._x[2 * n:]
+        self.work += dw[self._motor_swap] if self.step % 2 else dw
+        x = x.copy()
+        x[2 * n:] = 0.0
+        # the power entries of f stay valid: they do not depend on the work states
+        self._x, self._f0, self._ev, self._g0 = x, f, ev, g
+        self.t += h
+
+    def _track_friction(self) -> None:
+        mu_ratio = 0.0
+        for fx, fz in self._ev.forces.values():
+            r = abs(fx) / fz if fz > 1e-9 else (0.0 if abs(fx) < 1e-9 else math.inf)
+            mu_ratio = max(mu_ratio, r)
+        end = self.phase.end
+        if end.kind == "take_off":  # the unloading toe's ratio at its last instants is not a grip demand
+            fx, fz = self._ev.forces.get(end.target, (0.0, 1.0))
+            if fz < 0.05 * self.bm.total_mass * self.bm.gravity:
+                others = [abs(f[0]) / f[1] for t, f in self._ev.forces.items() if t != end.target and f[1] > 1e-9]
+                mu_ratio = max(others, default=0.0)
+        self.max_friction_ratio = max(self.max_friction_ratio, mu_ratio)
+
+    def _fail(self, name: str, message: str) -> None:
+        self.failed = PlantFlag(self.t, self.step, self.phase.name, name, message)
+
+    def _record(self, kind, target, after, impulse, rows, loss) -> PlantEvent:
+        def row(r):
+            name, dot, axis = r.partition(".")
+            return self._name(name) + dot + axis
+
+        ev = PlantEvent(self.t, self.step, kind, self._name(target), self.phase.name, after,
+                        [float(x) for x in np.asarray(impulse)], [row(r) for r in rows], float(loss))
+        self.events.append(ev)
+        return ev
+
+    def _end_phase(self) -> None:
+        bm, n, mech = self.bm, self._n, self.bm.mechanism
+        phase = self.phase
+        q, v = self._x[:n], self._x[n: 2 * n]
+        try:
+            res = event_map(bm, self.data, self.k, q, v)
+        except (ImpactError, SingularConstraintError) as exc:
+            released = self._released_touch_down(q, v) if self.opts.release_pulling_toe else None
+            if released is None:
+                self._fail(f"impact:{phase.end.kind}", str(exc))
+            return
+        after = mech.phases[(self.k + 1) % len(mech.phases)].name
+        if res is None:
+            self._record(phase.end.kind, phase.end.target, after, [], [], 0.0)
+        else:
+            self._x[n: 2 * n] = res.v_plus
+            self._record(phase.end.kind, phase.end.target, after, res.impulse, res.rows, res.energy_loss)
+        self.k += 1
+        self.held = ()
+        if self.k == len(mech.phases):
+            q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
+            self._x[:n], self._x[n: 2 * n] = q2, v2
+            self.k = 0
+            self.step += 1
+        self._set_mode()
+
+    def _released_touch_down(self, q: np.ndarray, v: np.ndarray) -> ImpactResult | None:
+        """The touch-down with the pulling held toe released (and the next phase, its take-off, skipped).
+
+        Only when the schedule's next phase ends with that toe's take-off, the toe is pulled by the
+        impact that holds it, and the impact without it is admissible (the released toe lifts, the
+        new toe's impulse is in the friction cone; :func:`biped.dynamics.impact.touch_down_map`).
+        Records the touch-down and the take-off at the same instant; None if it does not apply.
+        """
+        bm, mech, n = self.bm, self.bm.mechanism, self._n
+        k, phase = self.k, self.phase
+        if phase.end.kind != "touch_down" or k + 1 >= len(mech.phases):
+            return None
+        nxt = mech.phases[k + 1]
+        if nxt.end.kind != "take_off":
+            return None
+        old = nxt.end.target
+        full = mech.impact_constraints(k)
+        try:
+            res_full = impact_map(bm, self.data, q, v, full)
+            if res_full.toe_impulse(old)[1] >= -1e-9:
+                return None  # the toe is not pulled: the failure is something else
+            cset = ConstraintSet(tuple(c for c in full.contacts if c != old), full.locked)
+            stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
+            res, _held = touch_down_map(bm, self.data, q, v, cset, phase.end.target, (old,), stops)
+        except (ImpactError, SingularConstraintError):
+            return None
+        if res.friction_ratio(phase.end.target) > bm.friction:
+            return None
+        self._x[n: 2 * n] = res.v_plus
+        self._record("touch_down", phase.end.target, nxt.name, res.impulse, res.rows, res.energy_loss)
+        self.k += 1
+        self._record("take_off", old, mech.phases[(self.k + 1) % len(mech.phases)].name, [], [], 0.0)
+        self.events[-1].phase_before = nxt.name
+        self.k += 1
+        self.held = ()
+        if self.k == len(mech.phases):
+            q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
+            self._x[:n], self._x[n: 2 * n] = q2, v2
+            self.k = 0
+            self.step += 1
+        self._set_mode()
+        return res
+
+    def _switch_stop(self, hit: Guard) -> None:
+        n = self._n
+        joint = hit.name.split(":", 1)[1]
+        q, v = self._x[:n], self._x[n: 2 * n]
+        if hit.kind == "stop":
+            cset = ConstraintSet(self._mode.contacts, self._mode.locked + (joint,))
+            try:
+                res = lock_map(self.bm, self.data, q, v, cset, joint)
+            except (ImpactError, SingularConstraintError) as exc:
+                self._fail(f"impact:stop:{joint}", str(exc))
+                return
+            self._x[n: 2 * n] = res.v_plus
+            self.held = self.held + (joint,)
+            self._record("stop_strike", joint, self.phase.name, res.impulse, res.rows, res.energy_loss)
+        else:
+            self.held = tuple(j for j in self.held if j != joint)
+            self._record("stop_release", joint, self.phase.name, [], [], 0.0)
+        self._set_mode()

@@ -1,0 +1,145 @@
+"""The stepping plant (dynamics/plant.py) against the hybrid simulator, and its disturbances, by invariants."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from states import model, single_support_state
+
+from biped.control.gaitfile import read_gait
+from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model, scaled_params
+from biped.dynamics.simulate import simulate
+from biped.robots.params import load_params
+
+GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"
+DT = 1e-3  # s, control period of the zero-order hold
+
+
+@lru_cache(maxsize=None)
+def zoh_ticks():
+    """The kneed gait's torque sampled at each 1 ms tick (the zero-order hold a controller would apply)."""
+    g = read_gait(GAIT)
+    T = np.concatenate([p.t for p in g.phases])
+    TAU = np.vstack([p.tau for p in g.phases])
+    ticks = np.array([[np.interp(k * DT, T, TAU[:, j]) for j in range(TAU.shape[1])] for k in range(260)])
+    return g, ticks
+
+
+def test_plant_matches_the_simulator_under_a_zero_order_hold_torque():
+    """Same physics: with the same piecewise-constant torque the plant (RK4 0.1 ms, located events)
+    and the simulator (DOP853 1e-10) end the step at the same instant, with the same motor work
+    and the same (strict) impact verdict."""
+    g, ticks = zoh_ticks()
+    bm = model("kneed")
+    q0, v0 = g.phases[0].q[0], g.phases[0].v[0]
+    res = simulate(bm, q0, v0, lambda t, q, v, ph, st: ticks[min(int(math.floor(t / DT + 1e-9)), len(ticks) - 1)])
+    plant = Plant(bm, q0, v0, PlantOptions(release_pulling_toe=False))
+    for k in range(len(ticks)):
+        plant.advance(ticks[k], DT)
+        if plant.failed:
+            break
+    assert res.flags and plant.failed is not None
+    assert plant.failed.name == res.flags[0].name
+    assert plant.failed.t == pytest.approx(res.flags[0].t, abs=1e-7)
+    assert plant.work == pytest.approx(res.work, abs=1e-5)
+
+
+def test_released_touch_down_keeps_the_new_toe_and_lifts_the_old():
+    """With the unilateral rule, the same touch-down releases the pulled toe: double support lasts
+    zero time, the new toe holds (J v+ = 0) and the old toe is off the ground, not through it."""
+    g, ticks = zoh_ticks()
+    bm = model("kneed")
+    plant = Plant(bm, g.phases[0].q[0], g.phases[0].v[0])
+    for k in range(len(ticks)):
+        evs = plant.advance(ticks[k], DT)
+        if evs:
+            break
+    assert plant.failed is None
+    assert [e.kind for e in evs] == ["touch_down", "take_off"] and evs[0].t == evs[1].t
+    assert evs[0].impulse[1] > 0 and abs(evs[0].impulse[0]) <= bm.friction * evs[0].impulse[1]
+    assert plant.step == 1 and plant.k == 0
+    q, v = plant.canonical_state()  # legs relabelled: the old stance toe is toe_right now
+    data = bm.create_data()
+    J = jacobian_at(bm, data, q, bm.mechanism.phases[0].constraints)
+    assert np.max(np.abs(J @ v)) < 1e-9
+    assert bm.toe_position(data, q, "toe_right")[1] > 0.0
+
+
+def test_push_is_a_contact_consistent_velocity_jump():
+    """M (v+ - v-) = P e_x + J^T Lambda with J v+ = 0: the stance toe stays put, and the robot's
+    horizontal momentum changes by the push plus the ground's horizontal impulse."""
+    bm = model("kneed")
+    cset = bm.mechanism.phases[0].constraints
+    q, v = single_support_state(bm, cset)
+    plant = Plant(bm, q, v)
+    data = bm.create_data()
+    M = pin.crba(bm.model, data, q)
+    ev = plant.push(0.5)
+    assert plant.failed is None and ev.kind == "push"
+    v1 = plant.canonical_state()[1]
+    J = jacobian_at(bm, data, q, cset)
+    assert np.max(np.abs(J @ v1)) < 1e-12
+    ix = bm.idx("base_x")
+    dp = (M @ (v1 - v))[ix]  # the base_x row of M is the total horizontal momentum
+    assert dp == pytest.approx(0.5 + ev.impulse[0], abs=1e-12)
+
+
+def test_ground_step_everywhere_is_the_flat_walk_shifted_up():
+    """A ground raised by H everywhere (step at x = -inf... here x = -100 m) with the state raised by
+    H is the flat-ground walk: same events at the same times."""
+    g, ticks = zoh_ticks()
+    bm = model("kneed")
+    q0, v0 = g.phases[0].q[0].copy(), g.phases[0].v[0]
+    runs = []
+    for H in (0.0, 0.01):
+        q = q0.copy()
+        q[bm.idx("base_z")] += H
+        plant = Plant(bm, q, v0, PlantOptions(ground=Ground(-100.0, H)))
+        for k in range(60):
+            plant.advance(ticks[k], DT)
+        runs.append(plant)
+    assert runs[0].failed is None and runs[1].failed is None
+    q_a, q_b = runs[0].canonical_state()[0], runs[1].canonical_state()[0]
+    q_b[bm.idx("base_z")] -= 0.01
+    assert q_a == pytest.approx(q_b, abs=1e-12)
+
+
+def test_a_toe_that_meets_the_step_edge_is_a_failure():
+    """A 3 cm step just ahead of the swing toe: it hits the step's face, not its top (a stub)."""
+    g, ticks = zoh_ticks()
+    bm = model("kneed")
+    plant = Plant(bm, g.phases[0].q[0], g.phases[0].v[0], PlantOptions(ground=Ground(0.10, 0.03)))
+    for k in range(len(ticks)):
+        plant.advance(ticks[k], DT)
+        if plant.failed:
+            break
+    assert plant.failed is not None
+    assert plant.failed.name.startswith(("stub:", "scuff:"))
+
+
+def test_mass_scale_scales_every_body():
+    p = load_params()
+    bm = plant_model("springy_shin", p, 1.1)
+    assert bm.total_mass == pytest.approx(1.1 * model("springy_shin").total_mass, rel=1e-12)
+    assert scaled_params(p, 0.9).thigh.inertia == pytest.approx(0.9 * p.thigh.inertia)
+    with pytest.raises(ValueError, match="positive"):
+        scaled_params(p, -1.0)
+
+
+def test_a_passive_robot_falls_and_the_plant_reports_it():
+    bm = model("kneed")
+    q, v = single_support_state(bm, bm.mechanism.phases[0].constraints)
+    plant = Plant(bm, q, v)
+    for _ in range(2000):
+        plant.advance(np.zeros(bm.nv), DT)
+        if plant.failed:
+            break
+    assert plant.failed is not None
+    t = plant.t
+    assert plant.advance(np.zeros(bm.nv), DT) == [] and plant.t == t

@@ -1,0 +1,73 @@
+"""Closed-loop walking (control/tracking.py, `biped track`): a few tracked steps of the kneed gait,
+fault injection in the loop, the run record and the command's errors."""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import pytest
+
+from biped.control.cli import main
+from biped.control.gaitfile import read_gait
+from biped.control.tracking import TrackOptions, run_tracking
+from biped.control.wbc import WBCGains
+
+GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"
+SUMMARY_KEYS = {"steps_completed", "fell", "tick_us_p50", "tick_us_p99", "qp_solve_us_p50", "qp_failures",
+                "max_friction_ratio", "cot", "deadline_misses"}
+
+
+@lru_cache(maxsize=None)
+def nominal_run():
+    return run_tracking(read_gait(GAIT), TrackOptions(steps=3))
+
+
+def test_tracked_kneed_gait_walks_several_steps():
+    rec = nominal_run()
+    s = rec["summary"]
+    assert s["steps_completed"] == 3 and not s["fell"] and s["failure"] is None
+    assert s["qp_failures"] == 0
+    assert s["max_friction_ratio"] <= s["friction"]
+    gait = read_gait(GAIT)
+    assert s["speed"] == pytest.approx(gait.velocity, rel=0.1)
+    assert s["cot"] > 0
+    kinds = [e["kind"] for e in rec["events"]]
+    assert kinds.count("touch_down") == 3
+
+
+def test_run_record_has_the_summary_and_per_tick_series():
+    rec = nominal_run()
+    assert rec["schema"] == "biped-track/1"
+    assert SUMMARY_KEYS <= set(rec["summary"])
+    ticks = rec["ticks"]
+    n = rec["summary"]["ticks"]
+    assert n > 0 and all(len(v) == n for v in ticks.values())
+    assert all(len(f) == 2 for f in ticks["forces"][0])
+    json.dumps(rec)  # JSON-ready
+
+
+def test_fault_injection_in_the_loop_is_reported_not_raised():
+    """Every QP asks for an impossible 10 kN normal force: the fallback runs each tick, the run ends
+    (whatever the robot does) and the record counts the failures."""
+    rec = run_tracking(read_gait(GAIT), TrackOptions(steps=1, max_time=0.03, gains=WBCGains(f_min=1e4)))
+    s = rec["summary"]
+    assert s["qp_failures"] == s["ticks"] > 0
+    assert sum(s["qp_failure_reasons"].values()) == s["qp_failures"]
+
+
+def test_track_command_writes_the_record(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--steps", "1", "--out", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert rec["summary"]["steps_completed"] == 1
+    assert "tick (state in -> torque out)" in capsys.readouterr().out
+
+
+def test_track_command_bad_input_is_a_one_line_error(tmp_path, capsys):
+    assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--mass-scale", "-1", "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "mass scale" in err and "Traceback" not in err
+    assert main(["track", "-m", "semi_compass", "--gait", str(GAIT), "--out", str(tmp_path / "x.json")]) == 2
+    assert "kneed gait" in capsys.readouterr().err
