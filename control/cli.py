@@ -122,9 +122,23 @@ def _cmd_optimize(args) -> int:
     unknown = [n for n in names if n not in by_name]
     if unknown:
         raise ValueError(f"--stages: unknown stage {unknown[0]!r}; stages are {', '.join(by_name)}")
+    stages = tuple(by_name[n] for n in names)
+    z0 = None
+    if args.warm_start:
+        import dataclasses
+
+        from biped.control.gaitfile import read_gait
+        from biped.control.initial_guess import guess_from_gait
+        from biped.control.transcription import GaitNLP
+
+        start = read_gait(args.warm_start)
+        first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=stages[0].cot_weight,
+                                                torque_weight=stages[0].torque_weight, substeps=stages[0].substeps))
+        z0 = first.with_slacks(guess_from_gait(first, start, time_scale=start.velocity / args.speed))
+        print(f"{bm.name}: warm start from {args.warm_start} ({start.velocity:.3f} m/s, COT {start.cot:.4f})")
     t0 = time.perf_counter()
     try:
-        nlp, z, results = optimize_gait(bm, opts, stages=tuple(by_name[n] for n in names),
+        nlp, z, results = optimize_gait(bm, opts, stages=stages, z0=z0,
                                         checkpoint_dir=args.checkpoint_dir, progress=print)
     except OptimizationFailed as exc:
         print(f"biped: optimization failed: {exc}", file=sys.stderr)
@@ -183,9 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
     p.add_argument("--out", default=None, help="gait file (default gaits/<mechanism>.json)")
     p.add_argument("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
+    p.add_argument("--warm-start", default=None, metavar="GAIT",
+                   help="start from this gait file (same mechanism; its clock is rescaled to --speed)")
     p.add_argument("--stages", default=None,
                    help="comma-separated subset of the solve stages, in order (default: all: "
-                        "feasible,min_cot_smooth,min_cot,refine)")
+                        "feasible,min_cot,refine)")
     p.set_defaults(func=_cmd_optimize)
 
     from biped.viz.cli import register

@@ -1,7 +1,8 @@
 """A kinematic first guess for the gait NLP: legs sweeping symmetrically at the target speed.
 
 Stance hip from +a to -a and swing hip from -a to +a over the step (rad), the stance knee
-slightly bent where it is free, the swing knee folding (a half sine) in the first
+slightly bent where it is free, the stance springs compressed by the robot's weight (shared in
+double support), a 5 ms swing-shin return where the schedule has one, the swing knee folding (a half sine) in the first
 single-support phase and straight where it is locked; the base is solved from the stance toe
 at the origin, velocities are finite differences of the node positions, torques zero and
 slacks zero. It only has to be a starting point: the NLP makes it dynamic, periodic and exact.
@@ -23,11 +24,20 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
     stride = 2.0 * L * np.sin(half_angle)
     T_step = stride / nlp.opts.speed
     is_ds = [len(p.contacts) == 2 for p in phases]
-    n_ss = len(phases) - sum(is_ds)
-    durations = [T_step * (ds_fraction if d else (1.0 - ds_fraction * sum(is_ds)) / n_ss) for d in is_ds]
+    short = [p.may_be_empty for p in phases]  # the springy swing-shin return: a few ms
+    n_ss = len(phases) - sum(is_ds) - sum(short)
+    t_short = 0.005
+    durations = [t_short if s else T_step * (ds_fraction if d else (1.0 - ds_fraction * sum(is_ds)) / n_ss)
+                 - (0.0 if d else t_short * sum(short) / n_ss) for d, s in zip(is_ds, short)]
     z = np.zeros(nlp.n)
     t0 = 0.0
-    first_ss = next(i for i, d in enumerate(is_ds) if not d)
+    first_ss = next(i for i, (d, s) in enumerate(zip(is_ds, short)) if not d and not s)
+    # a swing knee that locks straight starts (released) and ends (locking) at 0
+    swing_base = 0.0 if phases[first_ss].end.kind == "knee_lock" else stance_knee
+    springs = {s.joint: s for s in bm.springs}
+    k = next(iter(springs.values())).stiffness if springs else np.inf
+    sag = bm.total_mass * bm.gravity / k  # m, a spring carrying the robot's weight
+    stroke = bm.upper_limit[bm.idx("shin_left")] if "shin_left" in bm.index else 0.0
     for p, ph in enumerate(phases):
         T = durations[p]
         z[nlp.T_idx[p]] = T
@@ -41,7 +51,10 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
                 elif side == "left" or is_ds[p]:
                     joints[j] = stance_knee
                 else:
-                    joints[j] = stance_knee + swing_fold * np.sin(np.pi * min(1.0, (t0 + T * i / S) / sum(durations[: first_ss + 1])))
+                    joints[j] = swing_base + swing_fold * np.sin(np.pi * min(1.0, (t0 + T * i / S) / sum(durations[: first_ss + 1])))
+            for side, j in (("left", "shin_left"), ("right", "shin_right")):
+                if j in bm.index and j not in ph.locked and (side == "left" or is_ds[p]):
+                    joints[j] = min(sag / (2.0 if is_ds[p] else 1.0), stroke)
             q, _ = stance_state(bm, joints, {}, toe="toe_left")
             qs.append(q)
         qs = np.asarray(qs)
@@ -49,3 +62,32 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
         z[nlp.X_idx[p]] = np.hstack([qs, vs])
         t0 += T
     return np.clip(z, nlp.lower, nlp.upper)
+
+
+def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
+    """The NLP's durations, node states and node torques read off a gait file (``Gait``).
+
+    Each phase's samples are interpolated linearly at the NLP's node times (the file's own
+    nodes when it was written with the same number of segments). ``time_scale`` stretches the
+    clock (durations x s, velocities / s): a gait of speed c0 becomes a guess for speed
+    c0 / s with the same stride. Slacks are zero (see ``GaitNLP.with_slacks``).
+    """
+    bm, S = nlp.bm, nlp.opts.segments
+    if gait.mechanism != bm.name or tuple(gait.joints) != tuple(bm.joint_names):
+        raise ValueError(f"gait file is for {gait.mechanism} with joints {list(gait.joints)}, not {bm.name}")
+    names = [p.name for p in nlp.phases]
+    if [p.name for p in gait.phases] != names:
+        raise ValueError(f"gait file phases {[p.name for p in gait.phases]} differ from the schedule's {names}")
+    if not time_scale > 0:
+        raise ValueError(f"time_scale must be positive, got {time_scale}")
+    z = np.zeros(nlp.n)
+    for p, gp in enumerate(gait.phases):
+        t0, T = float(gp.t[0]), float(gp.t[-1] - gp.t[0])
+        ts = t0 + T * np.arange(S + 1) / S
+        q = np.column_stack([np.interp(ts, gp.t, gp.q[:, j]) for j in range(nlp.nv)])
+        v = np.column_stack([np.interp(ts, gp.t, gp.v[:, j]) for j in range(nlp.nv)]) / time_scale
+        u = np.column_stack([np.interp(ts, gp.t, gp.tau[:, j]) for j in nlp.motor_idx[p]])
+        z[nlp.T_idx[p]] = T * time_scale
+        z[nlp.X_idx[p]] = np.hstack([q, v])
+        z[nlp.U_idx[p]] = u
+    return z

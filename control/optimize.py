@@ -111,8 +111,13 @@ def optimize(
     checkpoint: str | Path | None = None,
     checkpoint_every: int = 10,
     progress: Callable[[str], None] | None = print,
+    warm: bool = False,
 ) -> OptimizationResult:
-    """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed."""
+    """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed.
+
+    ``warm``: z0 is a converged point of a neighbouring problem (the previous stage), so IPOPT
+    starts from it nearly as is (small bound push, small initial barrier) instead of moving it
+    well inside its bounds."""
     import cyipopt
 
     ck = Path(checkpoint) if checkpoint is not None else None
@@ -122,6 +127,7 @@ def optimize(
             if progress:
                 progress(f"  resuming from checkpoint {ck}")
             z0 = resumed
+            warm = True  # an iterate of this very problem: start from it as is
     z0 = np.clip(np.asarray(z0, dtype=float), nlp.lower, nlp.upper)
     cb = _Ipopt(nlp, progress, ck, checkpoint_every)
     prob = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=nlp.lower, ub=nlp.upper, cl=nlp.cl, cu=nlp.cu)
@@ -139,6 +145,9 @@ def optimize(
         "nlp_scaling_method": "gradient-based",
     }.items():
         prob.add_option(key, val)
+    if warm:
+        for key, val in {"bound_push": 1e-6, "bound_frac": 1e-6, "mu_init": 1e-4}.items():
+            prob.add_option(key, val)
     t0 = time.perf_counter()
     z, info = prob.solve(z0)
     wall = time.perf_counter() - t0
@@ -164,31 +173,24 @@ class Stage:
     cot_weight: float
     torque_weight: float
     substeps: int
-    max_iter: int
-    power_smoothing: float = 2e-3  # W
+    max_iter: int  # per IPOPT run
+    restarts: int = 2  # runs that hit max_iter are restarted from their last iterate this often
+    project: bool = False  # objective: distance to the previous stage's gait (a projection), not COT
 
 
 DEFAULT_STAGES = (
     Stage("feasible", cot_weight=0.0, torque_weight=1e-2, substeps=3, max_iter=400),
-    Stage("min_cot_smooth", cot_weight=1.0, torque_weight=1e-4, substeps=3, max_iter=600, power_smoothing=0.1),
-    Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=800, power_smoothing=5e-3),
-    Stage("refine", cot_weight=1.0, torque_weight=1e-5, substeps=10, max_iter=400, power_smoothing=5e-3),
+    Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=300, restarts=3),
+    Stage("refine", cot_weight=0.0, torque_weight=0.0, substeps=8, max_iter=300, project=True),
 )
-
-
-def set_works(nlp: GaitNLP, z: np.ndarray) -> np.ndarray:
-    """The segment-work variables at the works the segments integrate to (J)."""
-    z = z.copy()
-    for w_idx, w in zip(nlp.W_idx, nlp.segment_works(z)):
-        z[w_idx] = w
-    return z
 
 
 def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
                   progress: Callable[[str], None] | None = print, intermediate_violation: float = 1e-3):
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
 
-    Returns (nlp of the last stage, z, list of per-stage OptimizationResult). Raises
+    ``z0`` is a variable vector of the first stage's NLP layout. Returns (nlp of the last stage, z,
+    list of per-stage OptimizationResult). Raises
     OptimizationFailed if the last stage fails, or an earlier one ends with a violation above
     ``intermediate_violation`` (its checkpoint keeps the last iterate for a resume).
     """
@@ -200,27 +202,46 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
     base = opts or TranscriptionOptions()
     results = []
     z = z0
-    nlp = None
+    nlp = prev = None
     for k, st in enumerate(stages):
         nlp = GaitNLP(bm, dataclasses.replace(base, cot_weight=st.cot_weight, torque_weight=st.torque_weight,
-                                              substeps=st.substeps, power_smoothing=st.power_smoothing))
+                                              substeps=st.substeps))
         if z is None:
-            z = kinematic_guess(nlp)
-        z = set_works(nlp, z)
+            z = nlp.with_slacks(kinematic_guess(nlp))
+        else:
+            z = nlp.with_slacks(z, prev or nlp)
+        if st.project:
+            nlp.set_anchor(z)
+        prev = nlp
         ck = Path(checkpoint_dir) / f"{bm.name}.{k}-{st.name}.npz" if checkpoint_dir is not None else None
         if progress:
             progress(f"{bm.name}: stage {k + 1}/{len(stages)} '{st.name}' ({nlp.n} variables, {nlp.m} constraints)")
         final = k == len(stages) - 1
-        try:
-            res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress)
-        except OptimizationFailed as exc:
-            # An intermediate stage is a continuation step: an unfinished but nearly feasible
-            # iterate is a fine start for the next one. The last stage must converge.
-            if final or exc.result.violation > intermediate_violation:
-                raise
-            res = exc.result
-            if progress:
-                progress(f"  stage '{st.name}' stopped unconverged ({res.message}); continuing from its iterate")
+        iters = 0
+        for attempt in range(st.restarts + 1):
+            try:
+                res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress,
+                               warm=k > 0 or z0 is not None or attempt > 0)
+                break
+            except OptimizationFailed as exc:
+                res = exc.result
+                # L-BFGS IPOPT on this NLP sometimes wanders near the optimum; a fresh run from
+                # the last iterate (new quasi-Newton memory, small barrier) usually finishes it.
+                if res.status == -1 and attempt < st.restarts:
+                    iters += res.iterations
+                    z = res.z
+                    if progress:
+                        progress(f"  stage '{st.name}': {res.iterations} iterations without convergence; "
+                                 f"restart {attempt + 1}/{st.restarts} from the last iterate")
+                    continue
+                # An intermediate stage is a continuation step: an unfinished but nearly feasible
+                # iterate is a fine start for the next one. The last stage must converge.
+                if final or res.violation > intermediate_violation:
+                    raise
+                if progress:
+                    progress(f"  stage '{st.name}' stopped unconverged ({res.message}); continuing from its iterate")
+                break
+        res.iterations += iters
         if progress:
             progress(f"  {res.message} after {res.iterations} iterations, {res.wall_time:.1f} s; "
                      f"COT on nodes {nlp.cot_on_nodes(res.z):.5f}, violation {res.violation:.1e}")

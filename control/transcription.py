@@ -1,16 +1,20 @@
 """Our gait NLP: multiple shooting over the mechanism's phase sequence, with exact periodicity.
 
-Per phase p of the schedule (one step, left leg in stance):
+Per phase p of the schedule (one step, left leg in stance; the sequence is fixed, so a phase the
+schedule allows to be empty, the springy swing-shin return, is kept with a short minimum
+duration and its ending stop strike):
 
 - a duration T_p (s);
 - states x_{p,0..S} = [q, v] at S + 1 equally spaced nodes;
 - motor torques u_{p,0..S} at the same nodes (N m), linear in time between nodes: the torque
   knots sit on the nodes, so the exported samples (a 1 kHz grid plus every node time) carry the
   applied torque exactly under linear interpolation;
-- the motor work W_{p,i} of each segment (J), integrated along the shooting integrator as an
-  extra state, W' = sum_m sqrt((qdot_m u_m)^2 + eps^2): Eq. 11 with |.| smoothed by eps (W),
-  which over-reports by at most eps per motor; the objective is sum(W) / (m g stride), Eq. 12.
-  The exported gait reports the exact COT of its samples.
+- when the objective has a COT term: the motor powers' positive and negative parts as slack
+  variables s+, s- >= 0 (W) at every RK4 substep point of every segment, with
+  s+ - s- = qdot_m u_m there, so |qdot_m u_m| <= s+ + s- exactly and the optimum makes it an
+  equality; the motor work (Eq. 11) is the trapezoid of sum_m (s+ + s-) over those points and
+  the objective is that work / (m g stride), Eq. 12. No smoothing of |.| is involved; the
+  exported gait reports the exact COT of its 1 kHz samples.
 
 Constraints (all as equalities or inequalities of a sparse NLP):
 
@@ -25,11 +29,15 @@ Constraints (all as equalities or inequalities of a sparse NLP):
 - periodicity: the relabelled (legs swapped, base_x shifted by the stride) post-map end state
   equals the start state: exact equality, no penalty;
 - average speed = stride / sum(T_p) = the target (m/s);
-- path constraints at the nodes: normal forces >= 0, friction cone, swing toes above the ground,
-  and as bounds: torque and rate limits, knee >= 0 (no hyperextension), spring in its stroke.
+- path constraints at the nodes and at the interior RK4 substep points: normal forces >= 0,
+  friction cone, swing toes above the ground, free knees not hyperextended, free springs
+  inside their stroke; and as bounds at the nodes: torque and rate limits, knee >= 0 (no
+  hyperextension), spring in its stroke.
 
-Jacobians are forward differences of small dense blocks (one per segment, event, node), so the
-sparsity is exact; the Hessian is IPOPT's limited-memory approximation.
+Jacobians are exact in sparsity, block by block: the shooting segments (the bulk of the work)
+by forward sensitivities of the RK4 steps through Pinocchio's analytic dynamics derivatives
+(:mod:`biped.dynamics.derivatives`); the small blocks of events, impact maps, periodicity and
+node path rows by central differences. The Hessian is IPOPT's limited-memory approximation.
 """
 
 from __future__ import annotations
@@ -40,12 +48,15 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from biped.dynamics.derivatives import forward_dynamics_derivatives
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics
 from biped.robots.mechanisms import Phase, swap_name as _swap
 
-_FD_EPS = 1e-7
+_FD_EPS = 1e-6  # central differences of the small blocks without an analytic Jacobian
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_SLACK_ROW = np.array([[-1.0, 1.0]])  # d(power - s+ + s-)/d(s+, s-)
 
 
 @dataclass(frozen=True)
@@ -54,12 +65,28 @@ class TranscriptionOptions:
     segments: int = 12  # shooting segments per phase
     substeps: int = 4  # RK4 steps per segment
     min_duration: float = 0.02  # s, per phase
+    min_short_duration: float = 1e-3  # s, phases the schedule allows to be empty (the springy shin return)
     max_duration: float = 0.8  # s, per phase
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
-    power_smoothing: float = 2e-3  # W, eps of the smoothed |power|
     impulse_margin: float = 1e-4  # N s, normal impulses of held toes at least this (robust to re-simulation)
     release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
+    friction_margin: float = 0.05  # the NLP's cone is mu (1 - margin): room for a replay's drift
+    lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above 4 s (1 - s) x this
+    analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
+
+
+@dataclass(frozen=True)
+class _SegmentSpec:
+    """What the rows of one shooting segment contain besides its defect."""
+
+    knees: list[int]  # free knees: above their limit at the interior points
+    shins: list[int]  # free springs: inside their stroke at the interior points
+    toes_in: list[str]  # toes off the ground: above it at the interior points
+    contacts: tuple[str, ...]  # toes on the ground: force pushing and in the cone at the interior points
+    power: bool  # the motor powers at every substep point (for the slacks)
+    segment: int = 0  # index of the segment in its phase
+    locking: int = -1  # index of the knee the phase's end locks (-1: none)
 
 
 @dataclass
@@ -70,6 +97,7 @@ class _Block:
     cols: np.ndarray  # variable indices
     fn: Callable[[np.ndarray], np.ndarray]  # values of the rows from z[cols]
     linear: np.ndarray | None = None  # constant Jacobian (rows x cols) if the block is linear
+    jac: Callable[[np.ndarray], np.ndarray] | None = None  # analytic Jacobian (rows x cols), if any
 
 
 class GaitNLP:
@@ -80,17 +108,15 @@ class GaitNLP:
         self.opts = opts or TranscriptionOptions()
         self.data = bm.create_data()
         mech = bm.mechanism
-        if any(p.may_be_empty for p in mech.phases):
-            raise NotImplementedError(
-                f"{bm.name}: phases that may be empty (the springy swing-shin return) are not transcribed yet"
-            )
         self.phases: tuple[Phase, ...] = mech.phases
         self.nv = bm.nv
         self.nx = 2 * bm.nv
         S = self.opts.segments
         # ---- variable layout ---------------------------------------------------------
         n = 0
-        self.T_idx, self.X_idx, self.U_idx, self.W_idx, self.motor_idx = [], [], [], [], []
+        self.T_idx, self.X_idx, self.U_idx, self.P_idx, self.motor_idx = [], [], [], [], []
+        self.has_power = self.opts.cot_weight > 0.0
+        npt = self.opts.substeps + 1  # power points per segment: the substep ends, both segment ends
         for ph in self.phases:
             nm = len(ph.motors)
             self.T_idx.append(n)
@@ -99,10 +125,15 @@ class GaitNLP:
             n += (S + 1) * self.nx
             self.U_idx.append(np.arange(n, n + (S + 1) * nm).reshape(S + 1, nm))
             n += (S + 1) * nm
-            self.W_idx.append(np.arange(n, n + S))
-            n += S
+            npw = S * npt * nm * 2 if self.has_power else 0
+            # slacks [segment, point, motor, (+, -)] (W)
+            self.P_idx.append(np.arange(n, n + npw).reshape(S, npt, nm, 2) if self.has_power
+                              else np.zeros((S, npt, nm, 2), dtype=int)[:0])
+            n += npw
             self.motor_idx.append(np.array([bm.idx(m) for m in ph.motors], dtype=int))
         self.n = n
+        self.anchor: tuple[np.ndarray, np.ndarray, float] | None = None  # see set_anchor
+        self.mu = bm.friction * (1.0 - self.opts.friction_margin)  # the cone the NLP holds
         self._build_bounds()
         self._build_constraints()
 
@@ -117,7 +148,9 @@ class GaitNLP:
         vlim = np.full(bm.nv, np.inf)
         vlim[bm.motor_indices] = bm.velocity_limit
         for p in range(len(self.phases)):
-            lo[self.T_idx[p]], hi[self.T_idx[p]] = o.min_duration, o.max_duration
+            short = self.phases[p].may_be_empty
+            lo[self.T_idx[p]] = o.min_short_duration if short else o.min_duration
+            hi[self.T_idx[p]] = o.max_duration
             X = self.X_idx[p]
             lo[X[:, : bm.nv]] = qlo
             hi[X[:, : bm.nv]] = qhi
@@ -136,18 +169,27 @@ class GaitNLP:
                 lo[X[:, bm.idx(j)]], hi[X[:, bm.idx(j)]] = -np.inf, np.inf
             if ph.end.kind in ("knee_lock", "joint_stop"):
                 lo[X[-1, bm.idx(ph.end.target)]] = -np.inf
+            if ph.end.kind == "knee_lock":  # no early touch of the limit: it would lock there
+                j = bm.idx(ph.end.target)
+                s = np.arange(1, self.opts.segments) / self.opts.segments
+                lo[X[1:-1, j]] = np.maximum(lo[X[1:-1, j]], self.lock_floor(s))
             for j in prev_locked:
                 jj = j if prev is not None else _swap(j)
                 if jj in bm.index:
                     lo[X[0, bm.idx(jj)]] = -np.inf
             lo[self.U_idx[p]] = -bm.torque_limit
             hi[self.U_idx[p]] = bm.torque_limit
-            lo[self.W_idx[p]] = 0.0
+            if self.has_power:
+                lo[self.P_idx[p]] = 0.0
         self.lower, self.upper = lo, hi
 
     def unpack(self, z: np.ndarray):
         """Per phase: (T, X (S+1, nx), U (S+1, nm))."""
         return [(float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]) for p in range(len(self.phases))]
+
+    def lock_floor(self, s):
+        """rad, the lowest a knee that locks at its phase's end may be at phase fraction s."""
+        return self.opts.lock_margin * 4.0 * np.asarray(s) * (1.0 - np.asarray(s))
 
     def full_tau(self, p: int, u: np.ndarray) -> np.ndarray:
         tau = np.zeros(self.nv)
@@ -161,21 +203,12 @@ class GaitNLP:
         return np.concatenate([x[nv:], acc.qdd])
 
     def rk4_segment(self, p: int, x: np.ndarray, u0: np.ndarray, u1: np.ndarray, h: float,
-                    with_work: bool = False, inner: list | None = None):
-        """Integrate one segment of duration h with u linear from u0 to u1 (RK4, substeps).
+                    inner: list | None = None) -> np.ndarray:
+        """Integrate one segment of duration h (s) with u linear from u0 to u1 (RK4, substeps).
 
-        With ``with_work`` also returns the segment's smoothed motor work (J); ``inner``, if given,
-        receives the states at the interior substep ends."""
+        ``inner``, if given, receives the states at the interior substep ends."""
         m = self.opts.substeps
         dt = h / m
-        mi = self.motor_idx[p]
-        nv = self.nv
-        eps2 = self.opts.power_smoothing ** 2
-
-        def pw(xx, u):
-            return float(np.sum(np.sqrt((xx[nv:][mi] * u) ** 2 + eps2)))
-
-        w = 0.0
         for k in range(m):
             a, b = k / m, (k + 0.5) / m
             c = (k + 1) / m
@@ -187,12 +220,139 @@ class GaitNLP:
             k3 = self.xdot(p, x3, ub)
             x4 = x + dt * k3
             k4 = self.xdot(p, x4, uc)
-            if with_work:
-                w += dt / 6.0 * (pw(x, ua) + 2 * pw(x2, ub) + 2 * pw(x3, ub) + pw(x4, uc))
             x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             if inner is not None and k < m - 1:
                 inner.append(x)
-        return (x, w) if with_work else x
+        return x
+
+    def point_powers(self, p: int, points: list[np.ndarray], u0: np.ndarray, u1: np.ndarray) -> np.ndarray:
+        """Motor powers qdot_m u_m (W) at a segment's substep points (start, interior ends, end)."""
+        mi, nv = self.motor_idx[p], self.nv
+        m = len(points) - 1
+        return np.array([xk[nv:][mi] * (u0 + (k / m) * (u1 - u0)) for k, xk in enumerate(points)])
+
+    def _xdot_jac(self, p: int, x: np.ndarray, u: np.ndarray):
+        """xdot, d xdot / dx (nx, nx), d xdot / du (nx, nm) and the constraint forces with their
+        derivatives (rows, nx) and (rows, nm), from Pinocchio's analytic dynamics derivatives."""
+        nv = self.nv
+        d = forward_dynamics_derivatives(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u),
+                                         self.phases[p].constraints)
+        A = np.zeros((self.nx, self.nx))
+        A[:nv, nv:] = np.eye(nv)
+        A[nv:, :nv] = d.dqdd_dq
+        A[nv:, nv:] = d.dqdd_dv
+        B = np.zeros((self.nx, len(self.motor_idx[p])))
+        B[nv:] = d.dqdd_dtau[:, self.motor_idx[p]]
+        Fx = np.hstack([d.dforces_dq, d.dforces_dv])
+        Fu = d.dforces_dtau[:, self.motor_idx[p]]
+        return np.concatenate([x[nv:], d.qdd]), A, B, d.forces, Fx, Fu
+
+    def segment_rows(self, p: int, zz: np.ndarray, spec: _SegmentSpec, jacobian: bool = False):
+        """The rows of one shooting segment from zz = [x_i, u_i, u_{i+1}, T]: -x_end (the defect's
+        integrator part), the motor powers at the substep points, and the interior path rows.
+
+        With ``jacobian`` returns (values, d values / d zz), the RK4 steps differentiated exactly
+        (forward sensitivities) through Pinocchio's dynamics derivatives."""
+        bm, nx, nv, S, m = self.bm, self.nx, self.nv, self.opts.segments, self.opts.substeps
+        nm = len(self.motor_idx[p])
+        x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: nx + 2 * nm], zz[-1]
+        dt = T / (S * m)
+        nz = len(zz)
+        ddt = np.zeros(nz)
+        ddt[-1] = 1.0 / (S * m)  # d dt / dz
+        points, dpoints, inner_f, inner_df = [x], [], [], []
+        DX = np.zeros((nx, nz))
+        DX[:, :nx] = np.eye(nx)
+        dpoints.append(DX)
+
+        def udz(alpha):
+            D = np.zeros((nm, nz))
+            D[:, nx: nx + nm] = (1 - alpha) * np.eye(nm)
+            D[:, nx + nm: nx + 2 * nm] = alpha * np.eye(nm)
+            return D
+
+        for k in range(m):
+            a, b, c = k / m, (k + 0.5) / m, (k + 1) / m
+            ua, ub, uc = u0 + a * (u1 - u0), u0 + b * (u1 - u0), u0 + c * (u1 - u0)
+            if not jacobian:
+                k1 = self.xdot(p, x, ua)
+                k2 = self.xdot(p, x + 0.5 * dt * k1, ub)
+                k3 = self.xdot(p, x + 0.5 * dt * k2, ub)
+                k4 = self.xdot(p, x + dt * k3, uc)
+                x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                points.append(x)
+                continue
+            Ua, Ub, Uc = udz(a), udz(b), udz(c)
+            k1, A1, B1, f1, F1x, F1u = self._xdot_jac(p, x, ua)
+            if k > 0:  # forces at the interior point (the state after substep k - 1)
+                inner_f.append(f1)
+                inner_df.append(F1x @ DX + F1u @ Ua)
+            dk1 = A1 @ DX + B1 @ Ua
+            x2 = x + 0.5 * dt * k1
+            D2 = DX + 0.5 * dt * dk1 + 0.5 * np.outer(k1, ddt)
+            k2, A2, B2, *_ = self._xdot_jac(p, x2, ub)
+            dk2 = A2 @ D2 + B2 @ Ub
+            x3 = x + 0.5 * dt * k2
+            D3 = DX + 0.5 * dt * dk2 + 0.5 * np.outer(k2, ddt)
+            k3, A3, B3, *_ = self._xdot_jac(p, x3, ub)
+            dk3 = A3 @ D3 + B3 @ Ub
+            x4 = x + dt * k3
+            D4 = DX + dt * dk3 + np.outer(k3, ddt)
+            k4, A4, B4, *_ = self._xdot_jac(p, x4, uc)
+            dk4 = A4 @ D4 + B4 @ Uc
+            ksum = k1 + 2 * k2 + 2 * k3 + k4
+            x = x + dt / 6.0 * ksum
+            DX = DX + dt / 6.0 * (dk1 + 2 * dk2 + 2 * dk3 + dk4) + np.outer(ksum, ddt) / 6.0
+            points.append(x)
+            dpoints.append(DX)
+        inner = points[1:-1]
+        vals = [-points[-1]]
+        jacs = [-dpoints[-1]] if jacobian else []
+        if spec.power:
+            mi = self.motor_idx[p]
+            for k, xk in enumerate(points):
+                alpha = k / m
+                uk = u0 + alpha * (u1 - u0)
+                vals.append(xk[nv:][mi] * uk)
+                if jacobian:
+                    jacs.append(uk[:, None] * dpoints[k][nv + mi] + xk[nv:][mi][:, None] * udz(alpha))
+        for k, xi in enumerate(inner):
+            for j in spec.knees:
+                floor = bm.lower_limit[j]
+                if j == spec.locking:
+                    floor = max(floor, float(self.lock_floor((spec.segment + (k + 1) / m) / S)))
+                vals.append([xi[j] - floor])
+                if jacobian:
+                    jacs.append(dpoints[k + 1][j][None])
+        for k, xi in enumerate(inner):
+            for j in spec.shins:
+                vals.append([xi[j] - bm.lower_limit[j], bm.upper_limit[j] - xi[j]])
+                if jacobian:
+                    jacs.append(np.vstack([dpoints[k + 1][j], -dpoints[k + 1][j]]))
+        for k, xi in enumerate(inner):
+            for t in spec.toes_in:
+                vals.append([self.toe_state(xi, t)[0][1]])
+                if jacobian:
+                    pin.computeJointJacobians(bm.model, self.data, xi[:nv])
+                    Jz = pin.getFrameJacobian(bm.model, self.data, bm.toe_frame[t], _LWA)[2]
+                    jacs.append((Jz @ dpoints[k + 1][:nv])[None])
+        if spec.contacts:  # ground forces at the interior points: pushing, inside the cone
+            mu = self.mu
+            for k, xi in enumerate(inner):
+                if jacobian:
+                    f, df = inner_f[k], inner_df[k]
+                else:
+                    f = self.forces(p, xi, u0 + ((k + 1) / m) * (u1 - u0))
+                for c in range(len(spec.contacts)):
+                    fx, fz = f[2 * c], f[2 * c + 1]
+                    vals.append([fz, mu * fz - fx, mu * fz + fx])
+                    if jacobian:
+                        dfx, dfz = df[2 * c], df[2 * c + 1]
+                        jacs.append(np.vstack([dfz, mu * dfz - dfx, mu * dfz + dfx]))
+        out = np.concatenate([np.ravel(v) for v in vals])
+        if not jacobian:
+            return out
+        return out, np.vstack(jacs)
 
     def forces(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         nv = self.nv
@@ -237,37 +397,57 @@ class GaitNLP:
 
         P = len(self.phases)
         for p, ph in enumerate(self.phases):
-            X, U, Wk, it = self.X_idx[p], self.U_idx[p], self.W_idx[p], self.T_idx[p]
+            X, U, it = self.X_idx[p], self.U_idx[p], self.T_idx[p]
             nm = len(ph.motors)
             # shooting defects: [x_{i+1}, W_i] - RK4(x_i, u_i, u_{i+1}, T/S) = 0 (RK part + linear part)
             for i in range(S):
                 cols = np.concatenate([X[i], U[i], U[i + 1], [it]])
 
                 # path constraints inside the segment, at the interior RK4 substep ends: free knees
-                # above their limit, toes off the ground above it (they would leak between nodes)
+                # above their limit, free springs inside their stroke, toes off the ground above it, ground forces pushing and inside
+                # the friction cone (they would leak between nodes)
                 knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in ph.locked]
+                shins = [bm.idx(j) for j in bm.joint_names if j.startswith("shin_") and j not in ph.locked]
                 toes_in = [t for t in bm.toe_frame if t not in ph.contacts
                            and not (i == 0 and t in (self.phases[p - 1].contacts if p > 0
                                                      else tuple(_swap(c) for c in self.phases[-1].contacts)))]
                 n_inner = self.opts.substeps - 1
                 inner_names = [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}" for k in range(n_inner) for j in knees]
+                inner_names += [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}{s}" for k in range(n_inner)
+                                for j in shins for s in ("_stop", "_stroke")]
                 inner_names += [f"inner[{ph.name},{i},{k}].{t}_z" for k in range(n_inner) for t in toes_in]
+                contacts = ph.constraints.contacts
+                inner_names += [f"inner[{ph.name},{i},{k}].{c}" for k in range(n_inner) for toe in contacts
+                                for c in (f"fz.{toe}", f"cone+.{toe}", f"cone-.{toe}")]
 
-                def rk(zz, p=p, nm=nm, knees=knees, toes_in=toes_in):
-                    x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: nx + 2 * nm], zz[-1]
-                    inner: list = []
-                    xe, w = self.rk4_segment(p, x, u0, u1, T / S, with_work=True, inner=inner)
-                    path = [xi[j] - bm.lower_limit[j] for xi in inner for j in knees]
-                    path += [self.toe_state(xi, t)[0][1] for xi in inner for t in toes_in]
-                    return np.concatenate([-xe, [-w], path])
+                power = self.has_power
 
-                names = [f"defect[{ph.name},{i}].{k}" for k in range(nx)] + [f"work[{ph.name},{i}]"]
-                lo_rk = np.concatenate([np.zeros(nx + 1), np.zeros(len(inner_names))])
-                hi_rk = np.concatenate([np.zeros(nx + 1), np.full(len(inner_names), np.inf)])
+                locking = bm.idx(ph.end.target) if ph.end.kind == "knee_lock" else -1
+                spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking)
+
+                def rk(zz, p=p, spec=spec):
+                    return self.segment_rows(p, zz, spec)
+
+                def rk_jac(zz, p=p, spec=spec):
+                    return self.segment_rows(p, zz, spec, jacobian=True)[1]
+
+                names = [f"defect[{ph.name},{i}].{k}" for k in range(nx)]
+                if power:
+                    names += [f"power[{ph.name},{i},{k}].{mo}" for k in range(self.opts.substeps + 1)
+                              for mo in ph.motors]
+                npow = len(names) - nx
+                lo_rk = np.concatenate([np.zeros(nx + npow), np.zeros(len(inner_names))])
+                hi_rk = np.concatenate([np.zeros(nx + npow), np.full(len(inner_names), np.inf)])
                 add(names + inner_names, cols, rk, lo_rk, hi_rk)
-                rows = blocks[-1].rows[: nx + 1]
+                if self.opts.analytic_jacobian:
+                    blocks[-1].jac = rk_jac
+                rows = blocks[-1].rows
                 blocks.append(_Block(rows[:nx], X[i + 1], lambda zz: zz, np.eye(nx)))
-                blocks.append(_Block(rows[nx:], np.array([Wk[i]]), lambda zz: zz, np.eye(1)))
+                if power:
+                    # power - (s+ - s-) = 0; slacks ordered [point, motor, (+, -)]
+                    pairs = self.P_idx[p][i].reshape(npow, 2)
+                    for r, pair in zip(rows[nx: nx + npow], pairs):
+                        blocks.append(_Block(np.array([r]), pair, None, _SLACK_ROW))
             # path constraints at nodes
             cs = ph.constraints
             for i in range(S + 1):
@@ -292,7 +472,7 @@ class GaitNLP:
                     out = []
                     if ph.constraints.contacts:
                         f = self.forces(p, x, u)
-                        mu = bm.friction
+                        mu = self.mu
                         for k, toe in enumerate(ph.constraints.contacts):
                             fx, fz = f[2 * k], f[2 * k + 1]
                             if not (last and ph.end.kind == "take_off" and ph.end.target == toe):
@@ -363,7 +543,7 @@ class GaitNLP:
                         lx, lz = res.toe_impulse(toe)
                         out.append(lz)
                         if ev.kind == "touch_down" and toe == ev.target:
-                            out += [bm.friction * lz - lx, bm.friction * lz + lx]
+                            out += [self.mu * lz - lx, self.mu * lz + lx]
                     for t in released:
                         out.append(self.toe_state(np.concatenate([zz[:nv], v_plus]), t)[1][1])
                     if ev.kind != "touch_down":
@@ -428,18 +608,56 @@ class GaitNLP:
         ib = self.bm.idx("base_x")
         return float(z[self.X_idx[-1][-1][ib]] - z[self.X_idx[0][0][ib]])
 
-    def work(self, z: np.ndarray) -> float:
-        """Sum of the segment works (J): Eq. 11 with the smoothed |power|."""
-        return float(sum(z[w].sum() for w in self.W_idx))
+    def _trapezoid(self) -> np.ndarray:
+        """Weights of the power points of one segment, in units of the segment duration h."""
+        m = self.opts.substeps
+        w = np.full(m + 1, 1.0 / m)
+        w[0] = w[-1] = 0.5 / m
+        return w
 
-    def segment_works(self, z: np.ndarray) -> list[np.ndarray]:
-        """The works the RK4 segments give at z (to initialise the W variables)."""
-        out = []
+    def work(self, z: np.ndarray) -> float:
+        """Motor work (J), Eq. 11: the trapezoid of sum_m (s+ + s-) over the power points (of |power|
+        computed from the segments when the NLP has no slacks)."""
+        w, S = self._trapezoid(), self.opts.segments
+        if not self.has_power:  # no slacks: the same trapezoid of |power| from the segments' points
+            total = 0.0
+            for p in range(len(self.phases)):
+                T, X, U = self.unpack(z)[p]
+                for i in range(S):
+                    inner: list = []
+                    xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner)
+                    total += T / S * float(w @ np.abs(self.point_powers(p, [X[i], *inner, xe], U[i], U[i + 1])).sum(1))
+            return total
+        return float(sum(z[self.T_idx[p]] / S * np.einsum("k,ikmj->", w, z[self.P_idx[p]])
+                         for p in range(len(self.phases))))
+
+    def with_slacks(self, z: np.ndarray, source: "GaitNLP | None" = None, floor: float = 1e-4) -> np.ndarray:
+        """A full variable vector of this NLP whose power slacks are the powers' parts at z.
+
+        Each slack is its part plus ``floor`` (W), so the point is strictly inside the slack
+        bounds (an interior-point start) and the power rows hold exactly.
+
+        ``source`` is the NLP z belongs to if it is another one (other substeps or objective):
+        its durations, states and torques are copied (same phases and segments required)."""
+        src = source or self
+        if src.opts.segments != self.opts.segments or [p.name for p in src.phases] != [p.name for p in self.phases]:
+            raise ValueError("with_slacks: the source NLP has other phases or segments")
+        out = np.zeros(self.n)
+        for p in range(len(self.phases)):
+            out[self.T_idx[p]] = z[src.T_idx[p]]
+            out[self.X_idx[p]] = z[src.X_idx[p]]
+            out[self.U_idx[p]] = z[src.U_idx[p]]
+        if not self.has_power:
+            return out
         S = self.opts.segments
         for p in range(len(self.phases)):
-            T, X, U = float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]
-            out.append(np.array([self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, with_work=True)[1]
-                                 for i in range(S)]))
+            T, X, U = out[self.T_idx[p]], out[self.X_idx[p]], out[self.U_idx[p]]
+            for i in range(S):
+                inner: list = []
+                xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner)
+                pw = self.point_powers(p, [X[i], *inner, xe], U[i], U[i + 1])
+                out[self.P_idx[p][i][..., 0]] = np.maximum(pw, 0.0) + floor
+                out[self.P_idx[p][i][..., 1]] = np.maximum(-pw, 0.0) + floor
         return out
 
     def torque_effort(self, z: np.ndarray) -> float:
@@ -451,18 +669,33 @@ class GaitNLP:
                          for p in range(len(self.phases))))
 
     def cot_on_nodes(self, z: np.ndarray) -> float:
-        """The objective's COT: sum(W) / (m g stride)."""
+        """The objective's COT: work / (m g stride), work from the power slacks (Eq. 12)."""
         bm = self.bm
         return self.work(z) / (bm.total_mass * bm.gravity * max(self._stride(z), 1e-3))
 
+    def set_anchor(self, z: np.ndarray, weight: float = 1.0) -> None:
+        """Add weight / 2 * |(T, X, U) - their values in z|^2 to the objective (a projection).
+
+        The refine stage uses it: the gait of the coarse integrator, projected onto the
+        constraints of the fine one, instead of a second search for the optimum."""
+        idx = np.concatenate([np.concatenate([[self.T_idx[p]], self.X_idx[p].ravel(), self.U_idx[p].ravel()])
+                              for p in range(len(self.phases))])
+        self.anchor = (idx, np.asarray(z, dtype=float)[idx].copy(), float(weight))
+
     def objective(self, z: np.ndarray) -> float:
         o = self.opts
-        val = o.cot_weight * self.cot_on_nodes(z) if o.cot_weight else 0.0
+        val = o.cot_weight * self.cot_on_nodes(z) if self.has_power else 0.0
+        if self.anchor is not None:
+            idx, ref, w = self.anchor
+            val += 0.5 * w * float(np.sum((z[idx] - ref) ** 2))
         return val + (o.torque_weight * self.torque_effort(z) if o.torque_weight else 0.0)
 
     def gradient(self, z: np.ndarray) -> np.ndarray:
         o = self.opts
-        g = o.cot_weight * self._cot_gradient(z) if o.cot_weight else np.zeros(self.n)
+        g = o.cot_weight * self._cot_gradient(z) if self.has_power else np.zeros(self.n)
+        if self.anchor is not None:
+            idx, ref, w = self.anchor
+            g[idx] += w * (z[idx] - ref)
         if o.torque_weight:
             S = o.segments
             w = np.ones(S + 1)
@@ -477,9 +710,12 @@ class GaitNLP:
         bm = self.bm
         mg = bm.total_mass * bm.gravity
         stride = max(self._stride(z), 1e-3)
+        w, S = self._trapezoid(), self.opts.segments
         g = np.zeros(self.n)
-        for w in self.W_idx:
-            g[w] = 1.0 / (mg * stride)
+        for p in range(len(self.phases)):
+            P = self.P_idx[p]
+            g[P] = (z[self.T_idx[p]] / S / (mg * stride)) * w[None, :, None, None]
+            g[self.T_idx[p]] = float(np.einsum("k,ikmj->", w, z[P])) / S / (mg * stride)
         if self._stride(z) > 1e-3:
             ib = bm.idx("base_x")
             d = -self.work(z) / (mg * stride**2)
@@ -502,14 +738,17 @@ class GaitNLP:
             if b.linear is not None:
                 vals.append(np.asarray(b.linear).ravel())
                 continue
+            if b.jac is not None:
+                vals.append(b.jac(z[b.cols].astype(float)).ravel())
+                continue
             zz = z[b.cols].astype(float)
-            f0 = b.fn(zz)
             J = np.empty((len(b.rows), len(b.cols)))
             for k in range(len(b.cols)):
                 step = _FD_EPS * max(1.0, abs(zz[k]))
-                zk = zz.copy()
-                zk[k] += step
-                J[:, k] = (b.fn(zk) - f0) / step
+                zp, zm = zz.copy(), zz.copy()
+                zp[k] += step
+                zm[k] -= step
+                J[:, k] = (b.fn(zp) - b.fn(zm)) / (2.0 * step)
             vals.append(J.ravel())
         return np.concatenate(vals)
 

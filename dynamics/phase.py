@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv as _dgesv, dgetrf as _dgetrf, dgetri as _dgetri
 
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian, constraint_residual
 from biped.dynamics.model import BipedModel, StateError
@@ -59,7 +60,7 @@ def forward_dynamics(
     h = pin.nonLinearEffects(model, data, q, v)
     rhs = tau + bm.spring_force(q, v) - h
     if cset.rows == 0:
-        return PhaseAcceleration(np.linalg.solve(M, rhs), np.zeros(0))
+        return PhaseAcceleration(solve_small(M, rhs), np.zeros(0))
     pin.computeJointJacobians(model, data, q)
     pin.forwardKinematics(model, data, q, v, np.zeros(bm.nv))
     pin.updateFramePlacements(model, data)
@@ -73,16 +74,32 @@ def forward_dynamics(
     return _solve_kkt(M, J, rhs, -gamma)
 
 
+def solve_small(K: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """K^-1 b for a small dense K by LAPACK's dgesv (numpy's solve costs ~4x more per call at this
+    size, which dominates the phase dynamics). Raises SingularConstraintError when K is singular."""
+    _, _, x, info = _dgesv(K, b)
+    if info != 0:
+        raise SingularConstraintError(f"singular KKT system (LAPACK dgesv info {info}, size {K.shape[0]})")
+    return x
+
+
+def inverse_small(K: np.ndarray) -> np.ndarray:
+    """K^-1 for a small dense K by LAPACK's dgetrf + dgetri. Raises SingularConstraintError."""
+    lu, piv, info = _dgetrf(K)
+    if info == 0:
+        inv, info = _dgetri(lu, piv)
+    if info != 0:
+        raise SingularConstraintError(f"singular KKT system (LAPACK info {info}, size {K.shape[0]})")
+    return inv
+
+
 def _solve_kkt(M: np.ndarray, J: np.ndarray, rhs: np.ndarray, b: np.ndarray) -> PhaseAcceleration:
     n, m = M.shape[0], J.shape[0]
     K = np.zeros((n + m, n + m))
     K[:n, :n] = M
     K[:n, n:] = J.T
     K[n:, :n] = J
-    try:
-        sol = np.linalg.solve(K, np.concatenate([rhs, b]))
-    except np.linalg.LinAlgError as exc:
-        raise SingularConstraintError(f"singular KKT system ({m} constraint rows): {exc}") from exc
+    sol = solve_small(K, np.concatenate([rhs, b]))
     if not np.all(np.isfinite(sol)):
         raise SingularConstraintError("KKT solution is not finite")
     # K [qdd; mu] = [rhs; b] gives M qdd = rhs - J^T mu, so lambda = -mu.

@@ -54,9 +54,13 @@ def test_simulate_walks_the_demo_step_and_writes_its_trajectory(mech, tmp_path, 
     assert "COT (Eq. 12)" in capsys.readouterr().out
 
 
-def test_optimize_refuses_a_mechanism_it_cannot_transcribe_yet(capsys):
-    assert main(["optimize", "--mechanism", "springy_shin"]) == 2
-    assert "swing-shin return" in capsys.readouterr().err
+def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_path):
+    assert main(["optimize", "--mechanism", "kneed", "--stages", "feasible,fastest"]) == 2
+    assert "unknown stage 'fastest'" in capsys.readouterr().err
+    # a gait file of another mechanism is not a warm start for this one
+    assert main(["optimize", "--mechanism", "semi_compass", "--warm-start", "gaits/kneed.json",
+                 "--checkpoint-dir", str(tmp_path)]) == 2
+    assert "gait file is for kneed" in capsys.readouterr().err
 
 
 def test_the_committed_kneed_gait_replays_open_loop_through_a_whole_step(tmp_path):

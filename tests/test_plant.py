@@ -17,7 +17,9 @@ from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model, scale
 from biped.dynamics.simulate import simulate
 from biped.robots.params import load_params
 
-GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"
+# a fixed kneed gait (the first one the optimizer wrote), so these tests do not move when
+# gaits/kneed.json is regenerated
+GAIT = Path(__file__).resolve().parent / "data" / "kneed_gait_session1.json"
 DT = 1e-3  # s, control period of the zero-order hold
 
 

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from biped.control.initial_guess import kinematic_guess
-from biped.control.optimize import set_works
 from biped.control.transcription import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 
 OPTS = TranscriptionOptions(segments=4, substeps=2, torque_weight=1e-2)
 
 
-@pytest.fixture(scope="module", params=["kneed", "semi_compass"])
+@pytest.fixture(scope="module", params=["kneed", "semi_compass", "springy_shin", "semi_telescopic"])
 def problem(request):
     bm = load_model(request.param)
     nlp = GaitNLP(bm, OPTS)
@@ -21,7 +20,7 @@ def problem(request):
     z = kinematic_guess(nlp)
     for p in range(len(nlp.phases)):
         z[nlp.U_idx[p]] = rng.uniform(-2, 2, z[nlp.U_idx[p]].shape)
-    return nlp, set_works(nlp, z)
+    return nlp, nlp.with_slacks(z)
 
 
 def test_layout_and_sparsity(problem):
@@ -31,19 +30,51 @@ def test_layout_and_sparsity(problem):
     assert rows.max() < nlp.m and cols.max() < nlp.n
     assert len(nlp.row_names) == nlp.m
     assert np.all(nlp.lower <= nlp.upper)
-    # the torque variables are bounded by the motor limit, the works are non-negative
+    # the torque variables are bounded by the motor limit, the power slacks are non-negative
     for p in range(len(nlp.phases)):
         assert np.all(nlp.upper[nlp.U_idx[p]] == nlp.bm.torque_limit)
-        assert np.all(nlp.lower[nlp.W_idx[p]] == 0.0)
+        assert nlp.P_idx[p].size > 0 and np.all(nlp.lower[nlp.P_idx[p]] == 0.0)
 
 
-def test_segment_works_satisfy_their_rows(problem):
+def test_power_slacks_satisfy_their_rows_and_bound_the_absolute_power(problem):
     nlp, z = problem
     c = nlp.constraints(z)
-    work_rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("work[")]
-    assert np.max(np.abs(c[work_rows])) < 1e-12
-    # the smoothed work is at least the exact trapezoid-free lower bound 0 and finite
-    assert nlp.work(z) > 0.0
+    rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("power[")]
+    assert len(rows) == sum(P.size // 2 for P in nlp.P_idx)
+    assert np.max(np.abs(c[rows])) < 1e-12
+    # any feasible slack pair bounds |power| from above: raising both parts keeps the rows
+    # satisfied and only increases the work, so the minimum is the |power| trapezoid
+    z2 = z.copy()
+    z2[nlp.P_idx[0]] += 0.5
+    assert np.max(np.abs(nlp.constraints(z2)[rows])) < 1e-12
+    assert nlp.work(z2) > nlp.work(z) > 0.0
+
+
+def test_slack_work_converges_to_the_exact_integral_of_absolute_power():
+    """Eq. 11 on fine substeps against an independent accurate integration of |qdot u|."""
+    from scipy.integrate import solve_ivp
+
+    bm = load_model("kneed")
+    nlp = GaitNLP(bm, TranscriptionOptions(segments=4, substeps=40, torque_weight=1e-2))
+    z = kinematic_guess(nlp)
+    rng = np.random.default_rng(3)
+    for p in range(len(nlp.phases)):
+        z[nlp.U_idx[p]] = rng.uniform(-2, 2, z[nlp.U_idx[p]].shape)
+    z = nlp.with_slacks(z)
+    exact = 0.0
+    S, nv = nlp.opts.segments, nlp.nv
+    for p in range(len(nlp.phases)):
+        T, X, U = nlp.unpack(z)[p]
+        mi = nlp.motor_idx[p]
+        h = T / S
+        for i in range(S):
+            def rhs(t, y, p=p, i=i):
+                u = U[i] + (t / h) * (U[i + 1] - U[i])
+                return np.concatenate([nlp.xdot(p, y[:-1], u), [np.sum(np.abs(y[nv:-1][mi] * u))]])
+
+            sol = solve_ivp(rhs, (0.0, h), np.concatenate([X[i], [0.0]]), method="DOP853", rtol=1e-10, atol=1e-12)
+            exact += sol.y[-1, -1]
+    assert nlp.work(z) == pytest.approx(exact, rel=2e-3)
 
 
 def test_objective_gradient_matches_finite_differences(problem):
@@ -80,9 +111,17 @@ def test_sparse_jacobian_matches_central_differences(problem):
         assert undeclared.size == 0, [nlp.row_names[i] for i in undeclared]
 
 
-def test_springy_return_phase_is_refused_with_a_reason():
-    with pytest.raises(NotImplementedError, match="swing-shin return"):
-        GaitNLP(load_model("springy_shin"), OPTS)
+@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
+def test_the_springy_shin_return_is_a_short_phase_ending_on_its_stop(mechanism):
+    nlp = GaitNLP(load_model(mechanism), OPTS)
+    ret = [p for p, ph in enumerate(nlp.phases) if ph.may_be_empty]
+    assert ret == [0]
+    assert nlp.lower[nlp.T_idx[0]] == OPTS.min_short_duration < OPTS.min_duration
+    assert all(nlp.lower[nlp.T_idx[p]] == OPTS.min_duration for p in range(1, len(nlp.phases)))
+    assert "event[swing_shin_return].shin_right" in nlp.row_names
+    assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
+    z = kinematic_guess(nlp)
+    assert z[nlp.T_idx[0]] == pytest.approx(0.005)
 
 
 @pytest.mark.slow
@@ -104,7 +143,7 @@ def test_an_unconverged_solve_fails_clearly_and_its_checkpoint_resumes(tmp_path)
 
     bm = load_model("semi_compass")
     nlp = GaitNLP(bm, TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0))
-    z0 = set_works(nlp, kinematic_guess(nlp))
+    z0 = nlp.with_slacks(kinematic_guess(nlp))
     ck = tmp_path / "ck.npz"
     with pytest.raises(OptimizationFailed, match="did not converge") as info:
         optimize(nlp, z0, max_iter=3, checkpoint=ck, progress=None)
@@ -117,3 +156,28 @@ def test_an_unconverged_solve_fails_clearly_and_its_checkpoint_resumes(tmp_path)
     # a checkpoint of another problem size is ignored, not loaded
     other = GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1))
     assert load_checkpoint(ck, other) is None
+
+
+def test_margins_keep_the_cone_and_an_early_knee_lock_away():
+    """The NLP holds a friction cone narrower than the model's and keeps a locking knee off its
+    limit before the phase end, so a re-simulation's drift does not slip or lock early."""
+    bm = load_model("semi_compass")
+    o = TranscriptionOptions(segments=6, substeps=2, friction_margin=0.1, lock_margin=0.08)
+    nlp = GaitNLP(bm, o)
+    assert nlp.mu == pytest.approx(0.9 * bm.friction)
+    p = 0
+    assert nlp.phases[p].end.kind == "knee_lock"
+    j = bm.idx(nlp.phases[p].end.target)
+    lo = nlp.lower[nlp.X_idx[p][:, j]]
+    s = np.arange(7) / 6
+    np.testing.assert_allclose(lo[1:-1], 0.08 * 4 * s[1:-1] * (1 - s[1:-1]))
+    assert lo[-1] == -np.inf  # the lock itself is an equality at the end node
+    # the interior rows of that knee use the same floor
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    c = nlp.constraints(z)
+    name = f"inner[{nlp.phases[p].name},2,0].{nlp.phases[p].end.target}"
+    r = nlp.row_names.index(name)
+    x_inner = []
+    T, X, U = nlp.unpack(z)[p]
+    nlp.rk4_segment(p, X[2], U[2], U[3], T / 6, inner=x_inner)
+    assert c[r] == pytest.approx(x_inner[0][j] - 0.08 * 4 * (2.5 / 6) * (1 - 2.5 / 6), abs=1e-12)
