@@ -61,6 +61,7 @@ class GaitReference:
         self.rows: list[int] = []
         self.duration: list[float] = []
         self.stance_toe: list[np.ndarray] = []  # (x, z) of toe_left at the phase's first sample, m
+        self.hip_ahead: list[np.ndarray] = []  # hip x minus stance toe x at each sample, m
         for k, ph in enumerate(gait.phases):
             cset = bm.mechanism.phases[k].constraints
             t = ph.t - ph.t[0]
@@ -75,6 +76,7 @@ class GaitReference:
             self.rows.append(cset.rows)
             self.duration.append(float(t[-1]))
             self.stance_toe.append(bm.toe_position(data, ph.q[0], "toe_left"))
+            self.hip_ahead.append(ph.q[:, bm.idx("base_x")] - self.stance_toe[-1][0])
         self._zero_a = np.zeros(n)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -97,6 +99,21 @@ class GaitReference:
         i = int(np.searchsorted(t, s, side="right"))
         w = (s - t[i - 1]) / (t[i] - t[i - 1])
         return tab[i - 1] + w * (tab[i] - tab[i - 1])
+
+    def phase_time_from_hip(self, k: int, hip_ahead: float) -> float:
+        """The phase time (s) at which the file's hip is ``hip_ahead`` m ahead of the stance toe.
+
+        The hip advances monotonically over the stance toe in every phase of a forward gait, so this
+        is a phase variable that follows the robot rather than the clock. Before the first sample it
+        is 0; past the last it extends along the last sample's hip speed.
+        """
+        x, t = self.hip_ahead[k], self.t[k]
+        if len(t) == 1 or hip_ahead <= x[0]:
+            return 0.0
+        if hip_ahead >= x[-1]:
+            speed = self.table[k][-1, self.nv + self.bm.idx("base_x")]
+            return float(t[-1] + (hip_ahead - x[-1]) / speed) if speed > 1e-6 else float(t[-1])
+        return float(np.interp(hip_ahead, x, t))
 
     def sample(self, k: int, s: float) -> RefSample:
         r = self.row(k, s)

@@ -8,7 +8,7 @@ motor torques (N m, full length, physical names). It solves
     over x = (qdd [nv], tau [motors of the phase], f [constraint rows of the mode])
     s.t. M qdd + h - f_spring = S^T tau + J^T f           (equations of motion, nv rows)
          J qdd = -Jdot v                                  (held toes and locked joints stay put)
-         f_z >= f_min,  |f_x| <= mu f_z                   (each held toe; f_min = 0 for the unloading toe)
+         f_z >= f_min,  |f_x| <= (mu - margin) f_z        (each held toe; f_min = 0 for the unloading toe)
          |tau| <= tau_max
          qdd_knee in [-2 a v - a^2 q, -2 a v + a^2 (q_max - q)]   (knee range barrier, free knees)
 
@@ -50,21 +50,23 @@ _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 class WBCGains:
     """Gains and weights of the QP (SI units)."""
 
-    kp: float = 900.0  # 1/s^2, joint position gain of the acceleration target
-    kd: float = 60.0  # 1/s, joint rate gain
+    kp: float = 400.0  # 1/s^2, joint position gain of the acceleration target
+    kd: float = 40.0  # 1/s, joint rate gain
     kp_base: float = 400.0  # 1/s^2, hip position (base_x, base_z relative to the stance toe)
     kd_base: float = 40.0  # 1/s
     w_joint: float = 1.0  # weight of a hip/knee acceleration error, (rad/s^2)^-2
-    w_base: float = 10.0  # weight of a hip acceleration error, (m/s^2)^-2
+    w_base: float = 1.0  # weight of a hip acceleration error, (m/s^2)^-2
     w_spring: float = 0.01  # weight on a springy shin's acceleration (it is passive)
     w_tau: float = 1e-3  # (N m)^-2, torque close to the feed-forward
     w_force: float = 1e-5  # N^-2, constraint forces close to the gait's
     f_min: float = 1.0  # N, least normal force on a held toe (the unloading toe may reach 0)
+    friction_margin: float = 0.1  # the QP keeps |f_x| <= (mu - margin) f_z: forces drift within a tick
     limit_rate: float = 40.0  # 1/s, knee range barrier
     eps_abs: float = 1e-9  # ProxQP absolute tolerance (the dynamics equality holds to this)
     max_iter: int = 300
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
     fallback_kd: float = 1.0  # N m s/rad
+    phase_variable: str = "hip"  # "hip": hip position over the stance toe; "time": time since the phase began
 
 
 @dataclass
@@ -114,7 +116,7 @@ class _ModeQP:
         self.C = np.zeros((n_in, n))
         self.l = np.full(n_in, -_INF)
         self.u = np.full(n_in, _INF)
-        mu = bm.friction
+        mu = bm.friction - gains.friction_margin
         unloading = end.target if end.kind == "take_off" else None
         for c, toe in enumerate(phase.contacts):
             ix, iz = f0 + 2 * c, f0 + 2 * c + 1
@@ -171,11 +173,15 @@ class WholeBodyController:
         self.ix, self.iz = bm.idx("base_x"), bm.idx("base_z")
         self.stance_fid = bm.toe_frame["toe_left"]
         self.P = bm.swap_permutation
+        if self.gains.phase_variable not in ("time", "hip"):
+            raise ValueError(f"phase_variable must be 'time' or 'hip', got {self.gains.phase_variable!r}")
+        self._hip_phase = self.gains.phase_variable == "hip"
         self.failures = 0
         self.statuses: dict[str, int] = {}
         self.last_tau = np.zeros(bm.nv)
         self._zero = np.zeros(bm.nv)
         self.info: TickInfo | None = None
+        self.recorded: list | None = None  # set to [] to keep every tick's QP (bench/bench_track.py)
 
     # ---- the tick -----------------------------------------------------------------------------
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
@@ -190,11 +196,11 @@ class WholeBodyController:
         k = tr.k
         held = tuple(sorted(j for j in tr.canonical(latched) if j in self._free[k]))
         mode = self.modes[(k, held)]
-        ref = self.ref.row(k, t - tr.t_start)
         nv = self.bm.nv
-        q_ref, v_ref, a_ref, tau_ff = ref[:nv], ref[nv: 2 * nv], ref[2 * nv: 3 * nv], ref[3 * nv: 4 * nv]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            return self._fallback(t_in, mode, k, tr.step, "non-finite measurement", q_ref, v_ref, tau_ff, q, v, odd)
+        if not np.isfinite(q @ q + v @ v):
+            ref = self.ref.row(k, t - tr.t_start)
+            return self._fallback(t_in, mode, k, tr.step, "non-finite measurement", ref[:nv], ref[nv: 2 * nv],
+                                  ref[3 * nv: 4 * nv], q, v, odd)
         model, data = self.bm.model, self.data
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
@@ -202,6 +208,11 @@ class WholeBodyController:
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.updateFramePlacements(model, data)
         toe = data.oMf[self.stance_fid].translation
+        if self._hip_phase:
+            ref = self.ref.row(k, self.ref.phase_time_from_hip(k, q[self.ix] - toe[0]))
+        else:
+            ref = self.ref.row(k, t - tr.t_start)
+        q_ref, v_ref, a_ref, tau_ff = ref[:nv], ref[nv: 2 * nv], ref[2 * nv: 3 * nv], ref[3 * nv: 4 * nv]
         st = self.ref.stance_toe[k]
         q_ref = q_ref.copy()
         q_ref[self.ix] += toe[0] - st[0]
@@ -244,6 +255,9 @@ class WholeBodyController:
         qp.solve()
         t_done = time.perf_counter()
         res = qp.results
+        if self.recorded is not None:
+            self.recorded.append(((k, held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
+                                  mode.l.copy(), mode.u.copy(), res.x.copy(), res.info.status == _SOLVED))
         status = res.info.status
         x = res.x
         tau_m = x[nv:f0]

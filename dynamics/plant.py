@@ -170,7 +170,8 @@ class Plant:
         self.events: list[PlantEvent] = []
         self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
         self.max_friction_ratio = 0.0  # largest |f_x| / f_z of a held toe seen so far
-        self._tau = np.zeros(n)  # canonical applied torque (before the mode's motor mask)
+        self._tau_physical = np.zeros(n)  # the held torque, physical names (N m)
+        self._tau = np.zeros(n)  # the same in canonical names (before the mode's motor mask)
         self._motor_swap = np.array([bm.motors.index(swap_name(m)) for m in bm.motors], dtype=int)
         self._ix = bm.idx("base_x")
         self._set_mode()
@@ -215,7 +216,8 @@ class Plant:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self._n,) or not np.all(np.isfinite(tau)):
             raise ValueError(f"{self.bm.name}: torque must be {self._n} finite numbers, got {tau!r}")
-        self._tau = tau[self.bm.swap_permutation] if self.step % 2 else tau.copy()
+        self._tau_physical = tau.copy()
+        self._canonical_torque()
         self._ev_refresh()
         n_before = len(self.events)
         t_end = self.t + duration
@@ -271,7 +273,13 @@ class Plant:
     def _physical(self, a: np.ndarray) -> np.ndarray:
         return a[self.bm.swap_permutation].copy() if self.step % 2 else a.copy()
 
+    def _canonical_torque(self) -> None:
+        """The held (physical) torque in the current step's canonical names."""
+        tau = self._tau_physical
+        self._tau = tau[self.bm.swap_permutation] if self.step % 2 else tau.copy()
+
     def _set_mode(self) -> None:
+        self._canonical_torque()  # the legs may just have been relabelled
         ph = self.phase
         self._mode = ConstraintSet(ph.contacts, ph.locked + self.held)
         mode_phase = ph if not self.held else dataclasses.replace(ph, constraints=self._mode)
@@ -357,9 +365,11 @@ class Plant:
         s, _, i = min(roots)
         hit = self._guards[i]
         end = self.phase.end
-        if hit.name == f"slip:{end.target}" and end.kind == "take_off":
+        if hit.kind == "flag" and end.kind == "take_off":
             # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone: a
-            # cone exit in the last microseconds of unloading is the take-off, not a slip.
+            # cone exit in the last microseconds of unloading is the take-off, not a slip. And a
+            # toe that unloads at the same instant as another flag (a torque step at a tick) is
+            # released first: the flags are then checked again in the phase without it.
             for s2, _, i2 in roots:
                 if self._guards[i2].kind == "end" and s2 - s <= _TAKE_OFF_TIE:
                     hit = self._guards[i2]

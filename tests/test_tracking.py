@@ -16,7 +16,7 @@ from biped.control.wbc import WBCGains
 
 # a fixed kneed gait (the first one the optimizer wrote), so these tests do not move when
 # gaits/kneed.json is regenerated
-GAIT = Path(__file__).resolve().parent / "data" / "kneed_gait_session1.json"
+GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"  # the committed optimal gait
 SUMMARY_KEYS = {"steps_completed", "fell", "tick_us_p50", "tick_us_p99", "qp_solve_us_p50", "qp_failures",
                 "max_friction_ratio", "cot", "deadline_misses"}
 

@@ -95,7 +95,7 @@ def test_qp_solution_is_the_constrained_dynamics_inside_the_cone(item):
         assert np.max(np.abs(tau)) <= bm.torque_limit * (1 + 1e-9)
         for c in range(len(cset.contacts)):
             fx, fz = f[2 * c], f[2 * c + 1]
-            assert fz >= -1e-8 and abs(fx) <= mu * fz + 1e-8
+            assert fz >= -1e-8 and abs(fx) <= (mu - ctrl.gains.friction_margin) * fz + 1e-8
         # the plant under this torque has the QP's accelerations and forces
         acc = forward_dynamics(bm, data, q, v, tau, cset)
         assert acc.qdd == pytest.approx(qdd, abs=1e-6)

@@ -1,0 +1,170 @@
+"""Per-tick compute of the whole-body controller, and its QPs solved by other solvers.
+
+1. A nominal closed-loop walk (``biped track`` without disturbances) records, per control tick,
+   the time of ``WholeBodyController.compute`` (state in -> torque out, Python included) and of
+   ``qp.solve`` alone, and keeps every tick's QP (H, g, A, b, C, l, u and the solution).
+2. The same controller is then replayed on the recorded measurements without the plant in
+   between (the compute alone, warm caches): the lower bound of the in-loop figure.
+3. The recorded QPs are solved again, each from scratch, by: ProxQP dense (cold: init + solve),
+   ProxQP sparse, and OSQP when it is installed (``pip install osqp``; not a project dependency)
+   or else scipy's SLSQP. Each is timed per QP and checked against the in-loop solution and the
+   equality residual.
+
+The machine is shared (2 cores): the p99 includes the scheduler's preemptions (a 4 ms time slice
+shows up as a 4 ms tick); the replay's p99 and the max are printed to show them.
+
+Run:  python bench/bench_track.py [--mechanism kneed] [--steps 10] [--qps 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+import proxsuite
+import scipy.sparse as sp
+
+from biped.control.gaitfile import read_gait
+from biped.control.reference import GaitReference
+from biped.control.wbc import WholeBodyController
+from biped.dynamics.model import load_model
+from biped.dynamics.plant import Plant
+
+INF = 1e20
+
+
+def closed_loop(mechanism: str, steps: int):
+    bm = load_model(mechanism)
+    ref = GaitReference(bm, read_gait(f"gaits/{mechanism}.json"))
+    ctrl = WholeBodyController(bm, ref)
+    ctrl.recorded = []
+    plant = Plant(bm, *ref.initial_state())
+    tick, solve, meas = [], [], []
+    while plant.step < steps and plant.failed is None and plant.t < 2.0 * steps * ref.gait.period:
+        m = plant.measure()
+        meas.append(m)
+        t0 = time.perf_counter()
+        tau = ctrl.compute(m.t, m.q, m.v, m.contacts, m.latched)
+        tick.append((time.perf_counter() - t0) * 1e6)
+        solve.append(ctrl.info.solve_us)
+        plant.advance(tau, 1e-3)
+    return bm, ref, ctrl, np.array(tick), np.array(solve), meas, plant
+
+
+def replay(bm, ref, meas):
+    ctrl = WholeBodyController(bm, ref)
+    out = []
+    for m in meas:
+        t0 = time.perf_counter()
+        ctrl.compute(m.t, m.q, m.v, m.contacts, m.latched)
+        out.append((time.perf_counter() - t0) * 1e6)
+    return np.array(out)
+
+
+def _split(C, l, u):
+    """Rows of l <= C x <= u as one-sided G x <= h (for SLSQP)."""
+    G, h = [], []
+    for r in range(C.shape[0]):
+        if u[r] < INF / 2:
+            G.append(C[r])
+            h.append(u[r])
+        if l[r] > -INF / 2:
+            G.append(-C[r])
+            h.append(-l[r])
+    return np.array(G), np.array(h)
+
+
+def solve_proxqp_dense(H, g, A, b, C, l, u):
+    qp = proxsuite.proxqp.dense.QP(H.shape[0], A.shape[0], C.shape[0])
+    qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = 1e-9, 0.0, False
+    qp.init(H, g, A, b, C, l, u)
+    qp.solve()
+    return qp.results.x, qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+
+def solve_proxqp_sparse(H, g, A, b, C, l, u):
+    qp = proxsuite.proxqp.sparse.QP(H.shape[0], A.shape[0], C.shape[0])
+    qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = 1e-9, 0.0, False
+    qp.init(sp.csc_matrix(H), g, sp.csc_matrix(A), b, sp.csc_matrix(C), l, u)
+    qp.solve()
+    return qp.results.x, qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+
+def make_osqp():
+    import osqp
+
+    def solve(H, g, A, b, C, l, u):
+        K = sp.csc_matrix(np.vstack([A, C]))
+        lo = np.concatenate([b, np.maximum(l, -np.inf)])
+        hi = np.concatenate([b, u])
+        lo[lo <= -INF / 2] = -np.inf
+        hi[hi >= INF / 2] = np.inf
+        s = osqp.OSQP()
+        s.setup(sp.csc_matrix(np.triu(H)), g, K, lo, hi, verbose=False, eps_abs=1e-9, eps_rel=0.0,
+                polishing=True, max_iter=20000)
+        r = s.solve()
+        return r.x, r.info.status == "solved"
+
+    return solve
+
+
+def solve_slsqp(H, g, A, b, C, l, u):
+    from scipy.optimize import minimize
+
+    G, h = _split(C, l, u)
+    cons = [{"type": "eq", "fun": lambda x: A @ x - b, "jac": lambda x: A},
+            {"type": "ineq", "fun": lambda x: h - G @ x, "jac": lambda x: -G}]
+    r = minimize(lambda x: 0.5 * x @ H @ x + g @ x, np.zeros(H.shape[0]), jac=lambda x: H @ x + g,
+                 constraints=cons, method="SLSQP", options={"ftol": 1e-12, "maxiter": 500})
+    return r.x, bool(r.success)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mechanism", "-m", default="kneed")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--qps", type=int, default=1000, help="recorded QPs re-solved by each solver (evenly spread)")
+    args = ap.parse_args()
+    print(f"python {platform.python_version()}, proxsuite {proxsuite.__version__}, numpy {np.__version__}, "
+          f"machine {platform.machine()}")
+    bm, ref, ctrl, tick, solve, meas, plant = closed_loop(args.mechanism, args.steps)
+    print(f"{args.mechanism}: closed loop {plant.step} steps, {len(tick)} ticks, fell: {plant.failed is not None}, "
+          f"QP failures {ctrl.failures}")
+
+    def row(name, a):
+        print(f"  {name:<44} p50 {np.percentile(a, 50):8.1f}  p99 {np.percentile(a, 99):8.1f}  max {a.max():8.1f}  (us)")
+
+    row("tick in the loop (state in -> torque out)", tick)
+    row("  of which qp.solve", solve)
+    rep = replay(bm, ref, meas)
+    row("tick replayed without the plant", rep)
+    recs = ctrl.recorded
+    pick = np.linspace(0, len(recs) - 1, min(args.qps, len(recs))).astype(int)
+    sizes = sorted({(r[3].shape[1], r[3].shape[0], r[5].shape[0]) for r in recs})
+    print(f"  QP sizes (n, n_eq, n_in): {sizes}; {len(pick)} recorded QPs re-solved from scratch by each solver:")
+    solvers = [("proxqp dense (init + solve)", solve_proxqp_dense), ("proxqp sparse (init + solve)", solve_proxqp_sparse)]
+    try:
+        solvers.append(("osqp (setup + solve, polished)", make_osqp()))
+    except ImportError:
+        solvers.append(("scipy SLSQP", solve_slsqp))
+    for name, fn in solvers:
+        times, errs, res, fails = [], [], [], 0
+        for i in pick:
+            _key, H, g, A, b, C, l, u, x_ref, ok = recs[i]
+            t0 = time.perf_counter()
+            x, solved = fn(H, g, A, b, C, l, u)
+            times.append((time.perf_counter() - t0) * 1e6)
+            if not solved or x is None:
+                fails += 1
+                continue
+            errs.append(float(np.max(np.abs(x - x_ref))))
+            res.append(float(np.max(np.abs(A @ x - b))))
+        t = np.array(times)
+        print(f"  {name:<44} p50 {np.percentile(t, 50):8.1f}  p99 {np.percentile(t, 99):8.1f}  (us); failures {fails}; "
+              f"max |x - x_loop| {max(errs, default=float('nan')):.1e}; max |A x - b| {max(res, default=float('nan')):.1e}")
+
+
+if __name__ == "__main__":
+    main()
