@@ -379,7 +379,7 @@ class Plant:
         if hit.kind == "end" and end.kind == "touch_down":
             z = ev.toe_z[end.target]
             if abs(z) > 1e-6:  # the height jumped through zero: the toe met the step's edge, not its top
-                self._fail(f"stub:{end.target}", f"{self._name(end.target)} hit the edge of the ground step")
+                self._fail(f"stub:{self._name(end.target)}", f"{self._name(end.target)} hit the edge of the ground step")
                 return True
         if hit.kind == "flag":
             self._fail(hit.name, hit.message)
