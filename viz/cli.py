@@ -9,7 +9,9 @@
   at real speed, looping, until Ctrl-C.
 - ``biped figures --run FILE --out DIR [--params FILE]``: the stick diagram with the CoM path,
   the motor torques, the thigh phase portrait and the ground forces against the friction cone,
-  one PNG each; prints their paths.
+  one PNG each; prints their paths. For a tracked walk (``biped-track/1``, ``biped track``): the
+  joints against their reference, the tracking errors, the ground forces against the friction
+  cone and the per-tick compute histogram (:mod:`biped.viz.tracking_figures`).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(subparsers) -> None:
-    """Add ``show`` and ``figures`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
+    """Add ``show``, ``figures`` and ``report`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
     p = subparsers.add_parser("show", help="view a mechanism or a run in meshcat (live, HTML or PNG)")
     p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
     p.add_argument("--mechanism", "-m", default=None, choices=MECHANISMS,
@@ -52,9 +54,12 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("figures", help="write the paper's figures of a run as PNG files")
     p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--run", required=True, metavar="FILE", help="run record (biped-sim/1) or gait file (biped-gait/1)")
+    p.add_argument("--run", required=True, metavar="FILE",
+                   help="run record (biped-sim/1 or biped-track/1) or gait file (biped-gait/1)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=cmd_figures)
+    from biped.viz.report_cli import register as register_report
+    register_report(subparsers)
 
 
 def _motion_and_model(args):
@@ -138,6 +143,10 @@ def _show(scene, args, motion, bm, t: float, live: bool) -> int:
 
 def cmd_figures(args) -> int:
     from biped.viz.figures import write_all
+    from biped.viz.tracking_figures import figures_command, is_track_file
+
+    if is_track_file(args.run):  # a biped-track/1 record: the tracked-walk figures
+        return figures_command(args.run, Path(args.out))
 
     motion, bm = _motion_and_model(argparse.Namespace(params=args.params, run=args.run, mechanism=None))
     for path in write_all(motion, Path(args.out), bm=bm):

@@ -1,0 +1,81 @@
+"""Rows of Table 1: the paper's figures beside the baseline (the paper's method) and our gaits.
+
+Used by ``python bench/table1.py`` (which writes ``bench/table1.md`` and ``.csv``) and by
+``biped report`` (the table of its index page). Per mechanism: the paper's COT and error (its
+Table 1, all at 0.6 m/s), the baseline's figures from ``<baseline_dir>/<mechanism>_progress.json``
+(its best point re-simulated at full accuracy) and ours from ``<gaits>/<mechanism>.json``
+(fields ``cot``, ``error``, ``velocity`` m/s, ``stride`` m, ``period`` s and the phase durations,
+s). A missing file gives :data:`NOT_YET` cells. Nothing here is typed in except the paper's
+column and its references.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Callable
+
+MECHANISMS = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
+PAPER = {  # Table 1 of Dadashzadeh et al.: (COT, error), all at 0.6 m/s
+    "kneed": (0.6658, 0.19), "springy_shin": (4.267, 1.3129),
+    "semi_telescopic": (1.0945, 0.0032), "semi_compass": (0.9146, 0.00006),
+}
+REFERENCES = {"human": 0.3, "ASIMO": 3.2, "Delft": 5.3, "MIT": 10.5}  # COT, the paper's Table 1
+COLUMNS = ("mechanism", "paper COT", "paper error", "baseline COT", "baseline error", "baseline speed m/s",
+           "baseline runs", "baseline wall s", "ours COT", "ours error", "ours speed m/s", "ours stride m",
+           "ours period s", "ours phases s")
+NOT_YET = "not yet"
+
+
+def _g(x, fmt=".4g"):
+    return NOT_YET if x is None else format(x, fmt)
+
+
+def baseline_row(mech: str, directory: Path, run_missing: Callable[[str, Path], None] | None = None) -> dict:
+    """The baseline cells of one mechanism; ``run_missing(mech, directory)`` is called first when
+    the progress file is missing (``bench/table1.py`` runs ``biped baseline`` there)."""
+    path = Path(directory) / f"{mech}_progress.json"
+    if not path.is_file() and run_missing is not None:
+        run_missing(mech, Path(directory))
+    if not path.is_file():
+        return {"baseline COT": NOT_YET, "baseline error": NOT_YET, "baseline speed m/s": NOT_YET,
+                "baseline runs": NOT_YET, "baseline wall s": NOT_YET}
+    doc = json.loads(path.read_text())
+    fin = doc.get("final")
+    runs, wall = len(doc["runs"]) - 1, doc["wall_time"]
+    if not fin:
+        no = "no completed step"
+        return {"baseline COT": no, "baseline error": no, "baseline speed m/s": no,
+                "baseline runs": str(runs), "baseline wall s": f"{wall:.0f}"}
+    return {"baseline COT": _g(fin["cot"]), "baseline error": _g(fin["error"]),
+            "baseline speed m/s": _g(fin["speed"], ".3f"), "baseline runs": str(runs),
+            "baseline wall s": f"{wall:.0f}"}
+
+
+def ours_row(mech: str, directory: Path) -> dict:
+    """Our cells of one mechanism, from its gait file in ``directory``."""
+    path = Path(directory) / f"{mech}.json"
+    if not path.is_file():
+        return {k: NOT_YET for k in COLUMNS if k.startswith("ours")}
+    g = json.loads(path.read_text())
+    phases = "; ".join(f"{p['name']} {p['t'][-1] - p['t'][0]:.4f}" for p in g["phases"])
+    return {"ours COT": _g(g["cot"]), "ours error": _g(g["error"], ".2e"), "ours speed m/s": _g(g["velocity"], ".3f"),
+            "ours stride m": _g(g["stride"]), "ours period s": _g(g["period"]), "ours phases s": phases}
+
+
+def table(baseline_dir: Path, gaits: Path, run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:
+    """All rows (one per mechanism, then the paper's reference COTs), each a dict over :data:`COLUMNS`."""
+    rows = []
+    for m in MECHANISMS:
+        cot, err = PAPER[m]
+        rows.append({"mechanism": m, "paper COT": f"{cot:g}", "paper error": f"{err:g}",
+                     **baseline_row(m, baseline_dir, run_missing), **ours_row(m, gaits)})
+    for name, cot in REFERENCES.items():
+        rows.append({k: "" for k in COLUMNS} | {"mechanism": f"{name} (reference)", "paper COT": f"{cot:g}"})
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(r[c] for c in COLUMNS) + " |" for r in rows]
+    return "\n".join(lines) + "\n"

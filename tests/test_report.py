@@ -1,0 +1,139 @@
+"""biped report: the index page, its files, missing inputs listed with their reasons, offline links.
+
+The kneed report runs on the committed gait (figures, meshcat HTML, a one-step tracked walk:
+about 5 s); the missing-input tests use empty folders and need no meshcat server. The Chromium
+snapshot test is skipped where no browser is installed.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import pytest
+
+from biped.control.table1 import COLUMNS, REFERENCES, table
+from biped.viz.report import build_report, find_track_record
+
+ROOT = Path(__file__).resolve().parents[1]
+GAITS = ROOT / "gaits"
+BASELINE = ROOT / "bench" / "baseline"
+
+
+def links(index: Path) -> list[str]:
+    """Every src / href of the page that is not an in-page anchor."""
+    return [u for u in re.findall(r'(?:src|href)="([^"]*)"', index.read_text()) if not u.startswith("#")]
+
+
+def assert_offline(index: Path) -> None:
+    text = index.read_text()
+    assert "http://" not in text and "https://" not in text and "//cdn" not in text
+    for url in links(index):
+        assert not Path(url).is_absolute() and ".." not in Path(url).parts, url
+        assert (index.parent / url).is_file(), f"{url} is referenced but missing"
+
+
+@pytest.fixture(scope="module")
+def kneed_report(tmp_path_factory):
+    """biped report --mechanisms kneed --no-snapshots --track-steps 1 (through the CLI)."""
+    from biped.control.cli import main
+
+    out = tmp_path_factory.mktemp("report")
+    rc = main(["report", "--out", str(out), "--mechanisms", "kneed", "--no-snapshots", "--track-steps", "1",
+               "--gaits", str(GAITS), "--baseline-dir", str(BASELINE)])
+    assert rc == 0
+    return out
+
+
+def test_index_references_existing_files_and_holds_table_1(kneed_report):
+    index = kneed_report / "index.html"
+    assert_offline(index)
+    text = index.read_text()
+    rows = table(BASELINE, GAITS)
+    for r in rows:  # every row, with the values computed from the same files
+        assert f"<td>{r['mechanism']}</td>" in text
+        assert f"<td>{r['paper COT']}</td>" in text
+    kneed = next(r for r in rows if r["mechanism"] == "kneed")
+    assert f"<td>{kneed['ours COT']}</td>" in text and kneed["ours COT"] == format(
+        json.loads((GAITS / "kneed.json").read_text())["cot"], ".4g")
+    assert len(rows) == 4 + len(REFERENCES) and all(f"<th>{c}</th>" in text for c in COLUMNS)
+    assert (kneed_report / "table1.csv").read_text().splitlines()[0] == ",".join(COLUMNS)
+
+
+def test_kneed_section_has_the_figures_animation_and_tracked_walk(kneed_report):
+    urls = links(kneed_report / "index.html")
+    for name in ("stick_diagram", "torques", "thigh_phase_portrait", "ground_forces", "fig9",
+                 "track_errors", "track_ground_forces", "track_compute"):
+        url = f"kneed/kneed_{name}.png"
+        assert url in urls, url
+        img = mpimg.imread(kneed_report / url)
+        assert img.ndim == 3 and min(img.shape[:2]) > 200
+    assert "kneed/kneed_gait.html" in urls and "kneed/kneed_track.json" in urls
+    anim = (kneed_report / "kneed" / "kneed_gait.html").read_text()
+    assert "set_animation" in anim and not re.search(r'src="https?://', anim)
+    rec = json.loads((kneed_report / "kneed" / "kneed_track.json").read_text())
+    assert rec["schema"] == "biped-track/1" and rec["summary"]["steps_asked"] == 1
+    text = (kneed_report / "index.html").read_text()
+    assert "meshcat snapshot</b>: not available: skipped (--no-snapshots)" in text
+    assert "measured vs reference joints</b>: not available" in text  # the record has no ticks.q yet
+
+
+def test_missing_inputs_are_listed_with_their_reasons(tmp_path):
+    lines = []
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    bad = json.loads(json.dumps({"schema": "biped-track/1", "mechanism": "semi_compass", "joints": ["a"],
+                                 "motors": ["a"], "toes": ["toe_left"], "summary": {"friction": 0.8},
+                                 "ticks": {"t": [0.0]}}))
+    (runs / "semi_compass_track.json").write_text(json.dumps(bad))
+    rep = build_report(tmp_path / "out", mechanisms=["springy_shin", "semi_compass"], gaits=tmp_path / "no_gaits",
+                       baseline_dir=tmp_path / "no_baseline", runs=runs, progress=lines.append)
+    index = tmp_path / "out" / "index.html"
+    assert_offline(index)
+    text = index.read_text()
+    for m in ("springy_shin", "semi_compass"):
+        assert f"no gait file {tmp_path / 'no_gaits' / m}.json" in text
+        assert f"no {tmp_path / 'no_baseline' / m}_progress.json" in text
+    assert "no biped-track/1 record of springy_shin" in text
+    assert "semi_compass_track.json: ticks.tick_us: required field is missing" in text  # bad file: the field named
+    assert len(rep.missing) == 2 * 5 and not any(s.artefacts for s in rep.sections)
+    assert sum("] not available: " in s for s in lines) == 10 and lines[-1].endswith("(0 artefacts, 10 not available)")
+    assert "not yet" in text  # Table 1 without inputs
+
+
+def test_find_track_record_prefers_the_default_name(tmp_path):
+    (tmp_path / "a.json").write_text('{"schema": "biped-track/1", "mechanism": "kneed", "ticks": {}}')
+    (tmp_path / "b.json").write_text('{"schema": "biped-sim/1", "mechanism": "kneed"}')
+    assert find_track_record(tmp_path, "kneed") == tmp_path / "a.json"
+    assert find_track_record(tmp_path, "semi_compass") is None
+    (tmp_path / "kneed_track.json").write_text("{}")
+    assert find_track_record(tmp_path, "kneed") == tmp_path / "kneed_track.json"
+
+
+def test_cli_bad_input_exits_2(tmp_path, capsys):
+    from biped.control.cli import main
+
+    assert main(["report", "--out", str(tmp_path), "--runs", str(tmp_path / "nope")]) == 2
+    assert "--runs" in capsys.readouterr().err
+    assert main(["report", "--out", str(tmp_path), "--runs", str(tmp_path), "--track-steps", "2"]) == 2
+
+
+def test_snapshot_in_the_report(tmp_path):
+    from biped.viz.snapshot import find_chromium
+
+    if find_chromium() is None:
+        pytest.skip("no Chromium (/usr/bin/chromium; Debian: apt-get install chromium): the report's PNG snapshot "
+                    "cannot be rendered here")
+    rep = build_report(tmp_path, mechanisms=["semi_compass"], gaits=GAITS, baseline_dir=tmp_path / "none",
+                       runs=None, progress=lambda s: None)
+    snap = tmp_path / "semi_compass" / "semi_compass_snapshot.png"
+    assert "semi_compass/semi_compass_snapshot.png" in links(tmp_path / "index.html")
+    img = mpimg.imread(snap)
+    assert img.shape[:2] == (540, 960)
+    # the robot is drawn: the legs are saturated blue / red pixels, unlike the grey background and ground
+    rgb = img[..., :3]
+    sat = rgb.max(axis=2) - rgb.min(axis=2)
+    assert (sat > 0.4).mean() > 0.005
+    assert not any(m.what == "meshcat snapshot" for s in rep.sections for m in s.missing)

@@ -1,0 +1,129 @@
+"""biped.viz.tracking_figures: the figures of a tracked walk (biped-track/1), their validation, the CLI.
+
+The record is a real one: one step of the committed kneed gait walked by ``run_tracking`` (about
+1-2 s). The per-joint figure needs ``ticks.q`` / ``ticks.q_ref``, which ``biped track`` does not
+record yet; it is tested on that record with the two fields added.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from biped.viz.tracking_figures import (
+    TICK_MEDIAN_TARGET_US, TICK_P99_TARGET_US, TrackRecordError, draw_compute_histogram, is_track_file,
+    joint_tracking, load_track, missing_figures, track_from_dict, write_all,
+)
+
+GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"
+
+
+@pytest.fixture(scope="module")
+def record() -> dict:
+    from biped.control.gaitfile import read_gait
+    from biped.control.tracking import TrackOptions, run_tracking
+
+    return run_tracking(read_gait(GAIT), TrackOptions(steps=1))
+
+
+@pytest.fixture(scope="module")
+def record_file(record, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("track") / "kneed_track.json"
+    path.write_text(json.dumps(record))
+    return path
+
+
+def with_joints(record: dict) -> dict:
+    """The record plus per-tick q and q_ref (smooth made-up curves; q = q_ref + a small offset)."""
+    rec = copy.deepcopy(record)
+    t = np.asarray(rec["ticks"]["t"])
+    nq = len(rec["joints"])
+    q_ref = np.sin(np.outer(t, np.arange(1, nq + 1)))
+    rec["ticks"]["q_ref"] = q_ref.tolist()
+    rec["ticks"]["q"] = (q_ref + 0.01).tolist()
+    return rec
+
+
+def decodable_png(path: Path, min_px: int = 200) -> np.ndarray:
+    assert path.is_file() and path.stat().st_size > 1000
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and min(img.shape[:2]) >= min_px
+    assert float(np.ptp(img[..., :3])) > 0.1  # not a blank canvas
+    return img
+
+
+def test_record_loads_with_its_arrays(record, record_file):
+    r = load_track(record_file)
+    n = len(record["ticks"]["t"])
+    assert len(r) == n and r.forces.shape == (n, 2, 2) and r.tick_us.shape == (n,)
+    assert r.friction == record["summary"]["friction"] and r.q is None
+    assert [e[1] for e in r.events][:2] == ["touch_down", "take_off"]
+    assert any(r.contact()["toe_left"]) and is_track_file(record_file)
+    assert not is_track_file(GAIT)  # a gait file is not a tracking record
+
+
+def test_write_all_draws_what_the_record_holds(record_file, tmp_path):
+    paths = write_all(record_file, tmp_path)
+    assert [p.name for p in paths] == ["kneed_track_errors.png", "kneed_track_ground_forces.png",
+                                       "kneed_track_compute.png"]
+    for p in paths:
+        decodable_png(p)
+    assert "ticks.q" in missing_figures(record_file)["track_joints"]
+
+
+def test_joint_figure_with_per_joint_positions(record, tmp_path):
+    rec = with_joints(record)
+    r = track_from_dict(rec)
+    assert r.q.shape == (len(r), len(r.joints)) and not missing_figures(r)
+    names = [p.name for p in write_all(r, tmp_path)]
+    assert names[0] == "kneed_track_joints.png"
+    decodable_png(tmp_path / names[0])
+    with pytest.raises(TrackRecordError, match="ticks.q"):
+        joint_tracking(record, tmp_path / "x.png")
+
+
+def test_compute_histogram_marks_the_targets():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    draw_compute_histogram(ax, {"tick": np.array([90.0, 100.0, 120.0, 400.0]), "QP": np.array([20.0, 30.0])})
+    xs = sorted(float(line.get_xdata()[0]) for line in ax.lines)
+    assert xs == [TICK_MEDIAN_TARGET_US, TICK_P99_TARGET_US] == [100.0, 300.0]
+    labels = [t.get_text() for t in ax.legend().get_texts()]
+    assert any("tick: median 110 us" in s and "max 400 us" in s and "n = 4" in s for s in labels)
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda r: r["ticks"]["tick_us"].pop(), r"ticks\.tick_us: expected \d+ entries"),
+    (lambda r: r["summary"].pop("friction"), r"summary\.friction: required field is missing"),
+    (lambda r: r["ticks"]["forces"].__setitem__(3, [[1.0, 2.0]]), r"ticks\.forces\[3\]: expected 2 x 2 numbers"),
+    (lambda r: r["ticks"]["err_joint"].__setitem__(5, "x"), r"ticks\.err_joint\[5\]"),
+    (lambda r: r.__setitem__("schema", "biped-sim/1"), r"schema: expected 'biped-track/1'"),
+    (lambda r: r["ticks"].__setitem__("q", r["ticks"]["q_ref"]) or r["ticks"].pop("q_ref"), r"ticks\.q_ref: required"),
+    (lambda r: r["events"][0].pop("t"), r"events\[0\]\.t: required field is missing"),
+])
+def test_bad_record_names_the_field(record, edit, field):
+    rec = with_joints(record)
+    edit(rec)
+    with pytest.raises(TrackRecordError, match=field):
+        track_from_dict(rec, source="run.json")
+
+
+def test_cli_figures_of_a_tracking_record(record_file, tmp_path, capsys):
+    from biped.control.cli import main
+
+    assert main(["figures", "--run", str(record_file), "--out", str(tmp_path / "figs")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert sum(line.endswith(".png") and Path(line).is_file() for line in out) == 3
+    assert any(line.startswith("not written: kneed_track_joints.png") for line in out)
+    bad = json.loads(record_file.read_text())
+    bad["ticks"]["qp_solve_us"] = bad["ticks"]["qp_solve_us"][:-2]
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    assert main(["figures", "--run", str(tmp_path / "bad.json"), "--out", str(tmp_path)]) == 2
+    assert "bad.json: ticks.qp_solve_us: expected" in capsys.readouterr().err

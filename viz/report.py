@@ -1,0 +1,345 @@
+"""``biped report``: every figure, animation and table of the project in one folder with an index page.
+
+:func:`build_report` writes into ``out``:
+
+- ``index.html`` (rendered by :mod:`biped.viz.report_html`): Table 1 (the paper, the paper's
+  method on our models, our gaits; rows from :mod:`biped.control.table1`), then one section per
+  mechanism, then the list of everything that is *not available* and why;
+- ``table1.md``, ``table1.csv``: the same table as files;
+- ``<mechanism>/``: the paper-style figures of the mechanism's gait file
+  (:func:`biped.viz.figures.write_all`: stick diagram, torques, thigh phase portrait, ground
+  forces), its meshcat animation as one self-contained HTML file
+  (:meth:`biped.viz.meshcat_view.RobotScene.write_html`) and a PNG snapshot of mid-step
+  (:func:`biped.viz.snapshot.snapshot`, headless Chromium), the paper's Fig. 9 from the
+  baseline's ``<mechanism>_progress.json`` (:mod:`biped.viz.progress_figure`), and the figures of a
+  tracked walk (:mod:`biped.viz.tracking_figures`) with a copy of its run record.
+
+Inputs, per mechanism: ``<gaits>/<mechanism>.json``, ``<baseline_dir>/<mechanism>_progress.json``
+and a ``biped-track/1`` run record: run here with ``track_steps`` steps (needs the gait), else
+``<runs>/<mechanism>_track.json``, else the first (by name) ``biped-track/1`` record of that
+mechanism in ``runs``. A missing or unusable input becomes a :class:`Missing` entry with its
+reason, shown on the page; nothing is dropped silently. Every link of the page is relative and
+every image is a file next to it; nothing is fetched from the network.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from biped.control import table1
+from biped.robots.generate import MECHANISMS
+
+GAIT_FIGURES = {  # file suffix of biped.viz.figures.write_all -> title on the page
+    "stick_diagram": "Stick diagram of one step with the CoM path (paper Figs. 10, 12, 14, 16)",
+    "torques": "Motor torques over the step (paper Figs. 8, 13, 15)",
+    "thigh_phase_portrait": "Thigh phase portrait (paper Fig. 11)",
+    "ground_forces": "Ground forces against the friction cone",
+}
+TRACK_FIGURES = {  # file suffix of biped.viz.tracking_figures.write_all -> title
+    "track_joints": "Tracked walk: measured vs reference joints",
+    "track_errors": "Tracked walk: tracking errors",
+    "track_ground_forces": "Tracked walk: ground forces against the friction cone",
+    "track_compute": "Tracked walk: per-tick compute time (targets: median 100 us, p99 300 us)",
+}
+
+
+@dataclass(frozen=True)
+class Artefact:
+    """A file of the report: ``path`` relative to the report folder; ``kind`` image, page or data."""
+
+    title: str
+    path: str
+    kind: str = "image"
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Missing:
+    what: str
+    reason: str
+
+
+@dataclass
+class Section:
+    """One mechanism: its key figures (label, value with units), artefacts and missing items."""
+
+    mechanism: str
+    facts: list[tuple[str, str]] = field(default_factory=list)
+    artefacts: list[Artefact] = field(default_factory=list)
+    missing: list[Missing] = field(default_factory=list)
+
+
+@dataclass
+class Report:
+    out: Path
+    rows: list[dict]
+    sections: list[Section]
+    inputs: dict[str, str]  # input folder -> path as given
+
+    @property
+    def missing(self) -> list[tuple[str, Missing]]:
+        return [(s.mechanism, m) for s in self.sections for m in s.missing]
+
+
+# ---------------------------------------------------------------- finding inputs
+_SCHEMA = re.compile(r'"schema"\s*:\s*"([^"]*)"')
+_MECH = re.compile(r'"mechanism"\s*:\s*"([^"]*)"')
+
+
+def _peek(path: Path, n: int = 4096) -> tuple[str | None, str | None]:
+    """(schema, mechanism) from the first bytes of a JSON record (both are top-level keys written first)."""
+    try:
+        with open(path, "r", errors="replace") as f:
+            head = f.read(n)
+    except OSError:
+        return None, None
+    s, m = _SCHEMA.search(head), _MECH.search(head)
+    return (s.group(1) if s else None), (m.group(1) if m else None)
+
+
+def find_track_record(runs: Path, mechanism: str) -> Path | None:
+    """``runs/<mechanism>_track.json``, else the first ``biped-track/1`` JSON of that mechanism in ``runs``."""
+    from biped.viz.tracking_figures import TRACK_SCHEMA
+
+    preferred = runs / f"{mechanism}_track.json"
+    if preferred.is_file():
+        return preferred
+    for path in sorted(runs.glob("*.json")):
+        if _peek(path) == (TRACK_SCHEMA, mechanism):
+            return path
+    return None
+
+
+# ---------------------------------------------------------------- building
+class _Builder:
+    def __init__(self, out: Path, params, progress: Callable[[str], None], snapshots: bool, fps: float):
+        self.out, self.params, self.progress, self.snapshots, self.fps = out, params, progress, snapshots, fps
+
+    def rel(self, path: Path) -> str:
+        return Path(path).resolve().relative_to(self.out.resolve()).as_posix()
+
+    def add(self, sec: Section, title: str, path: Path, kind: str = "image", note: str = "") -> None:
+        sec.artefacts.append(Artefact(title, self.rel(path), kind, note))
+        self.progress(f"[{sec.mechanism}] {title.split(' (')[0]}: {self.out / self.rel(path)}")
+
+    def miss(self, sec: Section, what: str, reason: str) -> None:
+        sec.missing.append(Missing(what, reason))
+        self.progress(f"[{sec.mechanism}] not available: {what}: {reason}")
+
+    # ---- gait: figures, animation, snapshot
+    def gait(self, sec: Section, gait_path: Path, folder: Path) -> None:
+        from biped.dynamics.model import load_model
+        from biped.viz.figures import model_for, write_all
+        from biped.viz.trajectory import load_motion
+
+        m = sec.mechanism
+        if not gait_path.is_file():
+            reason = f"no gait file {gait_path} (write it with: biped optimize --mechanism {m})"
+            for what in ("gait figures", "meshcat animation", "meshcat snapshot"):
+                self.miss(sec, what, reason)
+            return
+        try:
+            motion = load_motion(gait_path)
+            if motion.mechanism != m:
+                raise ValueError(f"{gait_path}: a {motion.mechanism} gait, not {m}")
+            bm = model_for(motion, load_model(m, self.params))
+        except ValueError as exc:
+            for what in ("gait figures", "meshcat animation", "meshcat snapshot"):
+                self.miss(sec, what, str(exc))
+            return
+        g = json.loads(gait_path.read_text())
+        sec.facts += [("gait file", str(gait_path)), ("COT (Eq. 12)", f"{g['cot']:.4f}"),
+                      ("periodicity error", f"{g['error']:.2e}"), ("speed", f"{g['velocity']:.3f} m/s"),
+                      ("stride", f"{g['stride']:.4f} m"), ("period", f"{g['period']:.4f} s")]
+        try:
+            paths = write_all(motion, folder, bm=bm)
+        except ValueError as exc:
+            self.miss(sec, "gait figures", str(exc))
+            paths = []
+        for p in paths:
+            key = p.stem[len(m) + 1:]
+            self.add(sec, GAIT_FIGURES.get(key, key.replace("_", " ")), p)
+        if paths and not any(p.stem.endswith("ground_forces") for p in paths):
+            self.miss(sec, "gait ground forces figure", f"{gait_path} holds no ground forces (no rows / forces)")
+        self.meshcat(sec, motion, bm, folder)
+
+    def meshcat(self, sec: Section, motion, bm, folder: Path) -> None:
+        from biped.viz.meshcat_view import RobotScene
+        from biped.viz.snapshot import SnapshotError, find_chromium, snapshot
+
+        m = sec.mechanism
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its server URL
+                scene = RobotScene(bm, timeout=60.0)
+        except Exception as exc:  # noqa: BLE001 - any failure to start the viewer is reported on the page
+            reason = f"the meshcat server did not start ({type(exc).__name__}: {exc})"
+            self.miss(sec, "meshcat animation", reason)
+            self.miss(sec, "meshcat snapshot", reason)
+            return
+        with scene:
+            html = scene.write_html(folder / f"{m}_gait.html", motion, fps=self.fps)
+            self.add(sec, "Animated 3D view of the gait (meshcat, self-contained HTML, opens offline)", html, "page",
+                     f"{motion.duration:.3f} s, looping; meshcat's panel has play / pause / time controls")
+            if not self.snapshots:
+                self.miss(sec, "meshcat snapshot", "skipped (--no-snapshots)")
+                return
+            if find_chromium() is None:
+                self.miss(sec, "meshcat snapshot", "chromium not found (Debian: apt-get install chromium; "
+                                                   "or set BIPED_CHROMIUM)")
+                return
+            t = float(motion.t[0]) + 0.5 * motion.duration
+            try:
+                png = snapshot(scene, folder / f"{m}_snapshot.png", motion, t=t)
+            except SnapshotError as exc:
+                self.miss(sec, "meshcat snapshot", str(exc))
+                return
+            self.add(sec, f"Snapshot at mid-step, t = {t:.3f} s (headless Chromium)", png)
+
+    # ---- baseline: Fig. 9
+    def progress_figure(self, sec: Section, path: Path, folder: Path) -> None:
+        from biped.viz.progress_figure import write_progress_png
+
+        m = sec.mechanism
+        if not path.is_file():
+            self.miss(sec, "Fig. 9 (paper's method, successive runs)",
+                      f"no {path} (write it with: biped baseline --mechanism {m})")
+            return
+        try:
+            doc = json.loads(path.read_text())
+            runs = doc["runs"]
+            png = write_progress_png(runs, folder / f"{m}_fig9.png",
+                                     title=f"{m}: paper's method, successive optimizations")
+        except (ValueError, KeyError, TypeError) as exc:
+            self.miss(sec, "Fig. 9 (paper's method, successive runs)", f"{path}: unusable: {exc}")
+            return
+        fin = doc.get("final")
+        sec.facts.append(("paper's method (baseline)", (
+            f"COT {fin['cot']:.4f}, error {fin['error']:.3g}, {fin['speed']:.3f} m/s" if fin
+            else "no completed step") + f" after {len(runs) - 1} runs, {doc.get('wall_time', float('nan')):.0f} s"))
+        self.add(sec, "Fig. 9: error, COT and speed over the successive runs of the paper's method", png)
+
+    # ---- tracked walk
+    def tracking(self, sec: Section, record: Path | None, reason: str, folder: Path) -> None:
+        from biped.viz.tracking_figures import load_track, missing_figures, write_all
+
+        what = "tracked-walk figures"
+        if record is None:
+            self.miss(sec, what, reason)
+            return
+        try:
+            run = load_track(record)
+            if run.mechanism != sec.mechanism:
+                raise ValueError(f"{record}: a {run.mechanism} run, not {sec.mechanism}")
+        except ValueError as exc:
+            self.miss(sec, what, str(exc))
+            return
+        copy = folder / f"{sec.mechanism}_track.json"
+        if Path(record).resolve() != copy.resolve():
+            shutil.copyfile(record, copy)
+        s = run.summary or {}
+        sec.facts += _track_facts(s, record)
+        for p in write_all(run, folder):
+            key = p.stem[len(sec.mechanism) + 1:]
+            self.add(sec, TRACK_FIGURES.get(key, key), p)
+        for key, why in missing_figures(run).items():
+            self.miss(sec, TRACK_FIGURES.get(key, key), why)
+        self.add(sec, "Run record of the tracked walk (biped-track/1 JSON)", copy, "data")
+
+    def run_track(self, sec: Section, gait_path: Path, steps: int, folder: Path) -> tuple[Path | None, str]:
+        from biped.control.gaitfile import read_gait
+        from biped.control.tracking import TrackOptions, run_tracking, write_record
+
+        if not gait_path.is_file():
+            return None, f"--track-steps {steps}: no gait file {gait_path} to track"
+        self.progress(f"[{sec.mechanism}] tracking {gait_path} for {steps} steps at 1 kHz ...")
+        rec = run_tracking(read_gait(gait_path), TrackOptions(steps=steps), params=self.params,
+                           progress=lambda s: self.progress(f"[{sec.mechanism}]   {s}"))
+        return write_record(rec, folder / f"{sec.mechanism}_track.json"), ""
+
+
+def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
+    def num(key, fmt):
+        v = s.get(key)
+        return format(v, fmt) if isinstance(v, (int, float)) else "n/a"
+
+    walked = f"{s.get('steps_completed', '?')} / {s.get('steps_asked', '?')} steps"
+    if s.get("fell"):
+        f = s.get("failure") or {}
+        walked += f", FELL: {f.get('name', '?')} at t = {f.get('t', float('nan')):.4f} s ({f.get('message', '')})"
+    return [
+        ("tracked walk", f"{walked}; {num('distance', '.3f')} m in {num('duration', '.3f')} s, "
+                         f"{num('speed', '.3f')} m/s (record {record})"),
+        ("tracked COT", f"{num('cot', '.4f')} (gait {num('gait_cot', '.4f')}); max |f_x|/f_z "
+                        f"{num('max_friction_ratio', '.3f')} (mu {num('friction', 'g')})"),
+        ("per-tick compute", f"median {num('tick_us_p50', '.1f')} us, p99 {num('tick_us_p99', '.1f')} us; QP solve "
+                             f"median {num('qp_solve_us_p50', '.1f')} us, p99 {num('qp_solve_us_p99', '.1f')} us; "
+                             f"QP failures {s.get('qp_failures', 'n/a')}"),
+    ]
+
+
+def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path = "gaits",
+                 baseline_dir: str | Path = "bench/baseline", runs: str | Path | None = "runs",
+                 track_steps: int | None = None, snapshots: bool = True, params=None, fps: float = 60.0,
+                 progress: Callable[[str], None] = print) -> Report:
+    """Build the report folder ``out`` (see the module docstring) and return what it holds.
+
+    ``runs`` is searched for tracking records (None: do not look); ``track_steps`` runs a fresh
+    ``biped track`` of that many steps per mechanism instead. Writes ``out/index.html`` last.
+    """
+    from biped.robots.params import load_params
+    from biped.viz.report_html import render
+
+    unknown = [m for m in mechanisms if m not in MECHANISMS]
+    if unknown:
+        raise ValueError(f"unknown mechanism {unknown[0]!r}; mechanisms are {', '.join(MECHANISMS)}")
+    if track_steps is not None and track_steps < 1:
+        raise ValueError(f"--track-steps must be >= 1, got {track_steps}")
+    out, gaits, baseline_dir = Path(out), Path(gaits), Path(baseline_dir)
+    runs = Path(runs) if runs is not None else None
+    out.mkdir(parents=True, exist_ok=True)
+    params = params if params is not None else load_params()
+    b = _Builder(out, params, progress, snapshots, fps)
+
+    rows = table1.table(baseline_dir, gaits)  # no run_missing: a missing baseline stays "not yet"
+    (out / "table1.md").write_text(table1.markdown(rows))
+    with open(out / "table1.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=table1.COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    progress(f"[table 1] {out / 'table1.md'}, {out / 'table1.csv'}")
+
+    sections = []
+    for m in mechanisms:
+        sec = Section(m)
+        folder = out / m
+        folder.mkdir(parents=True, exist_ok=True)
+        gait_path = gaits / f"{m}.json"
+        b.gait(sec, gait_path, folder)
+        b.progress_figure(sec, baseline_dir / f"{m}_progress.json", folder)
+        if track_steps is not None:
+            record, reason = b.run_track(sec, gait_path, track_steps, folder)
+        elif runs is None:
+            record, reason = None, "no run folder searched (give --runs DIR or --track-steps N)"
+        elif not runs.is_dir():
+            record, reason = None, f"no folder {runs} to search for run records (give --runs DIR or --track-steps N)"
+        else:
+            record = find_track_record(runs, m)
+            reason = (f"no biped-track/1 record of {m} in {runs} (write one with: biped track --mechanism {m} "
+                      f"--out {runs / (m + '_track.json')}; or give --track-steps N)")
+        b.tracking(sec, record, reason, folder)
+        sections.append(sec)
+    report = Report(out, rows, sections, {"gaits": str(gaits), "baseline": str(baseline_dir),
+                                          "runs": "(ran biped track here)" if track_steps else str(runs)})
+    index = out / "index.html"
+    index.write_text(render(report))
+    progress(f"[index] {index} ({sum(len(s.artefacts) for s in sections)} artefacts, "
+             f"{len(report.missing)} not available)")
+    return report

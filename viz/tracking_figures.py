@@ -1,0 +1,418 @@
+"""Figures of a tracked walk (a ``biped-track/1`` run record of ``biped track``), as PNG files.
+
+Same two layers as :mod:`biped.viz.figures`:
+
+- ``draw_*(ax, ...)`` draws on a matplotlib axes from plain arrays (s, m, rad, N, us);
+- ``<figure>(record, path) -> path`` takes a run record (a path to the JSON file, its parsed dict
+  or a :class:`TrackRun`) and writes the PNG.
+
+Figures:
+
+- :func:`joint_tracking`: each joint's measured position beside its reference over time (m for
+  the base and shins, rad for hips and knees), the plant's events and the controller's phase
+  switches marked. Needs the per-tick ``ticks.q`` and ``ticks.q_ref`` (nq numbers each, physical
+  joint names); a record without them has no such figure (:func:`missing_figures` says why);
+- :func:`tracking_errors`: the errors the record always holds: the largest motor-joint error
+  ``max_j |q_j - q_ref_j|`` (rad) and the hip's x and z errors (m), events marked;
+- :func:`track_ground_forces`: each toe's ground force against the friction cone: ``|f_x|``
+  beside ``mu f_z`` over time, and ``f_x`` against ``f_z`` inside ``|f_x| <= mu f_z`` (a toe is in
+  contact on the ticks where its recorded force is not zero);
+- :func:`compute_times`: histograms of the per-tick compute (state in -> torque out) and of the
+  QP solve alone, in us, with the targets of issue 4 (median <= 100 us, 99th percentile <= 300 us)
+  and the measured median and 99th percentile.
+
+:func:`load_track` validates a record and fails with a :class:`TrackRecordError` (a
+``ValueError``) naming the bad field, e.g. ``run.json: ticks.tick_us: expected 1277 numbers (one
+per tick), got 1276``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from biped.viz.figures import SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, side_of  # noqa: E402
+
+TRACK_SCHEMA = "biped-track/1"
+TICK_MEDIAN_TARGET_US = 100.0  # issue 4: median per-tick compute
+TICK_P99_TARGET_US = 300.0  # issue 4: 99th percentile per-tick compute
+EVENT_COLORS = {"touch_down": "#2e9e3f", "take_off": "#d08a00", "knee_lock": "#7a3fb0",
+                "stop_strike": "#888888", "stop_release": "#bbbbbb"}
+FIGSIZE = (8.0, 4.5)  # in
+
+
+class TrackRecordError(ValueError):
+    """A tracking run record is malformed; the message names the file and the bad field."""
+
+
+@dataclass(frozen=True)
+class TrackRun:
+    """The per-tick arrays of a tracked walk (N ticks of the controller, ``control_dt`` apart)."""
+
+    mechanism: str
+    joints: tuple[str, ...]
+    motors: tuple[str, ...]
+    toes: tuple[str, ...]
+    t: np.ndarray  # s, (N,)
+    tick_us: np.ndarray  # us, (N,): state in -> torque out, Python included
+    qp_solve_us: np.ndarray  # us, (N,)
+    qp_ok: np.ndarray  # (N,) bool: the QP solved (else the fallback torque was used)
+    err_joint: np.ndarray  # rad, (N,): max over the motor joints of |q - q_ref|
+    err_hip_x: np.ndarray  # m, (N,)
+    err_hip_z: np.ndarray  # m, (N,)
+    forces: np.ndarray  # N, (N, n_toes, 2): ground force (f_x, f_z) on each toe, zero off the ground
+    friction: float  # mu of the plant
+    events: tuple[tuple[float, str, str], ...] = ()  # plant events (t s, kind, target)
+    switches: tuple[tuple[float, str, str], ...] = ()  # controller phase switches (t s, phase left, cause)
+    q: np.ndarray | None = None  # measured (true) q, (N, nq), m and rad, physical names
+    q_ref: np.ndarray | None = None  # reference q, (N, nq)
+    summary: dict | None = None
+    source: str = "<record>"
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def toe_forces(self) -> dict[str, np.ndarray]:
+        return {toe: self.forces[:, i, :] for i, toe in enumerate(self.toes)}
+
+    def contact(self) -> dict[str, np.ndarray]:
+        return {toe: np.any(self.forces[:, i, :] != 0.0, axis=1) for i, toe in enumerate(self.toes)}
+
+    def boundaries(self) -> list[tuple[float, str]]:
+        """(t, kind) of the plant's events, for :func:`biped.viz.figures.draw_boundaries`."""
+        return [(t, kind) for t, kind, _ in self.events]
+
+
+# ---------------------------------------------------------------- loading and validation
+def _err(source: str, name: str, message: str) -> TrackRecordError:
+    return TrackRecordError(f"{source}: {name}: {message}")
+
+
+def _get(source: str, d: dict, key: str, prefix: str = ""):
+    if not isinstance(d, dict) or key not in d:
+        raise _err(source, prefix + key, "required field is missing")
+    return d[key]
+
+
+def _names(source: str, d: dict, key: str) -> tuple[str, ...]:
+    val = _get(source, d, key)
+    if not isinstance(val, list) or not val or not all(isinstance(x, str) for x in val):
+        raise _err(source, key, "expected a non-empty list of names")
+    return tuple(val)
+
+
+def _numbers(source: str, ticks: dict, key: str, n: int, shape: tuple = (), unit: str = "", required: bool = True):
+    """ticks[key] as a float array (n, *shape); None if absent and not required."""
+    if key not in ticks:
+        if required:
+            raise _err(source, f"ticks.{key}", "required field is missing")
+        return None
+    val = ticks[key]
+    what = "numbers" if not shape else " x ".join(str(s) for s in shape) + " numbers"
+    if not isinstance(val, list) or len(val) != n:
+        got = len(val) if isinstance(val, list) else type(val).__name__
+        raise _err(source, f"ticks.{key}", f"expected {n} entries (one per tick) of {what}{unit}, got {got}")
+    try:
+        arr = np.asarray(val, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (n, *shape):
+        for i, x in enumerate(val):
+            try:
+                ok = np.asarray(x, dtype=float).shape == tuple(shape)
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise _err(source, f"ticks.{key}[{i}]", f"expected {what}{unit}, got {x!r:.60}")
+        raise _err(source, f"ticks.{key}", f"expected {what}{unit} per tick")
+    if not np.all(np.isfinite(arr)):
+        i = int(np.flatnonzero(~np.isfinite(arr.reshape(n, -1)).all(axis=1))[0])
+        raise _err(source, f"ticks.{key}[{i}]", "not a finite number")
+    return arr
+
+
+def _events(source: str, data: dict, key: str, fields: tuple[str, ...]) -> tuple:
+    items = data.get(key, [])
+    if not isinstance(items, list):
+        raise _err(source, key, "expected a list")
+    out = []
+    for i, e in enumerate(items):
+        if not isinstance(e, dict):
+            raise _err(source, f"{key}[{i}]", "expected an object")
+        row = []
+        for f in fields:
+            if f not in e:
+                raise _err(source, f"{key}[{i}].{f}", "required field is missing")
+            row.append(e[f])
+        if not isinstance(row[0], (int, float)) or not np.isfinite(row[0]):
+            raise _err(source, f"{key}[{i}].{fields[0]}", f"expected a time in s, got {row[0]!r}")
+        out.append((float(row[0]), str(row[1]), str(row[2])))
+    return tuple(out)
+
+
+def track_from_dict(data: Any, source: str = "<record>") -> TrackRun:
+    """Validate a parsed ``biped-track/1`` record and build its :class:`TrackRun`."""
+    if not isinstance(data, dict):
+        raise _err(source, "(top level)", "the file must hold a JSON object")
+    schema = _get(source, data, "schema")
+    if schema != TRACK_SCHEMA:
+        raise _err(source, "schema", f"expected {TRACK_SCHEMA!r} (a run record of biped track), got {schema!r}")
+    mech = _get(source, data, "mechanism")
+    if not isinstance(mech, str):
+        raise _err(source, "mechanism", f"expected a name, got {mech!r}")
+    joints, motors, toes = (_names(source, data, k) for k in ("joints", "motors", "toes"))
+    summary = _get(source, data, "summary")
+    mu = _get(source, summary, "friction", "summary.")
+    if not isinstance(mu, (int, float)) or not mu > 0:
+        raise _err(source, "summary.friction", f"expected a positive friction coefficient, got {mu!r}")
+    ticks = _get(source, data, "ticks")
+    if not isinstance(ticks, dict):
+        raise _err(source, "ticks", "expected an object of per-tick lists")
+    t = _get(source, ticks, "t", "ticks.")
+    if not isinstance(t, list) or not t:
+        raise _err(source, "ticks.t", "expected a non-empty list of tick times (s)")
+    n = len(t)
+    t = _numbers(source, ticks, "t", n, unit=" (s)")
+    if np.any(np.diff(t) < 0):
+        raise _err(source, "ticks.t", f"times must not decrease (tick {int(np.flatnonzero(np.diff(t) < 0)[0]) + 1})")
+    nq = len(joints)
+    ok = ticks.get("qp_ok")
+    if ok is None:
+        ok = np.ones(n, dtype=bool)
+    elif not isinstance(ok, list) or len(ok) != n or not all(isinstance(x, bool) for x in ok):
+        raise _err(source, "ticks.qp_ok", f"expected {n} booleans (one per tick)")
+    q = _numbers(source, ticks, "q", n, (nq,), " (m, rad)", required=False)
+    q_ref = _numbers(source, ticks, "q_ref", n, (nq,), " (m, rad)", required=False)
+    if (q is None) != (q_ref is None):
+        present, absent = ("q", "q_ref") if q is not None else ("q_ref", "q")
+        raise _err(source, f"ticks.{absent}", f"required with ticks.{present} (measured and reference go together)")
+    return TrackRun(
+        mechanism=mech, joints=joints, motors=motors, toes=toes, t=t,
+        tick_us=_numbers(source, ticks, "tick_us", n, unit=" (us)"),
+        qp_solve_us=_numbers(source, ticks, "qp_solve_us", n, unit=" (us)"),
+        qp_ok=np.asarray(ok, dtype=bool),
+        err_joint=_numbers(source, ticks, "err_joint", n, unit=" (rad)"),
+        err_hip_x=_numbers(source, ticks, "err_hip_x", n, unit=" (m)"),
+        err_hip_z=_numbers(source, ticks, "err_hip_z", n, unit=" (m)"),
+        forces=_numbers(source, ticks, "forces", n, (len(toes), 2), " (N; [f_x, f_z] per toe)"),
+        friction=float(mu),
+        events=_events(source, data, "events", ("t", "kind", "target")),
+        switches=_events(source, data, "phase_switches", ("t", "left", "cause")),
+        q=q, q_ref=q_ref, summary=summary, source=source,
+    )
+
+
+def load_track(path: str | Path) -> TrackRun:
+    """Read and validate a ``biped-track/1`` run record (JSON)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise TrackRecordError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise TrackRecordError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
+    return track_from_dict(data, source=str(path))
+
+
+def as_track(record: Any) -> TrackRun:
+    """A TrackRun from a TrackRun, a parsed record dict, or a path to a record file."""
+    if isinstance(record, TrackRun):
+        return record
+    if isinstance(record, dict):
+        return track_from_dict(record)
+    return load_track(record)
+
+
+def is_track_file(path: str | Path) -> bool:
+    """True when the file is JSON whose top-level ``schema`` is ``biped-track/1`` (no other check)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("schema") == TRACK_SCHEMA
+
+
+# ---------------------------------------------------------------- drawing from arrays
+def draw_events(ax, events: Sequence[tuple[float, str, str]] = (), switches: Sequence[tuple[float, str, str]] = (),
+                legend: bool = True) -> None:
+    """Plant events (t s, kind, target) as coloured vertical lines, controller phase switches dashed grey."""
+    seen: set[str] = set()
+    for t, kind, _target in events:
+        label = kind.replace("_", "-") if legend and kind not in seen else None
+        seen.add(kind)
+        ax.axvline(t, color=EVENT_COLORS.get(kind, "0.4"), lw=0.9, ls=":", label=label)
+    for i, (t, _left, _cause) in enumerate(switches):
+        ax.axvline(t, color="0.55", lw=0.7, ls="--", label="controller switch" if legend and i == 0 else None)
+
+
+def draw_joint_tracking(ax, t: np.ndarray, q: np.ndarray, q_ref: np.ndarray, name: str,
+                        events: Sequence[tuple[float, str, str]] = (),
+                        switches: Sequence[tuple[float, str, str]] = (), legend: bool = False) -> None:
+    """Measured (solid) and reference (dashed) position of one joint over t (s); m or rad by joint kind."""
+    color = SIDE_COLORS.get(side_of(name), "0.2")
+    ax.plot(t, q_ref, "--", color="0.35", lw=1.1, label="reference")
+    ax.plot(t, q, "-", color=color, lw=1.4, label="measured")
+    draw_events(ax, events, switches, legend=legend)
+    unit = "m" if name.startswith(("base_", "shin_")) else "rad"
+    ax.set_ylabel(f"{name} ({unit})", fontsize=8)
+    ax.tick_params(labelsize=7)
+
+
+def draw_tracking_errors(ax, t: np.ndarray, error: np.ndarray, label: str,
+                         events: Sequence[tuple[float, str, str]] = (),
+                         switches: Sequence[tuple[float, str, str]] = (), legend: bool = False, color=None) -> None:
+    """One recorded tracking error over t (s), events marked."""
+    ax.plot(t, error, "-", color=color or "0.15", lw=1.2)
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    draw_events(ax, events, switches, legend=legend)
+    ax.set_ylabel(label, fontsize=8)
+    ax.tick_params(labelsize=7)
+
+
+def percentile_or_none(a: np.ndarray, p: float) -> float | None:
+    return float(np.percentile(a, p)) if len(a) else None
+
+
+def draw_compute_histogram(ax, samples: dict[str, np.ndarray], targets: Sequence[tuple[float, str]] = (
+        (TICK_MEDIAN_TARGET_US, "median target"), (TICK_P99_TARGET_US, "p99 target")), bins: int = 60) -> None:
+    """Histograms of compute times {label: (N,) us} on log-spaced bins, targets (us, label) as vertical lines."""
+    vals = np.concatenate([np.asarray(v, float).ravel() for v in samples.values()] + [np.zeros(0)])
+    vals = vals[vals > 0] if np.any(vals > 0) else np.array([1.0])
+    lo = min(float(vals.min()), min((x for x, _ in targets), default=1.0)) * 0.8
+    hi = max(float(vals.max()), max((x for x, _ in targets), default=1.0)) * 1.25
+    edges = np.geomspace(lo, hi, bins + 1)
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    for (label, v), c in zip(samples.items(), colors):
+        v = np.asarray(v, float)
+        if not len(v):
+            continue
+        p50, p99 = np.percentile(v, 50), np.percentile(v, 99)
+        ax.hist(v, bins=edges, histtype="stepfilled", alpha=0.35, color=c)
+        ax.hist(v, bins=edges, histtype="step", color=c, lw=1.2,
+                label=f"{label}: median {p50:.0f} us, p99 {p99:.0f} us, max {v.max():.0f} us (n = {len(v)})")
+    for (x, label), ls in zip(targets, ("--", "-.")):
+        ax.axvline(x, color="crimson", lw=1.2, ls=ls, label=f"{label} {x:g} us")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("compute time per tick (us)")
+    ax.set_ylabel("ticks (log scale)")
+
+
+# ---------------------------------------------------------------- figures from a record
+def _grid(n: int) -> tuple[int, int]:
+    cols = 2 if n > 3 else 1
+    return (n + cols - 1) // cols, cols
+
+
+def joint_tracking(record: Any, path: str | Path) -> Path:
+    """PNG: measured vs reference position of every joint over time (needs ticks.q and ticks.q_ref)."""
+    r = as_track(record)
+    if r.q is None:
+        raise TrackRecordError(f"{r.source}: ticks.q: the record has no per-joint positions (needed with ticks.q_ref "
+                               "for the reference-vs-measured figure)")
+    rows, cols = _grid(len(r.joints))
+    fig, axes = plt.subplots(rows, cols, figsize=(10.0, 1.9 * rows + 0.9), sharex=True, squeeze=False)
+    for i, name in enumerate(r.joints):
+        ax = axes[i // cols][i % cols]
+        draw_joint_tracking(ax, r.t, r.q[:, i], r.q_ref[:, i], name, r.events, r.switches, legend=i == 0)
+    for j in range(len(r.joints), rows * cols):
+        axes[j // cols][j % cols].set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(6, len(labels)), fontsize=7, frameon=False,
+               bbox_to_anchor=(0.5, 0.995))
+    fig.suptitle(f"{r.mechanism}: tracked walk, measured vs reference joints", y=0.965, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return _save(fig, path)
+
+
+def tracking_errors(record: Any, path: str | Path) -> Path:
+    """PNG: the recorded tracking errors (largest motor-joint error, hip x and z) over time."""
+    r = as_track(record)
+    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.0), sharex=True)
+    panels = ((r.err_joint, "max |joint err| (rad)", "tab:blue"), (r.err_hip_x, "hip x err (m)", "tab:red"),
+              (r.err_hip_z, "hip z err (m)", "tab:green"))
+    for k, (e, label, c) in enumerate(panels):
+        draw_tracking_errors(axes[k], r.t, e, label, r.events, r.switches, legend=k == 0, color=c)
+    axes[0].legend(loc="upper right", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(f"{r.mechanism}: tracking errors (measured - reference), max |joint err| "
+                 f"{float(np.max(r.err_joint)):.2e} rad", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def track_ground_forces(record: Any, path: str | Path) -> Path:
+    """PNG: each toe's ground force over the walk against the friction cone (mu of the record)."""
+    r = as_track(record)
+    forces, contact, mu = r.toe_forces(), r.contact(), r.friction
+    ratio = [np.abs(f[c, 0]) / f[c, 1] for (toe, f), c in zip(forces.items(), contact.values()) if c.any()]
+    ratio = [x[np.isfinite(x)] for x in ratio]
+    worst = max((float(x.max()) for x in ratio if len(x)), default=float("nan"))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 4.5), gridspec_kw={"width_ratios": [1.6, 1.0]})
+    draw_friction_time(a1, r.t, forces, contact, mu, r.boundaries())
+    a1.set_title(f"{r.mechanism} tracked: |f_x| vs mu f_z (mu = {mu:g})", fontsize=10)
+    a1.legend(loc="best", fontsize=7)
+    draw_friction_cone(a2, forces, contact, mu)
+    a2.set_title(f"f_x against f_z; max |f_x|/f_z = {worst:.3f}", fontsize=10)
+    a2.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def compute_times(record: Any, path: str | Path) -> Path:
+    """PNG: histogram of the per-tick compute and of the QP solve (solved ticks), us, with the targets."""
+    r = as_track(record)
+    fig, ax = plt.subplots(figsize=(8.0, 5.2))
+    draw_compute_histogram(ax, {"tick (state in -> torque out)": r.tick_us, "QP solve": r.qp_solve_us[r.qp_ok]})
+    fails = int(np.count_nonzero(~r.qp_ok))
+    ax.set_title(f"{r.mechanism}: per-tick compute, {len(r)} ticks" + (f", {fails} QP failures (fallback)" if fails
+                                                                       else ", no QP failure"), fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), fontsize=7, ncol=2, frameon=False)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+FIGURES = {
+    "track_joints": joint_tracking,
+    "track_errors": tracking_errors,
+    "track_ground_forces": track_ground_forces,
+    "track_compute": compute_times,
+}
+
+
+def missing_figures(record: Any) -> dict[str, str]:
+    """{figure name: reason} for the figures this record cannot give."""
+    r = as_track(record)
+    if r.q is None:
+        return {"track_joints": "the record has no per-joint ticks.q / ticks.q_ref (biped track records only the "
+                                "errors ticks.err_joint, err_hip_x, err_hip_z); the tracking errors figure is drawn"}
+    return {}
+
+
+def write_all(record: Any, out_dir: str | Path) -> list[Path]:
+    """Write every figure the record allows into ``out_dir`` as ``<mechanism>_<figure>.png``; return the paths."""
+    r = as_track(record)
+    out_dir = Path(out_dir)
+    skip = missing_figures(r)
+    return [fn(r, out_dir / f"{r.mechanism}_{name}.png") for name, fn in FIGURES.items() if name not in skip]
+
+
+def figures_command(run: str | Path, out_dir: str | Path) -> int:
+    """``biped figures --run RUN`` for a tracking record: print each PNG written, then what is missing."""
+    r = load_track(run)
+    for path in write_all(r, out_dir):
+        print(path)
+    for name, reason in missing_figures(r).items():
+        print(f"not written: {r.mechanism}_{name}.png: {reason}")
+    return 0
+
