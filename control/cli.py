@@ -211,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     register_baseline(sub)
     from biped.control.track_cli import register as register_track
     register_track(sub)
+    from biped.control.study_cli import register as register_study
+    register_study(sub)
     return ap
 
 

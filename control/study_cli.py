@@ -1,0 +1,101 @@
+"""``biped study``: a design study, one gait optimization per (stiffness, speed) grid point, on Dask.
+
+    biped study --mechanism springy_shin --stiffness 500:8000:12 --speed 0.3:1.2:10 --out DIR
+                [--scheduler tcp://host:port | --workers N] [--seed-gait GAIT|cold] [--segments S]
+                [--stages a,b] [--nlp-option NAME=VALUE ...] [--retry-failed] [--no-plots]
+
+Ranges are ``start:stop:count`` (ends included) or one value; stiffness in N/m (springy
+mechanisms only), speed in m/s. Writes ``DIR/study.csv``, ``DIR/study.json``, ``DIR/gaits/<point>.json``
+(every converged gait), ``DIR/points/<point>.json`` (each finished point, the resume record) and
+the plots ``DIR/study_*.png``; prints one line per finished point. Exit 0 when every point
+converged, 1 when some failed (they are in the table), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from biped.robots.generate import MECHANISMS
+
+
+def _nlp_options(items: list[str]) -> dict:
+    """``NAME=VALUE`` pairs -> TranscriptionOptions fields (numbers), checked against its fields."""
+    from biped.control.transcription import TranscriptionOptions
+
+    known = {f.name: f for f in dataclasses.fields(TranscriptionOptions)}
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in known or name in ("speed", "segments", "substeps", "cot_weight", "torque_weight"):
+            allowed = sorted(set(known) - {"speed", "segments", "substeps", "cot_weight", "torque_weight"})
+            raise ValueError(f"--nlp-option: expected NAME=VALUE with NAME one of {', '.join(allowed)}, got {item!r}")
+        default = getattr(TranscriptionOptions, name)
+        try:
+            out[name] = (value.lower() in ("1", "true", "yes")) if isinstance(default, bool) else type(default)(value)
+        except ValueError:
+            raise ValueError(f"--nlp-option {name}: expected a {type(default).__name__}, got {value!r}") from None
+    return out
+
+
+def cmd_study(args) -> int:
+    from biped.control.gaitfile import read_gait
+    from biped.control.optimize import DEFAULT_STAGES
+    from biped.control.study import StudySpec, make_grid, run_on_dask
+    from biped.dynamics.model import load_model
+    from biped.robots.params import load_params
+    from biped.viz.study_figures import write_study_figures
+
+    params = load_params(args.params)
+    bm = load_model(args.mechanism, params)
+    grid = make_grid(args.mechanism, bool(bm.springs), args.stiffness, args.speed, params.springy_shin.stiffness)
+    if args.segments < 1:
+        raise ValueError(f"--segments: must be at least 1, got {args.segments}")
+    names = [st.name for st in DEFAULT_STAGES]
+    stages = args.stages.split(",") if args.stages else names
+    bad = [s for s in stages if s not in names]
+    if bad:
+        raise ValueError(f"--stages: unknown stage {bad[0]!r}; stages are {', '.join(names)}")
+    seed_path = args.seed_gait if args.seed_gait is not None else f"gaits/{args.mechanism}.json"
+    seed, source = None, "cold"
+    if seed_path != "cold" and (args.seed_gait is not None or Path(seed_path).is_file()):
+        read_gait(seed_path)  # validated here, once, with a clear error naming the file
+        seed, source = json.loads(Path(seed_path).read_text()), str(seed_path)
+    options = {"segments": args.segments, "stages": stages, "transcription": _nlp_options(args.nlp_option or [])}
+    spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
+    rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed)
+    ok = sum(r["status"] == "converged" for r in rows.values())
+    print(f"{args.mechanism}: {ok} of {len(rows)} points converged; wrote {Path(args.out) / 'study.csv'}")
+    best = min((r for r in rows.values() if r["status"] == "converged"), key=lambda r: r["cot"], default=None)
+    if best is not None:
+        k = "" if best["stiffness"] is None else f"k = {best['stiffness']:g} N/m, "
+        print(f"  lowest COT {best['cot']:.4f} at {k}speed {best['speed']:g} m/s ({best['point']})")
+    if not args.no_plots:
+        for path in write_study_figures(Path(args.out) / "study.json", Path(args.out)):
+            print(f"  wrote {path}")
+    return 0 if ok == len(rows) else 1
+
+
+def register(subparsers) -> None:
+    """Add ``study`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
+    p = subparsers.add_parser("study", help="COT over a stiffness x speed grid, one optimization per point (Dask)")
+    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
+    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+    p.add_argument("--stiffness", default=None, metavar="RANGE",
+                   help="spring stiffness, N/m: start:stop:count or one value (springy mechanisms only; "
+                        "default the parameter file's)")
+    p.add_argument("--speed", default="0.6", metavar="RANGE", help="average speed, m/s: start:stop:count or one value")
+    p.add_argument("--out", required=True, metavar="DIR", help="study folder (a rerun resumes it)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster (tcp://host:port); default: a local cluster")
+    p.add_argument("--workers", type=int, default=None, help="local cluster worker processes (default: all cores)")
+    p.add_argument("--seed-gait", default=None, metavar="GAIT|cold",
+                   help="gait the first wave starts from (default gaits/<mechanism>.json if it exists, else cold)")
+    p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
+    p.add_argument("--stages", default=None, help="comma-separated solve stages (default feasible,min_cot,refine)")
+    p.add_argument("--nlp-option", action="append", metavar="NAME=VALUE",
+                   help="another TranscriptionOptions field for every point, e.g. friction_margin=0.05")
+    p.add_argument("--retry-failed", action="store_true", help="recompute the points that failed before")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=cmd_study)

@@ -1,0 +1,255 @@
+"""Design studies (biped study): grid parsing, wave ordering and warm starts, the result store's
+resume, failed points kept; a local Dask cluster running the real task."""
+
+from __future__ import annotations
+
+import csv
+import json
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from biped.control.study import (Grid, Point, ResultStore, StudySpec, choose_start, make_grid, ordered, parent,
+                                 parse_range, run_on_dask, run_study, seed_box, seed_location, solve_point, wave)
+from biped.robots.params import load_params
+
+PARAMS = load_params()
+
+
+# ---- grid ------------------------------------------------------------------------------------
+
+def test_ranges_include_both_ends_and_a_single_value_is_one_point():
+    assert parse_range("0.3:1.2:10", "speed") == pytest.approx([0.3 + 0.1 * i for i in range(10)])
+    assert parse_range("0.6", "speed") == (0.6,)
+    assert parse_range("2000:2000:1", "stiffness") == (2000.0,)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("1:2", "expected start:stop:count"), ("a:b:3", "expected start:stop:count"), ("0.5:0.7:x", "expected"),
+    ("0.3:0.2:3", "start must be below stop"), ("0.3:0.3:2", "start must be below stop"),
+    ("0:1:3", "finite and positive"), ("-1", "finite and positive"), ("nan", "finite and positive"),
+    ("1:2:0", "count must be at least 1"), ("1:2:1", "a count of 1 needs start == stop"),
+])
+def test_bad_ranges_are_refused_naming_the_option(text, msg):
+    with pytest.raises(ValueError, match=f"--speed: .*{msg}"):
+        parse_range(text, "speed")
+
+
+def test_stiffness_is_refused_for_a_mechanism_without_springs_and_defaults_to_the_robots():
+    with pytest.raises(ValueError, match="--stiffness: kneed has no springs"):
+        make_grid("kneed", False, "500:8000:12", "0.6", 2000.0)
+    assert make_grid("kneed", False, None, "0.5:0.7:3", 2000.0).stiffness == (None,)
+    g = make_grid("springy_shin", True, None, "0.6", 2000.0)
+    assert g.stiffness == (2000.0,) and g.shape == (1, 1)
+    assert make_grid("springy_shin", True, "500:8000:12", "0.3:1.2:10", 2000.0).shape == (12, 10)
+
+
+def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
+    from biped.control.cli import main
+
+    assert main(["study", "-m", "semi_compass", "--stiffness", "1000", "--out", str(tmp_path)]) == 2
+    assert "semi_compass has no springs" in capsys.readouterr().err
+    assert main(["study", "-m", "kneed", "--speed", "1:2", "--out", str(tmp_path)]) == 2
+    assert main(["study", "-m", "kneed", "--nlp-option", "bogus=1", "--out", str(tmp_path)]) == 2
+
+
+# ---- ordering and warm starts ----------------------------------------------------------------
+
+def test_waves_start_beside_the_seed_and_every_parent_is_one_wave_earlier():
+    g = Grid((500.0, 1000.0, 2000.0, 4000.0), (0.4, 0.5, 0.6, 0.7, 0.8))
+    loc = seed_location(g, 2000.0, 0.55)
+    assert loc == pytest.approx((2.0, 1.5))
+    box = seed_box(loc)
+    plan = ordered(g, loc)
+    assert {p.index for p in plan[:2]} == {(2, 1), (2, 2)}  # the two bracketing the seed, wave 0
+    assert [wave(p.index, box) for p in plan] == sorted(wave(p.index, box) for p in plan)
+    for p in plan:
+        par = parent(p.index, box)
+        if wave(p.index, box) == 0:
+            assert par is None
+        else:
+            assert wave(par, box) == wave(p.index, box) - 1
+            assert sum(abs(a - b) for a, b in zip(par, p.index)) == 1  # a grid neighbour
+    # a seed outside the grid is clamped: the wave-0 point is the nearest corner
+    assert seed_box(seed_location(g, 9000.0, 2.0)) == ((3, 3), (4, 4))
+
+
+def test_a_point_starts_from_its_parent_else_the_nearest_converged_else_cold():
+    g = Grid((None,), (0.4, 0.5, 0.6, 0.7, 0.8))
+    loc = (0.0, 2.0)
+    box = seed_box(loc)
+    p = g.point((0, 4))
+    ok, bad = {"status": "converged"}, {"status": "failed"}
+    assert choose_start(p, box, loc, {(0, 3): ok}, True) == ("point", (0, 3))
+    # parent failed: the nearest converged one
+    assert choose_start(p, box, loc, {(0, 3): bad, (0, 2): ok, (0, 1): ok}, True) == ("point", (0, 2))
+    # nothing converged: the seed gait, or cold without one
+    assert choose_start(p, box, loc, {(0, 3): bad, (0, 2): bad}, True) == ("seed", None)
+    assert choose_start(p, box, loc, {(0, 3): bad, (0, 2): bad}, False) == ("cold", None)
+    assert choose_start(g.point((0, 2)), box, loc, {}, True) == ("seed", None)
+
+
+# ---- orchestration with a stand-in task -------------------------------------------------------
+
+def fake_task(fail_speeds=(), calls=None):
+    """A cheap stand-in of solve_point: 'COT' = (speed - 0.6)^2 + k / 1e5; the gait is a stub
+    mapping that records which gait it was warm-started from."""
+    lock = threading.Lock()
+
+    def task(mechanism, params, speed, warm, options, checkpoint_dir):
+        k = params["springy_shin"]["stiffness"]
+        with lock:
+            if calls is not None:
+                calls.append((speed, None if warm is None else warm.get("made_at")))
+        if any(abs(speed - s) < 1e-9 for s in fail_speeds):
+            return {"status": "failed", "reason": "stand-in: did not converge", "wall_time": 0.0, "worker": "t",
+                    "gait": None}
+        return {"status": "converged", "reason": "", "cot": (speed - 0.6) ** 2 + k / 1e5, "error": 1e-9,
+                "stride": 0.25, "period": 0.25 / speed, "peak_torque": 5.0, "wall_time": 0.0, "worker": "t",
+                "gait": {"made_at": [k, speed], "velocity": speed}}
+
+    return task
+
+
+def _spec(grid, seed=True, options=None):
+    gait = {"velocity": 0.6, "springs": [], "made_at": "seed"} if seed else None
+    return StudySpec("springy_shin", PARAMS, grid, seed_gait=gait, seed_source="seed.json" if seed else "cold",
+                     options=options or {"segments": 4})
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_study_warm_starts_each_point_from_its_parent_and_writes_every_row(tmp_path):
+    g = Grid((1000.0, 2000.0), (0.5, 0.6, 0.7))
+    calls, lines = [], []
+    with ThreadPoolExecutor(2) as ex:
+        rows = run_study(_spec(g), tmp_path, ex, task=fake_task(calls=calls), progress=lines.append)
+    assert len(rows) == 6 and all(r["status"] == "converged" for r in rows.values())
+    starts = dict(calls)  # wave 0 (k 2000, 0.6) from the seed, then each from its parent
+    assert starts[0.6] in ("seed", [2000.0, 0.6])
+    table = _csv(tmp_path / "study.csv")
+    assert len(table) == 6 and {r["point"] for r in table} == {p.id for p in g.points()}
+    by = {r["point"]: r for r in table}
+    assert by["k2000_c0.6"]["start"] == "seed.json"
+    assert by["k2000_c0.7"]["start"] == "k2000_c0.6" and by["k1000_c0.6"]["start"] == "k2000_c0.6"
+    assert by["k1000_c0.7"]["start"] in ("k2000_c0.7", "k1000_c0.6")
+    assert all((tmp_path / "gaits" / f"{p.id}.json").is_file() for p in g.points())
+    done = [s for s in lines if s.startswith("[")]
+    assert len(done) == 6 and done[-1].startswith("[6/6]") and "COT" in done[-1] and "wall" in done[-1]
+    assert json.loads((tmp_path / "study.json").read_text())["points"][0]["point"] == "k1000_c0.5"
+
+
+def test_failed_points_are_kept_and_their_children_start_from_the_nearest_converged(tmp_path):
+    g = Grid((2000.0,), (0.4, 0.5, 0.6, 0.7))
+    with ThreadPoolExecutor(1) as ex:
+        rows = run_study(_spec(g), tmp_path, ex, task=fake_task(fail_speeds=(0.5,)), progress=None)
+    by = {r["point"]: r for r in _csv(tmp_path / "study.csv")}
+    assert len(by) == 4
+    assert by["k2000_c0.5"]["status"] == "failed" and "did not converge" in by["k2000_c0.5"]["reason"]
+    assert by["k2000_c0.5"]["cot"] == ""
+    assert not (tmp_path / "gaits" / "k2000_c0.5.json").exists()
+    assert by["k2000_c0.4"]["status"] == "converged" and by["k2000_c0.4"]["start"] == "k2000_c0.6"
+    assert rows["k2000_c0.4"]["status"] == "converged"
+
+
+def test_a_crash_keeps_finished_rows_and_a_rerun_skips_them(tmp_path):
+    g = Grid((2000.0,), (0.4, 0.5, 0.6, 0.7, 0.8))
+
+    def crash_after_two(line):
+        if line.startswith("[2/"):
+            raise KeyboardInterrupt
+
+    with ThreadPoolExecutor(1) as ex, pytest.raises(KeyboardInterrupt):
+        run_study(_spec(g), tmp_path, ex, task=fake_task(), progress=crash_after_two)
+    table = _csv(tmp_path / "study.csv")
+    assert len(table) == 5 and sum(r["status"] == "converged" for r in table) == 2
+    assert sum(r["status"] == "pending" for r in table) == 3
+    calls = []
+    with ThreadPoolExecutor(1) as ex:
+        rows = run_study(_spec(g), tmp_path, ex, task=fake_task(calls=calls), progress=None)
+    assert len(calls) == 3 and len(rows) == 5
+    assert all(r["status"] == "converged" for r in _csv(tmp_path / "study.csv"))
+    # nothing left: a third run computes nothing; failed points are retried only on request
+    calls.clear()
+    with ThreadPoolExecutor(1) as ex:
+        run_study(_spec(g), tmp_path, ex, task=fake_task(calls=calls), progress=None)
+    assert calls == []
+
+
+def test_a_folder_of_another_study_is_refused(tmp_path):
+    g = Grid((2000.0,), (0.6,))
+    with ThreadPoolExecutor(1) as ex:
+        run_study(_spec(g), tmp_path, ex, task=fake_task(), progress=None)
+        with pytest.raises(ValueError, match="holds a study with another options"):
+            run_study(_spec(g, options={"segments": 6}), tmp_path, ex, task=fake_task(), progress=None)
+
+
+def test_store_writes_are_atomic_and_records_round_trip(tmp_path):
+    store = ResultStore(tmp_path)
+    store.save({"point": "c0.6", "status": "converged"}, {"velocity": 0.6})
+    assert store.load() == {"c0.6": {"point": "c0.6", "status": "converged"}}
+    assert json.loads(store.gait_path("c0.6").read_text()) == {"velocity": 0.6}
+    assert not list(tmp_path.rglob("*.tmp"))
+    assert Point((0, 0), None, 0.55).id == "c0.55" and Point((0, 0), 500.0, 0.3).id == "k500_c0.3"
+
+
+def test_plots_mark_failed_points_as_heat_maps_and_as_curves(tmp_path):
+    from biped.viz.study_figures import write_study_figures
+
+    for grid, name in ((Grid((1000.0, 2000.0), (0.5, 0.6, 0.7)), "study_heatmaps.png"),
+                       (Grid((2000.0,), (0.5, 0.6, 0.7)), "study_speed_curves.png")):
+        out = tmp_path / name
+        with ThreadPoolExecutor(1) as ex:
+            run_study(_spec(grid), out, ex, task=fake_task(fail_speeds=(0.7,)), progress=None)
+        paths = write_study_figures(out / "study.json", out)
+        assert [p.name for p in paths] == [name] and paths[0].stat().st_size > 10_000
+
+
+# ---- the real task on a Dask local cluster -----------------------------------------------------
+
+def test_a_dask_local_cluster_runs_the_real_task(tmp_path):
+    """One worker process runs solve_point itself (the default task) on a tiny NLP: the
+    semi_compass feasibility stage on 2 segments per phase, from the kinematic guess."""
+    spec = StudySpec("semi_compass", PARAMS, Grid((None,), (0.6,)), options={
+        "segments": 2, "stages": ["feasible"], "check": False})
+    rows = run_on_dask(spec, tmp_path, workers=1, progress=None)
+    row = rows["c0.6"]
+    assert row["start"] == "cold" and row["worker"].startswith("tcp://")
+    assert row["status"] in ("converged", "failed")
+    assert (row["status"] == "converged") == (tmp_path / "gaits" / "c0.6.json").is_file()
+    if row["status"] == "failed":
+        assert row["reason"]
+
+
+@pytest.mark.slow
+def test_a_tiny_real_study_on_two_dask_workers_converges_and_resumes(tmp_path):
+    """kneed at 0.55 and 0.65 m/s, both warm-started from gaits/kneed.json (0.6 m/s, wave 0),
+    6 segments per phase, on a local cluster of 2 workers."""
+    seed = json.loads(open("gaits/kneed.json").read())
+    spec = StudySpec("kneed", PARAMS, Grid((None,), (0.55, 0.65)), seed_gait=seed, seed_source="gaits/kneed.json",
+                     options={"segments": 6})
+    lines = []
+    rows = run_on_dask(spec, tmp_path, workers=2, progress=lines.append)
+    assert {r["status"] for r in rows.values()} == {"converged"}, [r["reason"] for r in rows.values()]
+    for r in rows.values():
+        assert r["start"] == "gaits/kneed.json" and r["error"] < 1e-6 and r["cot"] > 0
+    assert len({r["worker"] for r in rows.values()}) == 2  # the two points ran side by side
+    from biped.control.gaitfile import read_gait
+
+    for pid, r in rows.items():
+        assert read_gait(tmp_path / "gaits" / f"{pid}.json").velocity == pytest.approx(r["speed"], rel=1e-6)
+    # a rerun finds both finished and computes nothing
+    def never(*a):
+        raise AssertionError("a finished point was recomputed")
+
+    again = run_on_dask(spec, tmp_path, workers=1, progress=None, task=never)
+    assert again == rows
+
+
+def test_solve_point_reports_a_bad_warm_start_as_a_failed_point():
+    res = solve_point("semi_compass", PARAMS.as_dict(), 0.6, {"schema": "nonsense"}, {"segments": 2})
+    assert res["status"] == "failed" and "GaitFileError" in res["reason"] and res["gait"] is None
