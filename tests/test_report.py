@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 
 import matplotlib.image as mpimg
+import numpy as np
 import pytest
 
 from biped.control.table1 import COLUMNS, REFERENCES, table
@@ -137,3 +138,25 @@ def test_snapshot_in_the_report(tmp_path):
     sat = rgb.max(axis=2) - rgb.min(axis=2)
     assert (sat > 0.4).mean() > 0.005
     assert not any(m.what == "meshcat snapshot" for s in rep.sections for m in s.missing)
+
+
+def test_gait_ground_forces_from_the_phase_dynamics():
+    from biped.dynamics.model import load_model
+    from biped.viz.gait_forces import needs_forces, with_ground_forces
+    from biped.viz.trajectory import motion_from_dict
+
+    bm = load_model("kneed")
+    g = json.loads((GAITS / "kneed.json").read_text())
+    assert needs_forces(g)
+    out = with_ground_forces(bm, g)
+    assert not needs_forces(out) and needs_forces(g)  # a copy; the input is untouched
+    assert out["phases"][0]["rows"][:2] == ["toe_left.x", "toe_left.z"]
+    m = motion_from_dict(out)
+    fz = m.forces["toe_left"][m.contact["toe_left"], 1]
+    assert fz.min() > -1e-6 and 20.0 < fz.max() < 200.0  # pushing, of the order of the weight (40 N)
+    single = m.t < g["phases"][0]["t"][-1] - 1e-9
+    ratio = np.abs(m.forces["toe_left"][single, 0]) / m.forces["toe_left"][single, 1]
+    assert ratio.max() <= bm.friction  # inside the cone, as the NLP's path constraints require
+    bad = dict(g, joints=g["joints"][::-1])
+    with pytest.raises(ValueError, match="joints"):
+        with_ground_forces(bm, bad, "g.json")

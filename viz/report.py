@@ -8,7 +8,8 @@
 - ``table1.md``, ``table1.csv``: the same table as files;
 - ``<mechanism>/``: the paper-style figures of the mechanism's gait file
   (:func:`biped.viz.figures.write_all`: stick diagram, torques, thigh phase portrait, ground
-  forces), its meshcat animation as one self-contained HTML file
+  forces; a gait file without ``forces`` gets them from the phase dynamics,
+  :mod:`biped.viz.gait_forces`), its meshcat animation as one self-contained HTML file
   (:meth:`biped.viz.meshcat_view.RobotScene.write_html`) and a PNG snapshot of mid-step
   (:func:`biped.viz.snapshot.snapshot`, headless Chromium), the paper's Fig. 9 from the
   baseline's ``<mechanism>_progress.json`` (:mod:`biped.viz.progress_figure`), and the figures of a
@@ -28,8 +29,11 @@ import contextlib
 import csv
 import io
 import json
+import os
 import re
 import shutil
+import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -83,6 +87,7 @@ class Report:
     rows: list[dict]
     sections: list[Section]
     inputs: dict[str, str]  # input folder -> path as given
+    machine: str = ""  # cores and load average while the report was built (context for the timings)
 
     @property
     def missing(self) -> list[tuple[str, Missing]]:
@@ -120,8 +125,12 @@ def find_track_record(runs: Path, mechanism: str) -> Path | None:
 
 # ---------------------------------------------------------------- building
 class _Builder:
-    def __init__(self, out: Path, params, progress: Callable[[str], None], snapshots: bool, fps: float):
-        self.out, self.params, self.progress, self.snapshots, self.fps = out, params, progress, snapshots, fps
+    def __init__(self, out: Path, params_file: Path | None, progress: Callable[[str], None], snapshots: bool,
+                 fps: float):
+        from biped.robots.params import load_params
+
+        self.out, self.progress, self.snapshots, self.fps = out, progress, snapshots, fps
+        self.params_file, self.params = params_file, load_params(params_file)
 
     def rel(self, path: Path) -> str:
         return Path(path).resolve().relative_to(self.out.resolve()).as_posix()
@@ -138,7 +147,8 @@ class _Builder:
     def gait(self, sec: Section, gait_path: Path, folder: Path) -> None:
         from biped.dynamics.model import load_model
         from biped.viz.figures import model_for, write_all
-        from biped.viz.trajectory import load_motion
+        from biped.viz.gait_forces import needs_forces, with_ground_forces
+        from biped.viz.trajectory import load_motion, motion_from_dict
 
         m = sec.mechanism
         if not gait_path.is_file():
@@ -147,15 +157,17 @@ class _Builder:
                 self.miss(sec, what, reason)
             return
         try:
-            motion = load_motion(gait_path)
+            motion = load_motion(gait_path)  # validates the file (errors name the field)
             if motion.mechanism != m:
                 raise ValueError(f"{gait_path}: a {motion.mechanism} gait, not {m}")
             bm = model_for(motion, load_model(m, self.params))
+            g = json.loads(gait_path.read_text())
+            if needs_forces(g):  # the forces of the samples, for the ground-force figure and arrows
+                motion = motion_from_dict(with_ground_forces(bm, g, str(gait_path)), source=str(gait_path))
         except ValueError as exc:
             for what in ("gait figures", "meshcat animation", "meshcat snapshot"):
                 self.miss(sec, what, str(exc))
             return
-        g = json.loads(gait_path.read_text())
         sec.facts += [("gait file", str(gait_path)), ("COT (Eq. 12)", f"{g['cot']:.4f}"),
                       ("periodicity error", f"{g['error']:.2e}"), ("speed", f"{g['velocity']:.3f} m/s"),
                       ("stride", f"{g['stride']:.4f} m"), ("period", f"{g['period']:.4f} s")]
@@ -167,8 +179,6 @@ class _Builder:
         for p in paths:
             key = p.stem[len(m) + 1:]
             self.add(sec, GAIT_FIGURES.get(key, key.replace("_", " ")), p)
-        if paths and not any(p.stem.endswith("ground_forces") for p in paths):
-            self.miss(sec, "gait ground forces figure", f"{gait_path} holds no ground forces (no rows / forces)")
         self.meshcat(sec, motion, bm, folder)
 
     def meshcat(self, sec: Section, motion, bm, folder: Path) -> None:
@@ -254,15 +264,34 @@ class _Builder:
         self.add(sec, "Run record of the tracked walk (biped-track/1 JSON)", copy, "data")
 
     def run_track(self, sec: Section, gait_path: Path, steps: int, folder: Path) -> tuple[Path | None, str]:
-        from biped.control.gaitfile import read_gait
-        from biped.control.tracking import TrackOptions, run_tracking, write_record
-
+        """``biped track`` in a fresh Python process (so its tick timing is not disturbed by this one's heap)."""
+        m = sec.mechanism
         if not gait_path.is_file():
             return None, f"--track-steps {steps}: no gait file {gait_path} to track"
-        self.progress(f"[{sec.mechanism}] tracking {gait_path} for {steps} steps at 1 kHz ...")
-        rec = run_tracking(read_gait(gait_path), TrackOptions(steps=steps), params=self.params,
-                           progress=lambda s: self.progress(f"[{sec.mechanism}]   {s}"))
-        return write_record(rec, folder / f"{sec.mechanism}_track.json"), ""
+        out = folder / f"{m}_track.json"
+        cmd = [sys.executable, "-m", "biped.control.cli", "track", "--mechanism", m, "--gait", str(gait_path),
+               "--steps", str(steps), "--out", str(out)]
+        if self.params_file is not None:
+            cmd += ["--params", str(self.params_file)]
+        self.progress(f"[{m}] biped track --mechanism {m} --gait {gait_path} --steps {steps} ...")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        tail = []
+        for line in proc.stdout:
+            tail = (tail + [line.rstrip()])[-3:]
+            self.progress(f"[{m}]   {line.rstrip()}")
+        rc = proc.wait()
+        if rc not in (0, 1) or not out.is_file():  # 1: the robot fell, the record is still written
+            return None, f"biped track exited {rc} without a record: " + " | ".join(tail)
+        return out, ""
+
+
+def _machine() -> str:
+    cores = os.cpu_count() or 0
+    try:
+        load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return f"{cores} cores"
+    return f"{cores} cores, load average {load} (1, 5, 15 min) when the page was written"
 
 
 def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
@@ -287,14 +316,14 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
 
 def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path = "gaits",
                  baseline_dir: str | Path = "bench/baseline", runs: str | Path | None = "runs",
-                 track_steps: int | None = None, snapshots: bool = True, params=None, fps: float = 60.0,
+                 track_steps: int | None = None, snapshots: bool = True, params: str | Path | None = None, fps: float = 60.0,
                  progress: Callable[[str], None] = print) -> Report:
     """Build the report folder ``out`` (see the module docstring) and return what it holds.
 
     ``runs`` is searched for tracking records (None: do not look); ``track_steps`` runs a fresh
-    ``biped track`` of that many steps per mechanism instead. Writes ``out/index.html`` last.
+    ``biped track`` of that many steps per mechanism instead (in a child process). ``params`` is a
+    robot parameter file (default TARMER). Writes ``out/index.html`` last.
     """
-    from biped.robots.params import load_params
     from biped.viz.report_html import render
 
     unknown = [m for m in mechanisms if m not in MECHANISMS]
@@ -305,8 +334,7 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
     out, gaits, baseline_dir = Path(out), Path(gaits), Path(baseline_dir)
     runs = Path(runs) if runs is not None else None
     out.mkdir(parents=True, exist_ok=True)
-    params = params if params is not None else load_params()
-    b = _Builder(out, params, progress, snapshots, fps)
+    b = _Builder(out, Path(params) if params is not None else None, progress, snapshots, fps)
 
     rows = table1.table(baseline_dir, gaits)  # no run_missing: a missing baseline stays "not yet"
     (out / "table1.md").write_text(table1.markdown(rows))
@@ -337,7 +365,8 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         b.tracking(sec, record, reason, folder)
         sections.append(sec)
     report = Report(out, rows, sections, {"gaits": str(gaits), "baseline": str(baseline_dir),
-                                          "runs": "(ran biped track here)" if track_steps else str(runs)})
+                                          "runs": "(ran biped track here)" if track_steps else str(runs)},
+                    machine=_machine())
     index = out / "index.html"
     index.write_text(render(report))
     progress(f"[index] {index} ({sum(len(s.artefacts) for s in sections)} artefacts, "

@@ -34,7 +34,6 @@ def register(subparsers) -> None:
 
 
 def cmd_report(args) -> int:
-    from biped.robots.params import load_params
     from biped.viz.report import build_report
 
     if args.runs is not None and args.track_steps is not None:
@@ -43,7 +42,7 @@ def cmd_report(args) -> int:
         raise ValueError(f"--runs {args.runs}: no such folder")
     report = build_report(args.out, mechanisms=args.mechanisms, gaits=args.gaits, baseline_dir=args.baseline_dir,
                           runs=args.runs if args.runs is not None else "runs", track_steps=args.track_steps,
-                          snapshots=not args.no_snapshots, params=load_params(args.params), fps=args.fps,
+                          snapshots=not args.no_snapshots, params=args.params, fps=args.fps,
                           progress=lambda s: print(s, flush=True))
     print(f"open {Path(report.out) / 'index.html'}")
     return 0

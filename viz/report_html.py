@@ -81,7 +81,8 @@ def render(report) -> str:
 <body>
 <h1>Planar biped mechanisms: gaits, baseline and tracked walks</h1>
 <p class="small">Written by <code>biped report</code> on {_e(when)}. Inputs: {inputs}.
-Everything on this page is a file in this folder; it opens offline.</p>
+Everything on this page is a file in this folder; it opens offline.
+Machine: {_e(report.machine)}.</p>
 <p>{nav}</p>
 <h2>Table 1: the paper, the paper's method on our models (baseline), our method</h2>
 <p class="small">COT of Eq. 12 (dimensionless); error = the periodicity error; all at 0.6 m/s.
