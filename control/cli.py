@@ -106,6 +106,8 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_optimize(args) -> int:
+    import dataclasses
+
     from biped.control.export import export_gait
     from biped.control.gait_check import path_violations, resimulation_error
     from biped.control.gaitfile import write_gait
@@ -116,7 +118,8 @@ def _cmd_optimize(args) -> int:
     from biped.control.optimize import DEFAULT_STAGES
 
     bm = load_model(args.mechanism, load_params(args.params))
-    opts = TranscriptionOptions(speed=args.speed, segments=args.segments)
+    opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
+                                swing_clearance=args.clearance, impulse_margin=args.impulse_margin)
     by_name = {st.name: st for st in DEFAULT_STAGES}
     names = args.stages.split(",") if args.stages else list(by_name)
     unknown = [n for n in names if n not in by_name]
@@ -125,8 +128,6 @@ def _cmd_optimize(args) -> int:
     stages = tuple(by_name[n] for n in names)
     z0 = None
     if args.warm_start:
-        import dataclasses
-
         from biped.control.gaitfile import read_gait
         from biped.control.initial_guess import guess_from_gait
         from biped.control.transcription import GaitNLP
@@ -147,11 +148,23 @@ def _cmd_optimize(args) -> int:
     except NotImplementedError as exc:
         print(f"biped: error: {exc}", file=sys.stderr)
         return 2
+    from biped.control.optimize import refine_until
+
+    urdf = f"robots/urdf/{bm.name}.urdf"
+    try:
+        nlp, z, _, more = refine_until(bm, nlp, z, lambda n, zz: export_gait(n, zz, urdf)[0].error,
+                                       tol=args.error_tol, checkpoint_dir=args.checkpoint_dir, progress=print)
+    except OptimizationFailed as exc:
+        print(f"biped: refinement failed: {exc}", file=sys.stderr)
+        return 3
+    results += more
+    names += [r for r in (f"refine{2 ** k * stages[-1].substeps}" for k in range(1, len(more) + 1))]
     wall = time.perf_counter() - t0
     urdf = f"robots/urdf/{bm.name}.urdf"
     gait, defect = export_gait(nlp, z, urdf, extra={
         "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
+        "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")},
     })
     resim = resimulation_error(bm, gait)
     viol = path_violations(bm, gait)
@@ -191,14 +204,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
 
+    from biped.control.transcription import TranscriptionOptions
+
     p = sub.add_parser("optimize", help="optimize a periodic minimum-COT gait and write its gait file")
     _add_common(p)
     p.add_argument("--speed", type=float, default=0.6, help="average speed, m/s (default 0.6)")
     p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
     p.add_argument("--out", default=None, help="gait file (default gaits/<mechanism>.json)")
     p.add_argument("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
+    p.add_argument("--friction-margin", type=float, default=TranscriptionOptions.friction_margin,
+                   help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
+    p.add_argument("--impulse-margin", type=float, default=TranscriptionOptions.impulse_margin,
+                   help="N s, least normal impulse of a toe held through an impact (default %(default)s)")
+    p.add_argument("--error-tol", type=float, default=1e-7,
+                   help="refine the integrator (more RK4 substeps) until the exported gait's periodicity error, "
+                        "recomputed by accurate re-integration, is below this (default %(default)s)")
+    p.add_argument("--clearance", type=float, default=TranscriptionOptions.swing_clearance,
+                   help="m, swing-toe clearance bump over a kneed swing (default %(default)s)")
     p.add_argument("--warm-start", default=None, metavar="GAIT",
-                   help="start from this gait file (same mechanism; its clock is rescaled to --speed)")
+                   help="start from this gait file: this mechanism, or its rigid-shin relative for a springy one "
+                        "(kneed for springy_shin, semi_compass for semi_telescopic); its clock is rescaled to --speed")
     p.add_argument("--stages", default=None,
                    help="comma-separated subset of the solve stages, in order (default: all: "
                         "feasible,min_cot,refine)")

@@ -25,13 +25,17 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
     T_step = stride / nlp.opts.speed
     is_ds = [len(p.contacts) == 2 for p in phases]
     short = [p.may_be_empty for p in phases]  # the springy swing-shin return: a few ms
-    n_ss = len(phases) - sum(is_ds) - sum(short)
+    # a straight swing (the swing knee locked) comes late, when the swing leg is ahead enough to
+    # clear the ground: as short as double support
+    straight = [not d and "knee_right" in p.locked for d, p in zip(is_ds, phases)]
+    n_ss = len(phases) - sum(is_ds) - sum(short) - sum(straight)
     t_short = 0.005
-    durations = [t_short if s else T_step * (ds_fraction if d else (1.0 - ds_fraction * sum(is_ds)) / n_ss)
-                 - (0.0 if d else t_short * sum(short) / n_ss) for d, s in zip(is_ds, short)]
+    t_brief = ds_fraction * T_step
+    t_ss = (T_step - t_brief * (sum(is_ds) + sum(straight)) - t_short * sum(short)) / n_ss
+    durations = [t_short if s else t_brief if (d or st) else t_ss for d, s, st in zip(is_ds, short, straight)]
     z = np.zeros(nlp.n)
     t0 = 0.0
-    first_ss = next(i for i, (d, s) in enumerate(zip(is_ds, short)) if not d and not s)
+    first_ss = next(i for i, (d, s, st) in enumerate(zip(is_ds, short, straight)) if not (d or s or st))
     # a swing knee that locks straight starts (released) and ends (locking) at 0
     swing_base = 0.0 if phases[first_ss].end.kind == "knee_lock" else stance_knee
     springs = {s.joint: s for s in bm.springs}
@@ -74,7 +78,7 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
     """
     bm, S = nlp.bm, nlp.opts.segments
     if gait.mechanism != bm.name or tuple(gait.joints) != tuple(bm.joint_names):
-        raise ValueError(f"gait file is for {gait.mechanism} with joints {list(gait.joints)}, not {bm.name}")
+        gait = related_gait(nlp, gait)
     names = [p.name for p in nlp.phases]
     if [p.name for p in gait.phases] != names:
         raise ValueError(f"gait file phases {[p.name for p in gait.phases]} differ from the schedule's {names}")
@@ -91,3 +95,60 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
         z[nlp.X_idx[p]] = np.hstack([q, v])
         z[nlp.U_idx[p]] = u
     return z
+
+
+def related_gait(nlp: GaitNLP, gait):
+    """A gait of a related mechanism (rigid shins for springy ones) mapped onto this NLP's joints
+    and phases, as a first guess: the springy ``kneed`` -> ``springy_shin`` and
+    ``semi_compass`` -> ``semi_telescopic``.
+
+    Joints the file lacks (the springs) are the stance spring's static sag (weight / stiffness,
+    halved in double support) and 0 for the swing shin; a phase the file lacks is either the
+    swing-shin return (the first 5 ms of the next phase) or a double support (the previous
+    phase's last sample held for 0.02 s). Every phase of the file must be in the schedule.
+    """
+    from biped.control.gaitfile import GaitPhase
+
+    bm = nlp.bm
+    have = {p.name: p for p in gait.phases}
+    names = [p.name for p in nlp.phases]
+    extra = [j for j in gait.joints if j not in bm.index]
+    if extra or not set(have) <= set(names) or not have:
+        raise ValueError(f"gait file is for {gait.mechanism} with joints {list(gait.joints)} and phases "
+                         f"{list(have)}, not {bm.name} (phases {names})")
+    cols = [gait.joints.index(j) if j in gait.joints else -1 for j in bm.joint_names]
+    k = bm.springs[0].stiffness if bm.springs else np.inf
+    sag = bm.total_mass * bm.gravity / k
+
+    def mapped(gp, ph, t_lo=None, t_hi=None):
+        sel = np.ones(len(gp.t), dtype=bool)
+        if t_lo is not None:
+            sel = (gp.t >= t_lo - 1e-12) & (gp.t <= t_hi + 1e-12)
+        n = int(sel.sum())
+        q, v, tau = (np.zeros((n, bm.nv)) for _ in range(3))
+        for j, c in enumerate(cols):
+            if c >= 0:
+                q[:, j], v[:, j], tau[:, j] = gp.q[sel, c], gp.v[sel, c], gp.tau[sel, c]
+            elif bm.joint_names[j].startswith("shin_"):
+                toe = "toe_" + bm.joint_names[j].split("_", 1)[1]
+                if toe in ph.contacts and bm.joint_names[j] not in ph.locked:
+                    q[:, j] = sag / len(ph.contacts)
+        return GaitPhase(ph.name, ph.contacts, ph.locked, gp.t[sel], q, v, tau)
+
+    out = []
+    for i, ph in enumerate(nlp.phases):
+        if ph.name in have:
+            out.append(mapped(have[ph.name], ph))
+        elif ph.may_be_empty:
+            nxt = next(have[p.name] for p in nlp.phases[i + 1:] if p.name in have)
+            out.append(mapped(nxt, ph, nxt.t[0], nxt.t[0] + 0.005))
+        elif len(ph.contacts) == 2:
+            prev = out[-1]
+            t = prev.t[-1] + np.array([0.0, 0.02])
+            out.append(GaitPhase(ph.name, ph.contacts, ph.locked, t, np.repeat(prev.q[-1:], 2, 0),
+                                 np.repeat(prev.v[-1:], 2, 0), np.repeat(prev.tau[-1:], 2, 0)))
+        else:
+            raise ValueError(f"gait file of {gait.mechanism} has no phase to map onto {bm.name}'s {ph.name}")
+    import dataclasses
+
+    return dataclasses.replace(gait, mechanism=bm.name, joints=tuple(bm.joint_names), phases=out)

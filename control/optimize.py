@@ -7,7 +7,8 @@ SLSQP gets slow. ``cyipopt-wheels`` bundles IPOPT and installs with pip alone.
 Progress: one line per iteration (iteration, COT, largest constraint violation, dual
 infeasibility). Checkpoints: the current iterate is written every ``checkpoint_every``
 iterations (and at the end) to an ``.npz`` file; :func:`optimize` resumes from it when the file
-exists and was written for the same NLP size. Deterministic: IPOPT and the guess have no
+exists and was written for the same NLP size; a checkpoint of a solve that converged is
+returned as is (a finished stage is never redone). Deterministic: IPOPT and the guess have no
 randomness.
 """
 
@@ -85,21 +86,36 @@ class _Ipopt:
         return True
 
 
-def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP) -> None:
+def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP, result: "OptimizationResult | None" = None) -> None:
+    """Write the iterate (atomically); with ``result``, the finished solve's status and figures too."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments)
+    extra = {}
+    if result is not None:
+        extra = {"status": result.status, "message": result.message, "iterations": result.iterations,
+                 "wall_time": result.wall_time, "cot": result.cot}
+    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments, **extra)
     tmp.replace(path)
 
 
 def load_checkpoint(path: Path, nlp: GaitNLP) -> np.ndarray | None:
     """The saved iterate, or None if there is none for this NLP (other mechanism or size)."""
+    found = _load(path, nlp)
+    return None if found is None else found[0]
+
+
+def _load(path: Path, nlp: GaitNLP):
     if not path.is_file():
         return None
     with np.load(path) as d:
         if int(d["n"]) != nlp.n or str(d["mechanism"]) != nlp.bm.name or int(d["m"]) != nlp.m:
             return None
-        return np.asarray(d["z"], dtype=float)
+        done = None
+        if "status" in d.files and int(d["status"]) in (0, 1):
+            done = OptimizationResult(z=np.asarray(d["z"], dtype=float), status=int(d["status"]),
+                                      message=str(d["message"]), iterations=int(d["iterations"]),
+                                      wall_time=float(d["wall_time"]), cot=float(d["cot"]), violation=nlp.violation(d["z"]))
+        return np.asarray(d["z"], dtype=float), done
 
 
 def optimize(
@@ -122,7 +138,12 @@ def optimize(
 
     ck = Path(checkpoint) if checkpoint is not None else None
     if ck is not None:
-        resumed = load_checkpoint(ck, nlp)
+        found = _load(ck, nlp)
+        if found is not None and found[1] is not None:  # this solve finished before: not redone
+            if progress:
+                progress(f"  finished before: {ck} ({found[1].message})")
+            return found[1]
+        resumed = found[0] if found is not None else None
         if resumed is not None:
             if progress:
                 progress(f"  resuming from checkpoint {ck}")
@@ -158,7 +179,7 @@ def optimize(
         history=cb.history,
     )
     if ck is not None:
-        save_checkpoint(ck, res.z, nlp)
+        save_checkpoint(ck, res.z, nlp, res)
     if not res.success:
         worst = ", ".join(f"{n} {v:.2e}" for n, v in nlp.worst_rows(res.z, 3))
         raise OptimizationFailed(f"{nlp.bm.name}: IPOPT did not converge ({res.message}); worst rows: {worst}", res)
@@ -186,10 +207,11 @@ DEFAULT_STAGES = (
 
 
 def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
-                  progress: Callable[[str], None] | None = print, intermediate_violation: float = 1e-3):
+                  progress: Callable[[str], None] | None = print, intermediate_violation: float = 1e-3,
+                  z0_nlp: GaitNLP | None = None):
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
 
-    ``z0`` is a variable vector of the first stage's NLP layout. Returns (nlp of the last stage, z,
+    ``z0`` is a variable vector of the first stage's NLP layout, or of ``z0_nlp``'s. Returns (nlp of the last stage, z,
     list of per-stage OptimizationResult). Raises
     OptimizationFailed if the last stage fails, or an earlier one ends with a violation above
     ``intermediate_violation`` (its checkpoint keeps the last iterate for a resume).
@@ -202,7 +224,7 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
     base = opts or TranscriptionOptions()
     results = []
     z = z0
-    nlp = prev = None
+    nlp, prev = None, z0_nlp
     for k, st in enumerate(stages):
         nlp = GaitNLP(bm, dataclasses.replace(base, cot_weight=st.cot_weight, torque_weight=st.torque_weight,
                                               substeps=st.substeps))
@@ -248,3 +270,28 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
         results.append(res)
         z = res.z
     return nlp, z, results
+
+
+def refine_until(bm, nlp: GaitNLP, z: np.ndarray, measure: Callable[[GaitNLP, np.ndarray], float],
+                 tol: float = 1e-7, max_substeps: int = 32, checkpoint_dir: str | Path | None = None,
+                 progress: Callable[[str], None] | None = print):
+    """Double the RK4 substeps (a projection stage each time) while ``measure(nlp, z)`` (e.g. the
+    exported gait's periodicity error, which an accurate re-integration recomputes) exceeds
+    ``tol`` and the substeps stay within ``max_substeps``. Stiff phases (the springy shins) need
+    this; a gait whose error is already below ``tol`` is returned as is.
+
+    Returns (nlp, z, last measure, results of the extra stages)."""
+    import dataclasses
+
+    value = measure(nlp, z)
+    results = []
+    while value > tol and nlp.opts.substeps * 2 <= max_substeps:
+        sub = nlp.opts.substeps * 2
+        if progress:
+            progress(f"{bm.name}: error {value:.1e} > {tol:.0e}: refining with {sub} substeps")
+        st = Stage(f"refine{sub}", cot_weight=0.0, torque_weight=0.0, substeps=sub, max_iter=300, project=True)
+        nlp, z, res = optimize_gait(bm, dataclasses.replace(nlp.opts), stages=(st,), z0=z, z0_nlp=nlp,
+                                    checkpoint_dir=checkpoint_dir, progress=progress)
+        results += res
+        value = measure(nlp, z)
+    return nlp, z, value, results

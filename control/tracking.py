@@ -90,7 +90,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     motors = [bm.idx(m) for m in bm.motors]
     toes = list(bm.toe_frame)
     ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "qp_update_us", "qp_solve_us", "qp_iter", "qp_ok",
-                                              "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces")}
+                                              "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
+                                              "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
     wall0 = time.perf_counter()
@@ -133,6 +134,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         ticks["err_hip_z"].append(float(err[bm.idx("base_z")]))
         ticks["tau"].append([float(tau[j]) for j in motors])
         ticks["forces"].append([[float(x) for x in forces.get(t, (0.0, 0.0))] for t in toes])
+        ticks["q"].append([float(x) for x in q_true])  # m, rad, physical names
+        ticks["q_ref"].append([float(x) for x in q_ref])
         steps_before = plant.step
         plant.advance(tau, dt)
         if progress and plant.step > steps_before:

@@ -30,8 +30,8 @@ Constraints (all as equalities or inequalities of a sparse NLP):
   equals the start state: exact equality, no penalty;
 - average speed = stride / sum(T_p) = the target (m/s);
 - path constraints at the nodes and at the interior RK4 substep points: normal forces >= 0,
-  friction cone, swing toes above the ground, free knees not hyperextended, free springs
-  inside their stroke; and as bounds at the nodes: torque and rate limits, knee >= 0 (no
+  friction cone, swing toes above the ground (by a clearance bump over a kneed swing), free knees
+  not hyperextended, free springs inside their stroke; and as bounds at the nodes: torque and rate limits, knee >= 0 (no
   hyperextension), spring in its stroke.
 
 Jacobians are exact in sparsity, block by block: the shooting segments (the bulk of the work)
@@ -69,10 +69,11 @@ class TranscriptionOptions:
     max_duration: float = 0.8  # s, per phase
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
-    impulse_margin: float = 1e-4  # N s, normal impulses of held toes at least this (robust to re-simulation)
+    impulse_margin: float = 1e-2  # N s, normal impulses of held toes at least this (robust to re-simulation)
     release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
     friction_margin: float = 0.05  # the NLP's cone is mu (1 - margin): room for a replay's drift
     lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above 4 s (1 - s) x this
+    swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above 4 s (1 - s) x this
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
 
 
@@ -186,6 +187,12 @@ class GaitNLP:
     def unpack(self, z: np.ndarray):
         """Per phase: (T, X (S+1, nx), U (S+1, nm))."""
         return [(float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]) for p in range(len(self.phases))]
+
+    def clearance_floor(self, ph: Phase, s):
+        """m, the lowest the swing toe may be at phase fraction s: a bump of height swing_clearance
+        over a kneed swing (one toe on the ground, swing knee free, not the short shin return)."""
+        swing = len(ph.contacts) == 1 and not ph.may_be_empty and "knee_right" not in ph.locked
+        return self.opts.swing_clearance * 4.0 * np.asarray(s) * (1.0 - np.asarray(s)) * float(swing)
 
     def lock_floor(self, s):
         """rad, the lowest a knee that locks at its phase's end may be at phase fraction s."""
@@ -436,7 +443,10 @@ class GaitNLP:
                     names += [f"power[{ph.name},{i},{k}].{mo}" for k in range(self.opts.substeps + 1)
                               for mo in ph.motors]
                 npow = len(names) - nx
-                lo_rk = np.concatenate([np.zeros(nx + npow), np.zeros(len(inner_names))])
+                lo_inner = np.array([float(self.clearance_floor(ph, (i + (int(nme.split(",")[2].split("]")[0]) + 1)
+                                                                        / self.opts.substeps) / S))
+                                     if nme.endswith("_z") else 0.0 for nme in inner_names])
+                lo_rk = np.concatenate([np.zeros(nx + npow), lo_inner])
                 hi_rk = np.concatenate([np.zeros(nx + npow), np.full(len(inner_names), np.inf)])
                 add(names + inner_names, cols, rk, lo_rk, hi_rk)
                 if self.opts.analytic_jacobian:
@@ -482,7 +492,9 @@ class GaitNLP:
                         out.append(self.toe_state(x, t)[0][1])
                     return np.asarray(out)
 
-                add(names, cols, path, 0.0, np.inf)
+                lo_path = np.array([float(self.clearance_floor(ph, i / S)) if nme.startswith("toe_z[") else 0.0
+                                    for nme in names])
+                add(names, cols, path, lo_path, np.inf)
             # a knee released at the phase start (locked before, free now, at its limit with zero
             # rate) must accelerate into flexion, or it would lock again at once
             before = (self.phases[p - 1].locked + (bm.mechanism.impact_constraints(p - 1).locked)) if p > 0 else \

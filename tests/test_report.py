@@ -66,7 +66,7 @@ def test_index_references_existing_files_and_holds_table_1(kneed_report):
 def test_kneed_section_has_the_figures_animation_and_tracked_walk(kneed_report):
     urls = links(kneed_report / "index.html")
     for name in ("stick_diagram", "torques", "thigh_phase_portrait", "ground_forces", "fig9",
-                 "track_errors", "track_ground_forces", "track_compute"):
+                 "track_joints", "track_errors", "track_ground_forces", "track_compute"):
         url = f"kneed/kneed_{name}.png"
         assert url in urls, url
         img = mpimg.imread(kneed_report / url)
@@ -78,7 +78,7 @@ def test_kneed_section_has_the_figures_animation_and_tracked_walk(kneed_report):
     assert rec["schema"] == "biped-track/1" and rec["summary"]["steps_asked"] == 1
     text = (kneed_report / "index.html").read_text()
     assert "meshcat snapshot</b>: not available: skipped (--no-snapshots)" in text
-    assert "measured vs reference joints</b>: not available" in text  # the record has no ticks.q yet
+    assert "measured vs reference joints</b>: not available" not in text  # the record has ticks.q
 
 
 def test_missing_inputs_are_listed_with_their_reasons(tmp_path):

@@ -38,6 +38,14 @@ def record_file(record, tmp_path_factory) -> Path:
     return path
 
 
+def without_joints(record: dict) -> dict:
+    """The record as older `biped track` versions wrote it: no per-tick q / q_ref."""
+    rec = copy.deepcopy(record)
+    rec["ticks"].pop("q", None)
+    rec["ticks"].pop("q_ref", None)
+    return rec
+
+
 def with_joints(record: dict) -> dict:
     """The record plus per-tick q and q_ref (smooth made-up curves; q = q_ref + a small offset)."""
     rec = copy.deepcopy(record)
@@ -61,19 +69,24 @@ def test_record_loads_with_its_arrays(record, record_file):
     r = load_track(record_file)
     n = len(record["ticks"]["t"])
     assert len(r) == n and r.forces.shape == (n, 2, 2) and r.tick_us.shape == (n,)
-    assert r.friction == record["summary"]["friction"] and r.q is None
+    assert r.friction == record["summary"]["friction"] and r.q.shape == (n, len(r.joints))
+    # the recorded joint error is the largest motor-joint |q - q_ref| of each tick
+    motors = [r.joints.index(m) for m in record["motors"]]
+    np.testing.assert_allclose(np.abs(r.q - r.q_ref)[:, motors].max(axis=1), r.err_joint, atol=1e-12)
     assert [e[1] for e in r.events][:2] == ["touch_down", "take_off"]
     assert any(r.contact()["toe_left"]) and is_track_file(record_file)
     assert not is_track_file(GAIT)  # a gait file is not a tracking record
 
 
-def test_write_all_draws_what_the_record_holds(record_file, tmp_path):
+def test_write_all_draws_what_the_record_holds(record, record_file, tmp_path):
     paths = write_all(record_file, tmp_path)
-    assert [p.name for p in paths] == ["kneed_track_errors.png", "kneed_track_ground_forces.png",
-                                       "kneed_track_compute.png"]
+    assert [p.name for p in paths] == ["kneed_track_joints.png", "kneed_track_errors.png",
+                                       "kneed_track_ground_forces.png", "kneed_track_compute.png"]
     for p in paths:
         decodable_png(p)
-    assert "ticks.q" in missing_figures(record_file)["track_joints"]
+    old = track_from_dict(without_joints(record))
+    assert [p.name for p in write_all(old, tmp_path / "old")][0] == "kneed_track_errors.png"
+    assert "ticks.q" in missing_figures(old)["track_joints"]
 
 
 def test_joint_figure_with_per_joint_positions(record, tmp_path):
@@ -84,7 +97,7 @@ def test_joint_figure_with_per_joint_positions(record, tmp_path):
     assert names[0] == "kneed_track_joints.png"
     decodable_png(tmp_path / names[0])
     with pytest.raises(TrackRecordError, match="ticks.q"):
-        joint_tracking(record, tmp_path / "x.png")
+        joint_tracking(without_joints(record), tmp_path / "x.png")
 
 
 def test_compute_histogram_marks_the_targets():
@@ -120,8 +133,11 @@ def test_cli_figures_of_a_tracking_record(record_file, tmp_path, capsys):
 
     assert main(["figures", "--run", str(record_file), "--out", str(tmp_path / "figs")]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert sum(line.endswith(".png") and Path(line).is_file() for line in out) == 3
-    assert any(line.startswith("not written: kneed_track_joints.png") for line in out)
+    assert sum(line.endswith(".png") and Path(line).is_file() for line in out) == 4
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(without_joints(json.loads(record_file.read_text()))))
+    assert main(["figures", "--run", str(old), "--out", str(tmp_path / "figs_old")]) == 0
+    assert any(line.startswith("not written: kneed_track_joints.png") for line in capsys.readouterr().out.splitlines())
     bad = json.loads(record_file.read_text())
     bad["ticks"]["qp_solve_us"] = bad["ticks"]["qp_solve_us"][:-2]
     (tmp_path / "bad.json").write_text(json.dumps(bad))

@@ -181,3 +181,28 @@ def test_margins_keep_the_cone_and_an_early_knee_lock_away():
     T, X, U = nlp.unpack(z)[p]
     nlp.rk4_segment(p, X[2], U[2], U[3], T / 6, inner=x_inner)
     assert c[r] == pytest.approx(x_inner[0][j] - 0.08 * 4 * (2.5 / 6) * (1 - 2.5 / 6), abs=1e-12)
+
+
+def test_the_swing_toe_clears_a_bump_over_a_kneed_swing_only():
+    o = TranscriptionOptions(segments=6, substeps=2, swing_clearance=0.02)
+    nlp = GaitNLP(load_model("semi_compass"), o)
+    kneed_swing, straight = nlp.phases[0].name, nlp.phases[1].name
+    lo = dict(zip(nlp.row_names, nlp.cl))
+    assert lo[f"toe_z[{kneed_swing},3].toe_right"] == pytest.approx(0.02)  # mid-swing: the full bump
+    assert lo[f"toe_z[{kneed_swing},1].toe_right"] == pytest.approx(0.02 * 4 * (1 / 6) * (5 / 6))
+    assert lo[f"inner[{kneed_swing},2,0].toe_right_z"] == pytest.approx(0.02 * 4 * (2.5 / 6) * (3.5 / 6))
+    assert lo[f"toe_z[{straight},3].toe_right"] == 0.0  # the straight swing only stays above ground
+
+
+def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
+    from biped.control.optimize import OptimizationResult, optimize, save_checkpoint
+
+    nlp = GaitNLP(load_model("kneed"), TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0))
+    z = kinematic_guess(nlp)
+    ck = tmp_path / "ck.npz"
+    done = OptimizationResult(z=z, status=0, message="solved", iterations=42, wall_time=1.0, cot=0.5, violation=0.0)
+    save_checkpoint(ck, z, nlp, done)
+    lines = []
+    res = optimize(nlp, z + 1.0, max_iter=1, checkpoint=ck, progress=lines.append)  # max_iter=1 would fail
+    assert res.success and res.iterations == 42 and np.array_equal(res.z, z)
+    assert any("finished before" in s for s in lines)
