@@ -39,6 +39,18 @@ def _nlp_options(items: list[str]) -> dict:
     return out
 
 
+def _check_seed(bm, gait, path) -> None:
+    """The seed gait must map onto this mechanism's NLP (checked once here, on a 1-segment NLP,
+    rather than failing every first-wave point)."""
+    from biped.control.initial_guess import guess_from_gait
+    from biped.control.transcription import GaitNLP, TranscriptionOptions
+
+    try:
+        guess_from_gait(GaitNLP(bm, TranscriptionOptions(segments=1, substeps=1, cot_weight=0.0)), gait)
+    except ValueError as exc:
+        raise ValueError(f"--seed-gait {path}: not a start for {bm.name}: {exc}") from None
+
+
 def cmd_study(args) -> int:
     from biped.control.gaitfile import read_gait
     from biped.control.optimize import DEFAULT_STAGES
@@ -60,7 +72,7 @@ def cmd_study(args) -> int:
     seed_path = args.seed_gait if args.seed_gait is not None else f"gaits/{args.mechanism}.json"
     seed, source = None, "cold"
     if seed_path != "cold" and (args.seed_gait is not None or Path(seed_path).is_file()):
-        read_gait(seed_path)  # validated here, once, with a clear error naming the file
+        _check_seed(bm, read_gait(seed_path), seed_path)
         seed, source = json.loads(Path(seed_path).read_text()), str(seed_path)
     options = {"segments": args.segments, "stages": stages, "transcription": _nlp_options(args.nlp_option or [])}
     spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)

@@ -45,6 +45,16 @@ def test_stiffness_is_refused_for_a_mechanism_without_springs_and_defaults_to_th
     assert make_grid("springy_shin", True, "500:8000:12", "0.3:1.2:10", 2000.0).shape == (12, 10)
 
 
+def test_a_grid_stiffness_reaches_the_model_and_nothing_else_changes():
+    from biped.control.study import with_stiffness
+    from biped.dynamics.model import load_model
+
+    p = with_stiffness(PARAMS, 750.0)
+    assert [s.stiffness for s in load_model("springy_shin", p).springs] == [750.0, 750.0]
+    assert p.springy_shin.stroke == PARAMS.springy_shin.stroke and p.thigh == PARAMS.thigh
+    assert with_stiffness(PARAMS, None) is PARAMS
+
+
 def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
     from biped.control.cli import main
 
@@ -52,6 +62,8 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
     assert "semi_compass has no springs" in capsys.readouterr().err
     assert main(["study", "-m", "kneed", "--speed", "1:2", "--out", str(tmp_path)]) == 2
     assert main(["study", "-m", "kneed", "--nlp-option", "bogus=1", "--out", str(tmp_path)]) == 2
+    assert main(["study", "-m", "semi_compass", "--seed-gait", "gaits/kneed.json", "--out", str(tmp_path)]) == 2
+    assert "--seed-gait gaits/kneed.json: not a start for semi_compass" in capsys.readouterr().err
 
 
 # ---- ordering and warm starts ----------------------------------------------------------------
@@ -129,8 +141,9 @@ def test_a_study_warm_starts_each_point_from_its_parent_and_writes_every_row(tmp
     with ThreadPoolExecutor(2) as ex:
         rows = run_study(_spec(g), tmp_path, ex, task=fake_task(calls=calls), progress=lines.append)
     assert len(rows) == 6 and all(r["status"] == "converged" for r in rows.values())
-    starts = dict(calls)  # wave 0 (k 2000, 0.6) from the seed, then each from its parent
-    assert starts[0.6] in ("seed", [2000.0, 0.6])
+    assert ("seed" in [w for _, w in calls]) and len(calls) == 6
+    # each point's task saw its own stiffness (the stand-in's COT carries k / 1e5)
+    assert rows["k1000_c0.6"]["cot"] == pytest.approx(0.01) and rows["k2000_c0.6"]["cot"] == pytest.approx(0.02)
     table = _csv(tmp_path / "study.csv")
     assert len(table) == 6 and {r["point"] for r in table} == {p.id for p in g.points()}
     by = {r["point"]: r for r in table}
