@@ -232,10 +232,29 @@ def test_a_dask_local_cluster_runs_the_real_task(tmp_path):
     rows = run_on_dask(spec, tmp_path, workers=1, progress=None)
     row = rows["c0.6"]
     assert row["start"] == "cold" and row["worker"].startswith("tcp://")
-    assert row["status"] in ("converged", "failed")
-    assert (row["status"] == "converged") == (tmp_path / "gaits" / "c0.6.json").is_file()
-    if row["status"] == "failed":
-        assert row["reason"]
+    assert row["status"] == "converged", row["reason"]
+    from biped.control.gaitfile import read_gait
+
+    gait = read_gait(tmp_path / "gaits" / "c0.6.json")
+    assert gait.velocity == pytest.approx(0.6, rel=1e-6) and row["cot"] == pytest.approx(gait.cot)
+    assert 0 < row["peak_torque"] <= 10.0 + 1e-6
+
+
+def _instant_task(mechanism, params, speed, warm, options, checkpoint_dir):
+    return {"status": "converged", "cot": speed, "error": 0.0, "wall_time": 0.0, "worker": "w", "gait": {"v": speed}}
+
+
+def test_an_existing_cluster_is_used_by_its_scheduler_address(tmp_path):
+    from distributed import LocalCluster
+
+    spec = StudySpec("kneed", PARAMS, Grid((None,), (0.5, 0.6)), options={"segments": 4})
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=":0") as cluster:
+        with pytest.raises(ValueError, match="--workers sizes the local cluster"):
+            run_on_dask(spec, tmp_path, scheduler=cluster.scheduler_address, workers=2, progress=None)
+        lines = []
+        rows = run_on_dask(spec, tmp_path, scheduler=cluster.scheduler_address, progress=lines.append,
+                           task=_instant_task)
+    assert sorted(rows) == ["c0.5", "c0.6"] and "1 workers" in lines[0]
 
 
 @pytest.mark.slow
