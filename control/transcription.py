@@ -59,6 +59,14 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _SLACK_ROW = np.array([[-1.0, 1.0]])  # d(power - s+ + s-)/d(s+, s-)
 
 
+def _bump(s):
+    """(4 s (1 - s))^2: 0 at both ends of a phase (s = 0, 1), 1 at mid-phase. Squared, so it starts
+    flat: a toe or knee that leaves its contact or lock at rest rises quadratically in time, and a
+    floor that rose linearly would be infeasible at fine substeps near the start."""
+    s = np.asarray(s, dtype=float)
+    return (4.0 * s * (1.0 - s)) ** 2
+
+
 @dataclass(frozen=True)
 class TranscriptionOptions:
     speed: float = 0.6  # m/s, average forward speed
@@ -72,8 +80,8 @@ class TranscriptionOptions:
     impulse_margin: float = 1e-2  # N s, normal impulses of held toes at least this (robust to re-simulation)
     release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
     friction_margin: float = 0.05  # the NLP's cone is mu (1 - margin): room for a replay's drift
-    lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above 4 s (1 - s) x this
-    swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above 4 s (1 - s) x this
+    lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above (4 s (1 - s))^2 x this
+    swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
 
 
@@ -192,11 +200,11 @@ class GaitNLP:
         """m, the lowest the swing toe may be at phase fraction s: a bump of height swing_clearance
         over a kneed swing (one toe on the ground, swing knee free, not the short shin return)."""
         swing = len(ph.contacts) == 1 and not ph.may_be_empty and "knee_right" not in ph.locked
-        return self.opts.swing_clearance * 4.0 * np.asarray(s) * (1.0 - np.asarray(s)) * float(swing)
+        return self.opts.swing_clearance * _bump(s) * float(swing)
 
     def lock_floor(self, s):
         """rad, the lowest a knee that locks at its phase's end may be at phase fraction s."""
-        return self.opts.lock_margin * 4.0 * np.asarray(s) * (1.0 - np.asarray(s))
+        return self.opts.lock_margin * _bump(s)
 
     def full_tau(self, p: int, u: np.ndarray) -> np.ndarray:
         tau = np.zeros(self.nv)

@@ -170,7 +170,7 @@ def test_margins_keep_the_cone_and_an_early_knee_lock_away():
     j = bm.idx(nlp.phases[p].end.target)
     lo = nlp.lower[nlp.X_idx[p][:, j]]
     s = np.arange(7) / 6
-    np.testing.assert_allclose(lo[1:-1], 0.08 * 4 * s[1:-1] * (1 - s[1:-1]))
+    np.testing.assert_allclose(lo[1:-1], 0.08 * (4 * s[1:-1] * (1 - s[1:-1])) ** 2)
     assert lo[-1] == -np.inf  # the lock itself is an equality at the end node
     # the interior rows of that knee use the same floor
     z = nlp.with_slacks(kinematic_guess(nlp))
@@ -180,7 +180,7 @@ def test_margins_keep_the_cone_and_an_early_knee_lock_away():
     x_inner = []
     T, X, U = nlp.unpack(z)[p]
     nlp.rk4_segment(p, X[2], U[2], U[3], T / 6, inner=x_inner)
-    assert c[r] == pytest.approx(x_inner[0][j] - 0.08 * 4 * (2.5 / 6) * (1 - 2.5 / 6), abs=1e-12)
+    assert c[r] == pytest.approx(x_inner[0][j] - 0.08 * (4 * (2.5 / 6) * (1 - 2.5 / 6)) ** 2, abs=1e-12)
 
 
 def test_the_swing_toe_clears_a_bump_over_a_kneed_swing_only():
@@ -189,8 +189,8 @@ def test_the_swing_toe_clears_a_bump_over_a_kneed_swing_only():
     kneed_swing, straight = nlp.phases[0].name, nlp.phases[1].name
     lo = dict(zip(nlp.row_names, nlp.cl))
     assert lo[f"toe_z[{kneed_swing},3].toe_right"] == pytest.approx(0.02)  # mid-swing: the full bump
-    assert lo[f"toe_z[{kneed_swing},1].toe_right"] == pytest.approx(0.02 * 4 * (1 / 6) * (5 / 6))
-    assert lo[f"inner[{kneed_swing},2,0].toe_right_z"] == pytest.approx(0.02 * 4 * (2.5 / 6) * (3.5 / 6))
+    assert lo[f"toe_z[{kneed_swing},1].toe_right"] == pytest.approx(0.02 * (4 * (1 / 6) * (5 / 6)) ** 2)
+    assert lo[f"inner[{kneed_swing},2,0].toe_right_z"] == pytest.approx(0.02 * (4 * (2.5 / 6) * (3.5 / 6)) ** 2)
     assert lo[f"toe_z[{straight},3].toe_right"] == 0.0  # the straight swing only stays above ground
 
 
