@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 from biped.robots.generate import MECHANISMS
@@ -76,7 +77,13 @@ def cmd_study(args) -> int:
         seed, source = json.loads(Path(seed_path).read_text()), str(seed_path)
     options = {"segments": args.segments, "stages": stages, "transcription": _nlp_options(args.nlp_option or [])}
     spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
-    rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers, retry_failed=args.retry_failed)
+    try:
+        rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                           retry_failed=args.retry_failed)
+    except KeyboardInterrupt:
+        print(f"biped study: interrupted; the finished points are in {Path(args.out) / 'study.csv'}, the running "
+              "ones keep their checkpoints: run the same command again to resume", file=sys.stderr)
+        return 130
     ok = sum(r["status"] == "converged" for r in rows.values())
     print(f"{args.mechanism}: {ok} of {len(rows)} points converged; wrote {Path(args.out) / 'study.csv'}")
     best = min((r for r in rows.values() if r["status"] == "converged"), key=lambda r: r["cot"], default=None)
