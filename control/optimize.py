@@ -128,6 +128,7 @@ def optimize(
     checkpoint_every: int = 10,
     progress: Callable[[str], None] | None = print,
     warm: bool = False,
+    lbfgs_memory: int = 20,
 ) -> OptimizationResult:
     """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed.
 
@@ -155,7 +156,7 @@ def optimize(
     cb.problem = prob
     for key, val in {
         "hessian_approximation": "limited-memory",
-        "limited_memory_max_history": 20,
+        "limited_memory_max_history": lbfgs_memory,
         "tol": tol,
         "constr_viol_tol": constr_tol,
         "acceptable_tol": 1e-6,
