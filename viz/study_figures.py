@@ -1,9 +1,10 @@
 """Plots of a design study (``biped study``): COT, error and peak |torque| over the grid.
 
-Two axes of more than one value: one heat map per quantity (stiffness N/m down, speed m/s across),
-failed points drawn as a black cross on a grey cell, unfinished ones as a dot. One axis of more than
-one value (or none): one curve per quantity against it, failed points as red crosses on the axis
-line. Everything from ``study.json`` alone (``draw_*`` take plain rows; matplotlib Agg).
+Two axes of more than one value: one heat map per quantity (stiffness N/m upwards, speed m/s
+across), failed points drawn as a black cross on a grey cell, unfinished ones as a dot, the
+lowest COT as a star. One axis of more than one value (or none): one curve per quantity against
+it, failed points as red crosses along the bottom edge. Everything from ``study.json`` alone
+(``draw_*`` take plain rows; matplotlib Agg).
 """
 
 from __future__ import annotations
@@ -45,12 +46,15 @@ def draw_heatmaps(fig, rows: list[dict], title: str) -> None:
                 ax.plot(x, y, "kx", ms=9, mew=2)
             elif r["status"] != "converged":
                 ax.plot(x, y, "k.", ms=4)
+        if key == "cot" and np.isfinite(m).any():  # the lowest COT of the study
+            y, x = np.unravel_index(np.nanargmin(m), m.shape)
+            ax.plot(x, y, "w*", ms=14, mec="k")
         ax.set_xticks(range(len(cs)), [f"{c:.3g}" for c in cs], rotation=90)
         ax.set_yticks(range(len(ks)), [f"{k:.4g}" for k in ks])
         ax.set_xlabel("average speed (m/s)")
         ax.set_ylabel("spring stiffness (N/m)")
         ax.set_title(label)
-    fig.suptitle(f"{title} (x: failed, grey: no gait)")
+    fig.suptitle(f"{title} (x: failed, grey: no gait, star: lowest COT)")
 
 
 def draw_curves(fig, rows: list[dict], axis: str, title: str) -> None:
@@ -62,8 +66,9 @@ def draw_curves(fig, rows: list[dict], axis: str, title: str) -> None:
         ok = [r for r in rows if r["status"] == "converged" and r.get(key) is not None]
         ax.plot([r[axis] for r in ok], [r[key] for r in ok], "o-", label="converged")
         bad = [r[axis] for r in rows if r["status"] == "failed"]
-        if bad:
-            ax.plot(bad, [min([r[key] for r in ok], default=0.0)] * len(bad), "rx", ms=9, mew=2, label="failed")
+        if bad:  # at the bottom edge of the axes: a failed point has no value to plot
+            ax.plot(bad, [0.04] * len(bad), "rx", ms=9, mew=2, label="failed", transform=ax.get_xaxis_transform(),
+                    clip_on=False)
         if key == "error" and ok and all(r[key] > 0 for r in ok):
             ax.set_yscale("log")
         ax.set_ylabel(label)
