@@ -126,6 +126,8 @@ def _cmd_optimize(args) -> int:
     if unknown:
         raise ValueError(f"--stages: unknown stage {unknown[0]!r}; stages are {', '.join(by_name)}")
     stages = tuple(by_name[n] for n in names)
+    if args.substeps is not None:  # stiff models (the springy shins) need a finer shooting integrator throughout
+        stages = tuple(dataclasses.replace(st, substeps=max(st.substeps, args.substeps)) for st in stages)
     z0 = None
     if args.warm_start:
         from biped.control.gaitfile import read_gait
@@ -214,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
     p.add_argument("--friction-margin", type=float, default=TranscriptionOptions.friction_margin,
                    help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
+    p.add_argument("--substeps", type=int, default=None,
+                   help="RK4 substeps per segment for every stage (default: 3, then 8 to refine)")
     p.add_argument("--impulse-margin", type=float, default=TranscriptionOptions.impulse_margin,
                    help="N s, least normal impulse of a toe held through an impact (default %(default)s)")
     p.add_argument("--error-tol", type=float, default=1e-7,

@@ -74,6 +74,7 @@ class TranscriptionOptions:
     substeps: int = 4  # RK4 steps per segment
     min_duration: float = 0.02  # s, per phase
     min_short_duration: float = 1e-3  # s, phases the schedule allows to be empty (the springy shin return)
+    max_short_duration: float = 0.03  # s, the same phases at most (a free shin springs back in ~ 10 ms)
     max_duration: float = 0.8  # s, per phase
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
@@ -159,7 +160,7 @@ class GaitNLP:
         for p in range(len(self.phases)):
             short = self.phases[p].may_be_empty
             lo[self.T_idx[p]] = o.min_short_duration if short else o.min_duration
-            hi[self.T_idx[p]] = o.max_duration
+            hi[self.T_idx[p]] = o.max_short_duration if short else o.max_duration
             X = self.X_idx[p]
             lo[X[:, : bm.nv]] = qlo
             hi[X[:, : bm.nv]] = qhi

@@ -117,6 +117,7 @@ def test_the_springy_shin_return_is_a_short_phase_ending_on_its_stop(mechanism):
     ret = [p for p, ph in enumerate(nlp.phases) if ph.may_be_empty]
     assert ret == [0]
     assert nlp.lower[nlp.T_idx[0]] == OPTS.min_short_duration < OPTS.min_duration
+    assert nlp.upper[nlp.T_idx[0]] == OPTS.max_short_duration < OPTS.max_duration
     assert all(nlp.lower[nlp.T_idx[p]] == OPTS.min_duration for p in range(1, len(nlp.phases)))
     assert "event[swing_shin_return].shin_right" in nlp.row_names
     assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
