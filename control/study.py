@@ -252,7 +252,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
         wall = time.perf_counter() - t0
         gait, _defect = export_gait(nlp, z, f"robots/urdf/{bm.name}.urdf", extra={
             "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
-            "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps})
+            "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
+            "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")}})
         if options.get("check", True):
             resim = resimulation_error(bm, gait)
             gait.extra["resimulation_error"] = {"position": resim.position, "velocity": resim.velocity}

@@ -21,16 +21,30 @@ from pathlib import Path
 from biped.robots.generate import MECHANISMS
 
 
-def _nlp_options(items: list[str]) -> dict:
-    """``NAME=VALUE`` pairs -> TranscriptionOptions fields (numbers), checked against its fields."""
+_PER_POINT = ("speed", "segments", "substeps", "cot_weight", "torque_weight")  # set by the study and its stages
+
+
+def seed_options(seed: dict | None) -> dict:
+    """The transcription options a seed gait file records (``options``), less the per-point ones:
+    by default a study solves the seed's own NLP, so its first wave continues the seed."""
+    from biped.control.transcription import TranscriptionOptions
+
+    known = {f.name for f in dataclasses.fields(TranscriptionOptions)}
+    rec = (seed or {}).get("options") or {}
+    return {k: v for k, v in rec.items() if k in known and k not in _PER_POINT}
+
+
+def _nlp_options(items: list[str], base: dict | None = None) -> dict:
+    """``NAME=VALUE`` pairs -> TranscriptionOptions fields (numbers), checked against its fields,
+    over ``base``."""
     from biped.control.transcription import TranscriptionOptions
 
     known = {f.name: f for f in dataclasses.fields(TranscriptionOptions)}
-    out = {}
+    out = dict(base or {})
     for item in items:
         name, sep, value = item.partition("=")
-        if not sep or name not in known or name in ("speed", "segments", "substeps", "cot_weight", "torque_weight"):
-            allowed = sorted(set(known) - {"speed", "segments", "substeps", "cot_weight", "torque_weight"})
+        if not sep or name not in known or name in _PER_POINT:
+            allowed = sorted(set(known) - set(_PER_POINT))
             raise ValueError(f"--nlp-option: expected NAME=VALUE with NAME one of {', '.join(allowed)}, got {item!r}")
         default = getattr(TranscriptionOptions, name)
         try:
@@ -75,7 +89,15 @@ def cmd_study(args) -> int:
     if seed_path != "cold" and (args.seed_gait is not None or Path(seed_path).is_file()):
         _check_seed(bm, read_gait(seed_path), seed_path)
         seed, source = json.loads(Path(seed_path).read_text()), str(seed_path)
-    options = {"segments": args.segments, "stages": stages, "transcription": _nlp_options(args.nlp_option or [])}
+    inherited = seed_options(seed)
+    nlp = _nlp_options(args.nlp_option or [], inherited)
+    if inherited:
+        from biped.control.transcription import TranscriptionOptions
+
+        own = {k: v for k, v in inherited.items() if v != getattr(TranscriptionOptions, k)}
+        print("transcription options of the seed gait: " + (", ".join(f"{k}={v}" for k, v in own.items())
+              or "the defaults") + " (--nlp-option NAME=VALUE overrides)")
+    options = {"segments": args.segments, "stages": stages, "transcription": nlp}
     spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     try:
         rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers,

@@ -66,6 +66,17 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
     assert "--seed-gait gaits/kneed.json: not a start for semi_compass" in capsys.readouterr().err
 
 
+def test_a_study_solves_the_seed_gaits_own_nlp_unless_told_otherwise():
+    from biped.control.study_cli import _nlp_options, seed_options
+
+    seed = {"options": {"speed": 0.6, "segments": 10, "substeps": 8, "friction_margin": 0.1, "not_a_field": 1}}
+    assert seed_options(seed) == {"friction_margin": 0.1}
+    assert seed_options(None) == {} and seed_options({"velocity": 0.6}) == {}
+    assert _nlp_options(["friction_margin=0.02"], seed_options(seed)) == {"friction_margin": 0.02}
+    with pytest.raises(ValueError, match="--nlp-option: expected NAME=VALUE"):
+        _nlp_options(["speed=0.7"])
+
+
 # ---- ordering and warm starts ----------------------------------------------------------------
 
 def test_waves_start_beside_the_seed_and_every_parent_is_one_wave_earlier():
