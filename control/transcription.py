@@ -415,13 +415,14 @@ class GaitNLP:
         for p, ph in enumerate(self.phases):
             X, U, it = self.X_idx[p], self.U_idx[p], self.T_idx[p]
             nm = len(ph.motors)
-            # shooting defects: [x_{i+1}, W_i] - RK4(x_i, u_i, u_{i+1}, T/S) = 0 (RK part + linear part)
+            # shooting defects x_{i+1} - RK4(x_i, u_i, u_{i+1}, T/S) = 0, the power rows
+            # power - (s+ - s-) = 0 at the substep points (RK part + linear part)
             for i in range(S):
                 cols = np.concatenate([X[i], U[i], U[i + 1], [it]])
 
                 # path constraints inside the segment, at the interior RK4 substep ends: free knees
-                # above their limit, free springs inside their stroke, toes off the ground above it, ground forces pushing and inside
-                # the friction cone (they would leak between nodes)
+                # above their limit, free springs inside their stroke, toes off the ground above it,
+                # ground forces pushing and inside the friction cone (they would leak between nodes)
                 knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in ph.locked]
                 shins = [bm.idx(j) for j in bm.joint_names if j.startswith("shin_") and j not in ph.locked]
                 toes_in = [t for t in bm.toe_frame if t not in ph.contacts
@@ -437,7 +438,6 @@ class GaitNLP:
                                 for c in (f"fz.{toe}", f"cone+.{toe}", f"cone-.{toe}")]
 
                 power = self.has_power
-
                 locking = bm.idx(ph.end.target) if ph.end.kind == "knee_lock" else -1
                 spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking)
 
