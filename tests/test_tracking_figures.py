@@ -143,3 +143,22 @@ def test_cli_figures_of_a_tracking_record(record_file, tmp_path, capsys):
     (tmp_path / "bad.json").write_text(json.dumps(bad))
     assert main(["figures", "--run", str(tmp_path / "bad.json"), "--out", str(tmp_path)]) == 2
     assert "bad.json: ticks.qp_solve_us: expected" in capsys.readouterr().err
+
+
+def test_a_tracked_walk_is_a_motion_to_show(record):
+    from biped.viz.trajectory import TrajectoryError, motion_from_dict
+
+    m = motion_from_dict(record, source="run.json")
+    assert m.mechanism == "kneed" and len(m) == len(record["ticks"]["t"])
+    np.testing.assert_array_equal(m.q, np.asarray(record["ticks"]["q"]))
+    f = np.asarray(record["ticks"]["forces"])
+    np.testing.assert_array_equal(m.forces["toe_left"], f[:, record["toes"].index("toe_left")])
+    with pytest.raises(TrajectoryError, match="ticks.q"):
+        motion_from_dict(without_joints(record), source="run.json")
+
+
+def test_show_takes_a_gait_by_its_own_flag():
+    from biped.control.cli import build_parser
+
+    args = build_parser().parse_args(["show", "--gait", "gaits/kneed.json", "--html", "x.html"])
+    assert args.run == "gaits/kneed.json"

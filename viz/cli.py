@@ -44,7 +44,8 @@ def register(subparsers) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
     p.add_argument("--mechanism", "-m", default=None, choices=MECHANISMS,
                    help="leg mechanism (default kneed; with --run, the run's)")
-    p.add_argument("--run", default=None, metavar="FILE", help="run record (biped-sim/1) or gait file (biped-gait/1)")
+    p.add_argument("--run", "--gait", default=None, metavar="FILE", dest="run",
+                   help="run record (biped-sim/1), gait file (biped-gait/1) or tracked walk (biped-track/1)")
     p.add_argument("--html", default=None, metavar="OUT", help="write a self-contained HTML file (animated)")
     p.add_argument("--png", default=None, metavar="OUT", help="write a PNG of one instant (headless Chromium)")
     p.add_argument("--time", type=float, default=None, metavar="T", help="instant of the PNG / live still, s")

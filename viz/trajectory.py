@@ -1,6 +1,6 @@
 """Motions to play: load a run record or a gait file, validate it, resample it to a frame rate.
 
-Two file schemas are accepted (JSON):
+Three file schemas are accepted (JSON):
 
 - ``biped-sim/1``: the run record of :meth:`biped.dynamics.simulate.SimResult.write_json`.
   Top level ``mechanism``, ``joints``, ``segments``; each segment has ``step``, ``phase``,
@@ -11,8 +11,11 @@ Two file schemas are accepted (JSON):
   level ``mechanism``, ``joints``, ``actuated``, ``phases`` (and the gait's figures); each phase
   has ``name``, ``contacts``, ``locked``, ``t``, ``q``, ``v``, ``tau``, and may add ``rows`` and
   ``forces`` (same meaning as in a segment) for the ground-force arrows and figure.
+- ``biped-track/1``: a tracked walk of ``biped track`` (validated by
+  :mod:`biped.viz.tracking_figures`): one sample per controller tick, its true ``ticks.q`` and
+  the toe forces ``ticks.forces``.
 
-Both become a :class:`Motion`: all samples concatenated in time order (an event's instant
+All become a :class:`Motion`: all samples concatenated in time order (an event's instant
 appears twice, before and after its map), the ground force on each toe per sample (world x and
 z, N, force of the ground on the robot, zero while the toe is off the ground) and the phase
 spans. A malformed file raises :class:`TrajectoryError` naming the bad field, e.g.
@@ -35,7 +38,8 @@ import numpy as np
 
 SIM_SCHEMA = "biped-sim/1"
 GAIT_SCHEMA = "biped-gait/1"
-SCHEMAS = (SIM_SCHEMA, GAIT_SCHEMA)
+TRACK_SCHEMA = "biped-track/1"
+SCHEMAS = (SIM_SCHEMA, GAIT_SCHEMA, TRACK_SCHEMA)
 DEFAULT_FPS = 60.0  # frames per second of playback and exported animations
 
 _FORCE_ROW = re.compile(r"^(?P<point>toe_\w+)\.(?P<axis>[xz])$")
@@ -116,7 +120,8 @@ class Motion:
 
 # ---------------------------------------------------------------- loading and validation
 def load_motion(path: str | Path) -> Motion:
-    """Read a ``biped-sim/1`` run record or a ``biped-gait/1`` gait file (JSON)."""
+    """Read a ``biped-sim/1`` run record, a ``biped-gait/1`` gait file or a ``biped-track/1``
+    tracked walk (JSON)."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -139,6 +144,8 @@ def motion_from_dict(data: Any, source: str = "<record>") -> Motion:
         raise where.error("schema", f"required field is missing (one of {', '.join(SCHEMAS)})")
     if schema not in SCHEMAS:
         raise where.error("schema", f"unknown schema {schema!r}; expected one of {', '.join(SCHEMAS)}")
+    if schema == TRACK_SCHEMA:
+        return _motion_of_track(data, source)
     if schema == GAIT_SCHEMA:
         _check_gait(data, source)
     mechanism = _string(where, data, "mechanism")
@@ -205,6 +212,23 @@ def motion_from_dict(data: Any, source: str = "<record>") -> Motion:
         tau=np.vstack(taus), forces=forces, contact=contact, instant=instant, phases=_merge_spans(spans), motors=motors,
         schema=schema, source=source,
     )
+
+
+def _motion_of_track(data: dict, source: str) -> Motion:
+    """The measured walk of a ``biped-track/1`` record (validated by its own reader): its per-tick
+    true q and the toe forces, one sample per controller tick."""
+    from biped.viz.tracking_figures import TrackRecordError, track_from_dict
+
+    try:
+        run = track_from_dict(data, source=source)
+    except TrackRecordError as exc:
+        raise TrajectoryError(str(exc)) from None
+    if run.q is None:
+        raise TrajectoryError(f"{source}: ticks.q: required field is missing (a record of an older biped track)")
+    contact = run.contact()
+    return Motion(mechanism=run.mechanism, joints=run.joints, t=run.t, q=run.q, forces=run.toe_forces(),
+                  contact=contact, motors=run.motors, schema=TRACK_SCHEMA, source=source,
+                  phases=(PhaseSpan("tracked walk", float(run.t[0]), float(run.t[-1]), ()),))
 
 
 def _check_gait(data: dict, source: str) -> None:
