@@ -419,3 +419,17 @@ def test_cli_show_errors(parser, record, tmp_path):
 def test_motion_is_a_plain_dataclass():
     m = motion_from_dict(synthetic())
     assert isinstance(m, Motion) and copy.copy(m).mechanism == MECH
+
+
+def test_a_gait_file_is_shown_with_the_ground_forces_of_its_samples():
+    """Gait files store no forces; show / figures compute them from the phase dynamics: the
+    stance toe carries the robot's weight on average over the step, inside the friction cone."""
+    import argparse
+
+    from biped.viz.cli import _motion_and_model
+
+    motion, bm = _motion_and_model(argparse.Namespace(params=None, run="gaits/semi_compass.json", mechanism=None))
+    f = motion.forces["toe_left"]
+    assert np.all(f[:, 1] >= -1e-9) and np.all(np.abs(f[:, 0]) <= bm.friction * f[:, 1] + 1e-9)
+    weight = bm.total_mass * bm.gravity
+    assert 0.5 * weight < float(np.mean(f[:, 1])) < 1.5 * weight

@@ -74,7 +74,9 @@ def _motion_and_model(args):
         if args.mechanism is not None and args.mechanism != motion.mechanism:
             raise ValueError(f"{args.run} is a {motion.mechanism} run, not {args.mechanism} (drop --mechanism)")
         bm = model_for(motion, load_model(motion.mechanism, params))
-        return motion, bm
+        from biped.viz.gait_forces import with_gait_forces
+
+        return with_gait_forces(motion, bm, args.run), bm
     from biped.control.keyframe_pd import KeyframePD, load_demo_step
 
     bm = load_model(args.mechanism or "kneed", params)

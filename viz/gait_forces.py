@@ -44,3 +44,19 @@ def with_ground_forces(bm: BipedModel, data: dict, source: str = "<gait>") -> di
         ph["rows"] = row_names(cset)
         ph["forces"] = [[float(x) for x in row] for row in f]
     return out
+
+
+def with_gait_forces(motion, bm: BipedModel, path) -> "object":
+    """``motion`` (a :class:`~biped.viz.trajectory.Motion`) with the ground forces of its samples
+    when it was read from a gait file that stores none; any other motion is returned as is."""
+    import json
+    from pathlib import Path
+
+    from biped.viz.trajectory import GAIT_SCHEMA, motion_from_dict
+
+    if motion.schema != GAIT_SCHEMA:
+        return motion
+    raw = json.loads(Path(path).read_text())
+    if not needs_forces(raw):
+        return motion
+    return motion_from_dict(with_ground_forces(bm, raw, str(path)), source=str(path))

@@ -147,8 +147,8 @@ class _Builder:
     def gait(self, sec: Section, gait_path: Path, folder: Path) -> None:
         from biped.dynamics.model import load_model
         from biped.viz.figures import model_for, write_all
-        from biped.viz.gait_forces import needs_forces, with_ground_forces
-        from biped.viz.trajectory import load_motion, motion_from_dict
+        from biped.viz.gait_forces import with_gait_forces
+        from biped.viz.trajectory import load_motion
 
         m = sec.mechanism
         if not gait_path.is_file():
@@ -162,8 +162,7 @@ class _Builder:
                 raise ValueError(f"{gait_path}: a {motion.mechanism} gait, not {m}")
             bm = model_for(motion, load_model(m, self.params))
             g = json.loads(gait_path.read_text())
-            if needs_forces(g):  # the forces of the samples, for the ground-force figure and arrows
-                motion = motion_from_dict(with_ground_forces(bm, g, str(gait_path)), source=str(gait_path))
+            motion = with_gait_forces(motion, bm, gait_path)  # for the ground-force figure and arrows
         except ValueError as exc:
             for what in ("gait figures", "meshcat animation", "meshcat snapshot"):
                 self.miss(sec, what, str(exc))
