@@ -442,9 +442,14 @@ class Plant:
         else:
             self._x[n: 2 * n] = res.v_plus
             self._record(phase.end.kind, phase.end.target, after, res.impulse, res.rows, res.energy_loss)
+        self._enter_next_phase()
+
+    def _enter_next_phase(self) -> None:
+        """Advance to the schedule's next phase; after its last one, swap the legs (a new step)."""
+        bm, n = self.bm, self._n
         self.k += 1
         self.held = ()
-        if self.k == len(mech.phases):
+        if self.k == len(bm.mechanism.phases):
             q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
             self._x[:n], self._x[n: 2 * n] = q2, v2
             self.k = 0
@@ -484,14 +489,7 @@ class Plant:
         self.k += 1
         self._record("take_off", old, mech.phases[(self.k + 1) % len(mech.phases)].name, [], [], 0.0)
         self.events[-1].phase_before = nxt.name
-        self.k += 1
-        self.held = ()
-        if self.k == len(mech.phases):
-            q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
-            self._x[:n], self._x[n: 2 * n] = q2, v2
-            self.k = 0
-            self.step += 1
-        self._set_mode()
+        self._enter_next_phase()
         return res
 
     def _switch_stop(self, hit: Guard) -> None:
