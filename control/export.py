@@ -6,7 +6,8 @@ global 1 kHz grid plus the node times. So the file's samples are the dynamics' o
 torque interpolation is exactly the applied torque, and the figures it claims are recomputed
 from its samples. The mismatch between each accurate segment end and the next node (the
 shooting integrator's error) is reported as ``integration_defect``: a coarse transcription shows
-up here, and is refined before export.
+up here, and is refined before export. An instant (a phase of duration 0, see
+``TranscriptionOptions.instant_short``) is one sample: the state its event maps.
 """
 
 from __future__ import annotations
@@ -48,6 +49,12 @@ def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = Non
     sol = nlp.unpack(z)
     for p, ph in enumerate(nlp.phases):
         T, X, U = sol[p]
+        if nlp.instant[p]:  # a phase of duration 0: its one sample, the state its event maps
+            for i in range(S):
+                defect = max(defect, float(np.max(np.abs(X[i + 1] - X[i]))))
+            phases.append(GaitPhase(ph.name, ph.contacts, ph.locked, np.array([t]), X[:1, :nv].copy(),
+                                    X[:1, nv:].copy(), np.zeros((1, nv))))
+            continue
         h = T / S
         tt, xx, uu = [], [], []
         for i in range(S):

@@ -29,7 +29,7 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
     # clear the ground: as short as double support
     straight = [not d and "knee_right" in p.locked for d, p in zip(is_ds, phases)]
     n_ss = len(phases) - sum(is_ds) - sum(short) - sum(straight)
-    t_short = 0.005
+    t_short = 0.0 if any(nlp.instant) else 0.005
     t_brief = ds_fraction * T_step
     t_ss = (T_step - t_brief * (sum(is_ds) + sum(straight)) - t_short * sum(short)) / n_ss
     durations = [t_short if s else t_brief if (d or st) else t_ss for d, s, st in zip(is_ds, short, straight)]
@@ -62,7 +62,7 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
             q, _ = stance_state(bm, joints, {}, toe="toe_left")
             qs.append(q)
         qs = np.asarray(qs)
-        vs = np.gradient(qs, T / S, axis=0)
+        vs = np.gradient(qs, T / S, axis=0) if T > 0 else np.zeros_like(qs)
         z[nlp.X_idx[p]] = np.hstack([qs, vs])
         t0 += T
     return np.clip(z, nlp.lower, nlp.upper)
@@ -87,10 +87,12 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
     z = np.zeros(nlp.n)
     for p, gp in enumerate(gait.phases):
         t0, T = float(gp.t[0]), float(gp.t[-1] - gp.t[0])
+        if nlp.instant[p]:  # a phase of duration 0: every node is its first sample
+            T = 0.0
         ts = t0 + T * np.arange(S + 1) / S
         q = np.column_stack([np.interp(ts, gp.t, gp.q[:, j]) for j in range(nlp.nv)])
         v = np.column_stack([np.interp(ts, gp.t, gp.v[:, j]) for j in range(nlp.nv)]) / time_scale
-        u = np.column_stack([np.interp(ts, gp.t, gp.tau[:, j]) for j in nlp.motor_idx[p]])
+        u = np.column_stack([np.interp(ts, gp.t, gp.tau[:, j]) for j in nlp.motor_idx[p]] or [np.zeros((S + 1, 0))])
         z[nlp.T_idx[p]] = T * time_scale
         z[nlp.X_idx[p]] = np.hstack([q, v])
         z[nlp.U_idx[p]] = u
@@ -102,12 +104,20 @@ def related_gait(nlp: GaitNLP, gait):
     and phases, as a first guess: the springy ``kneed`` -> ``springy_shin`` and
     ``semi_compass`` -> ``semi_telescopic``.
 
-    Joints the file lacks (the springs) are the stance spring's static sag (weight / stiffness,
-    halved in double support) and 0 for the swing shin; a phase the file lacks is either the
-    swing-shin return (the first 5 ms of the next phase) or a double support (the previous
-    phase's last sample held for 0.02 s). Every phase of the file must be in the schedule.
+    Joints the file lacks (the springs) get their quasi-static deflection: a toe on the ground
+    compresses its spring by the axial part of the rigid gait's ground force (N, from the
+    related model's phase dynamics at each sample) over the stiffness, within the stroke; a free
+    shin sits at its stop (0). The base is shifted so that the first stance toe stays where the
+    rigid gait had it, and the spring and base rates are the finite differences of those
+    positions. A phase the file lacks is either the swing-shin return (the first 5 ms of the
+    next phase) or a double support (the previous phase's last sample held for 0.02 s). Every
+    phase of the file must be in the schedule.
     """
+    import dataclasses
+
     from biped.control.gaitfile import GaitPhase
+    from biped.dynamics.model import load_model
+    from biped.dynamics.phase import forward_dynamics
 
     bm = nlp.bm
     have = {p.name: p for p in gait.phases}
@@ -116,24 +126,56 @@ def related_gait(nlp: GaitNLP, gait):
     if extra or not set(have) <= set(names) or not have:
         raise ValueError(f"gait file is for {gait.mechanism} with joints {list(gait.joints)} and phases "
                          f"{list(have)}, not {bm.name} (phases {names})")
+    src = load_model(gait.mechanism, bm.params)
+    if tuple(src.joint_names) != tuple(gait.joints):
+        raise ValueError(f"gait file joints {list(gait.joints)} are not the {src.name} model's {list(src.joint_names)}")
+    src_phase = {p.name: p for p in src.mechanism.phases}
+    sd, td = src.create_data(), bm.create_data()
     cols = [gait.joints.index(j) if j in gait.joints else -1 for j in bm.joint_names]
-    k = bm.springs[0].stiffness if bm.springs else np.inf
-    sag = bm.total_mass * bm.gravity / k
+    shins = [j for j in bm.joint_names if j.startswith("shin_")]
+    k = {s.joint: s.stiffness for s in bm.springs}
+    ix, iz = bm.idx("base_x"), bm.idx("base_z")
+
+    def axial_force(q, f, toe):
+        """N, the ground force on ``toe`` along its shin, towards the knee (it compresses the spring)."""
+        side = toe.split("_", 1)[1]
+        knee = src.model.getJointId(f"knee_{side}")
+        p_toe = src.toe_position(sd, q, toe)  # runs the forward kinematics
+        p_knee = sd.oMi[knee].translation[[0, 2]]
+        a = (p_knee - p_toe) / np.linalg.norm(p_knee - p_toe)
+        return float(f @ a)
 
     def mapped(gp, ph, t_lo=None, t_hi=None):
         sel = np.ones(len(gp.t), dtype=bool)
         if t_lo is not None:
             sel = (gp.t >= t_lo - 1e-12) & (gp.t <= t_hi + 1e-12)
-        n = int(sel.sum())
+        t = gp.t[sel]
+        n = len(t)
         q, v, tau = (np.zeros((n, bm.nv)) for _ in range(3))
         for j, c in enumerate(cols):
             if c >= 0:
                 q[:, j], v[:, j], tau[:, j] = gp.q[sel, c], gp.v[sel, c], gp.tau[sel, c]
-            elif bm.joint_names[j].startswith("shin_"):
-                toe = "toe_" + bm.joint_names[j].split("_", 1)[1]
-                if toe in ph.contacts and bm.joint_names[j] not in ph.locked:
-                    q[:, j] = sag / len(ph.contacts)
-        return GaitPhase(ph.name, ph.contacts, ph.locked, gp.t[sel], q, v, tau)
+        free = [j for j in shins if j not in ph.locked and "toe_" + j.split("_", 1)[1] in ph.contacts]
+        if free:
+            cset = src_phase[gp.name].constraints if gp.name in src_phase else None
+            for r, kk in enumerate(np.flatnonzero(sel)):
+                qs, vs, ts = gp.q[kk], gp.v[kk], gp.tau[kk]
+                forces = forward_dynamics(src, sd, qs, vs, ts, cset).forces if cset is not None else None
+                toe0 = src.toe_position(sd, qs, ph.contacts[0])
+                for j in free:
+                    toe = "toe_" + j.split("_", 1)[1]
+                    if forces is None or toe not in cset.contacts:
+                        continue
+                    i = cset.contacts.index(toe)
+                    fa = axial_force(qs, forces[2 * i: 2 * i + 2], toe)
+                    q[r, bm.idx(j)] = float(np.clip(fa / k[j], 0.0, bm.upper_limit[bm.idx(j)]))
+                shift = toe0 - bm.toe_position(td, q[r], ph.contacts[0])
+                q[r, ix] += shift[0]
+                q[r, iz] += shift[1]
+            if n > 1:
+                for j in [ix, iz] + [bm.idx(s) for s in free]:
+                    v[:, j] = np.gradient(q[:, j], t)
+        return GaitPhase(ph.name, ph.contacts, ph.locked, t, q, v, tau)
 
     out = []
     for i, ph in enumerate(nlp.phases):
@@ -149,6 +191,4 @@ def related_gait(nlp: GaitNLP, gait):
                                  np.repeat(prev.v[-1:], 2, 0), np.repeat(prev.tau[-1:], 2, 0)))
         else:
             raise ValueError(f"gait file of {gait.mechanism} has no phase to map onto {bm.name}'s {ph.name}")
-    import dataclasses
-
     return dataclasses.replace(gait, mechanism=bm.name, joints=tuple(bm.joint_names), phases=out)

@@ -73,8 +73,13 @@ class TranscriptionOptions:
     segments: int = 12  # shooting segments per phase
     substeps: int = 4  # RK4 steps per segment
     min_duration: float = 0.02  # s, per phase
-    min_short_duration: float = 1e-3  # s, phases the schedule allows to be empty (the springy shin return)
-    max_short_duration: float = 0.03  # s, the same phases at most (a free shin springs back in ~ 10 ms)
+    # Phases the schedule allows to be empty (the springy swing-shin return): with ``instant_short``
+    # they are instants (duration 0, no torques: the spring reaches its stop at the take-off that
+    # precedes it, and the stop strike follows at once, as the paper's 'the swing shin sits at its
+    # stop'); otherwise phases of a free duration within [min_short_duration, max_short_duration].
+    instant_short: bool = True
+    min_short_duration: float = 1e-3  # s
+    max_short_duration: float = 0.03  # s (a free 0.1 kg lower shin springs back in ~ 10 ms)
     max_duration: float = 0.8  # s, per phase
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
@@ -127,8 +132,12 @@ class GaitNLP:
         self.T_idx, self.X_idx, self.U_idx, self.P_idx, self.motor_idx = [], [], [], [], []
         self.has_power = self.opts.cot_weight > 0.0
         npt = self.opts.substeps + 1  # power points per segment: the substep ends, both segment ends
-        for ph in self.phases:
-            nm = len(ph.motors)
+        # instants: phases of duration 0 (see TranscriptionOptions.instant_short); they keep
+        # their nodes (all equal, joined by the identity) but have no torques and no path rows
+        self.instant = [bool(ph.may_be_empty and self.opts.instant_short) for ph in self.phases]
+        for p, ph in enumerate(self.phases):
+            motors = () if self.instant[p] else ph.motors
+            nm = len(motors)
             self.T_idx.append(n)
             n += 1
             self.X_idx.append(np.arange(n, n + (S + 1) * self.nx).reshape(S + 1, self.nx))
@@ -140,7 +149,7 @@ class GaitNLP:
             self.P_idx.append(np.arange(n, n + npw).reshape(S, npt, nm, 2) if self.has_power
                               else np.zeros((S, npt, nm, 2), dtype=int)[:0])
             n += npw
-            self.motor_idx.append(np.array([bm.idx(m) for m in ph.motors], dtype=int))
+            self.motor_idx.append(np.array([bm.idx(m) for m in motors], dtype=int))
         self.n = n
         self.anchor: tuple[np.ndarray, np.ndarray, float] | None = None  # see set_anchor
         self.mu = bm.friction * (1.0 - self.opts.friction_margin)  # the cone the NLP holds
@@ -162,6 +171,11 @@ class GaitNLP:
             lo[self.T_idx[p]] = o.min_short_duration if short else o.min_duration
             hi[self.T_idx[p]] = o.max_short_duration if short else o.max_duration
             X = self.X_idx[p]
+            if self.instant[p]:
+                # duration 0; its nodes equal the previous phase's end (whose bounds hold) and its
+                # stop event pins the spring at its limit: bounds here would be degenerate
+                lo[self.T_idx[p]] = hi[self.T_idx[p]] = 0.0
+                continue
             lo[X[:, : bm.nv]] = qlo
             hi[X[:, : bm.nv]] = qhi
             lo[X[:, bm.nv:]] = -vlim
@@ -171,10 +185,16 @@ class GaitNLP:
             # position bound there: an equality-pinned variable sitting on its bound is degenerate
             # for an interior-point method. Between the nodes the bounds hold as usual.
             ph = self.phases[p]
-            prev = self.phases[p - 1] if p > 0 else None
-            prev_locked = prev.locked if prev is not None else bm.mechanism.next_constraints(len(self.phases) - 1).locked
-            prev_locked = tuple(prev_locked) if prev is not None else tuple(
+            q_prev = self.previous(p)
+            prev = self.phases[q_prev] if q_prev >= 0 else None
+            prev_locked = tuple(prev.locked) if prev is not None else tuple(
                 j for j in self.phases[-1].locked) + tuple(bm.mechanism.impact_constraints(len(self.phases) - 1).locked)
+            if self.instant[(p + 1) % len(self.phases)]:
+                # the next phase is an instant whose stop event pins a spring (here: its take-off
+                # leg's, relabelled at the step end) at its limit at this phase's end
+                nxt = self.phases[(p + 1) % len(self.phases)].end.target
+                j = nxt if p + 1 < len(self.phases) else _swap(nxt)
+                lo[X[-1, bm.idx(j)]], hi[X[-1, bm.idx(j)]] = -np.inf, np.inf
             for j in ph.locked:
                 lo[X[:, bm.idx(j)]], hi[X[:, bm.idx(j)]] = -np.inf, np.inf
             if ph.end.kind in ("knee_lock", "joint_stop"):
@@ -192,6 +212,19 @@ class GaitNLP:
             if self.has_power:
                 lo[self.P_idx[p]] = 0.0
         self.lower, self.upper = lo, hi
+
+    def previous(self, p: int) -> int:
+        """Index of the phase whose end state phase p effectively starts from: the one before it,
+        skipping instants; -1 (the last phase, legs relabelled) for the step's first."""
+        q = p - 1
+        while q >= 0 and self.instant[q]:
+            q -= 1
+        return q if q >= 0 else -1
+
+    def previous_contacts(self, p: int) -> tuple[str, ...]:
+        """Toes on the ground just before phase p starts (relabelled across the step boundary)."""
+        q = self.previous(p)
+        return self.phases[q].contacts if q >= 0 else tuple(_swap(c) for c in self.phases[-1].contacts)
 
     def unpack(self, z: np.ndarray):
         """Per phase: (T, X (S+1, nx), U (S+1, nm))."""
@@ -414,7 +447,8 @@ class GaitNLP:
         P = len(self.phases)
         for p, ph in enumerate(self.phases):
             X, U, it = self.X_idx[p], self.U_idx[p], self.T_idx[p]
-            nm = len(ph.motors)
+            nm = len(self.motor_idx[p])
+            instant = self.instant[p]
             # shooting defects x_{i+1} - RK4(x_i, u_i, u_{i+1}, T/S) = 0, the power rows
             # power - (s+ - s-) = 0 at the substep points (RK part + linear part)
             for i in range(S):
@@ -426,14 +460,15 @@ class GaitNLP:
                 knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in ph.locked]
                 shins = [bm.idx(j) for j in bm.joint_names if j.startswith("shin_") and j not in ph.locked]
                 toes_in = [t for t in bm.toe_frame if t not in ph.contacts
-                           and not (i == 0 and t in (self.phases[p - 1].contacts if p > 0
-                                                     else tuple(_swap(c) for c in self.phases[-1].contacts)))]
+                           and not (i == 0 and t in self.previous_contacts(p))]
+                if instant:  # its interior points are its nodes, the previous phase's end state
+                    knees, shins, toes_in = [], [], []
                 n_inner = self.opts.substeps - 1
                 inner_names = [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}" for k in range(n_inner) for j in knees]
                 inner_names += [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}{s}" for k in range(n_inner)
                                 for j in shins for s in ("_stop", "_stroke")]
                 inner_names += [f"inner[{ph.name},{i},{k}].{t}_z" for k in range(n_inner) for t in toes_in]
-                contacts = ph.constraints.contacts
+                contacts = () if instant else ph.constraints.contacts
                 inner_names += [f"inner[{ph.name},{i},{k}].{c}" for k in range(n_inner) for toe in contacts
                                 for c in (f"fz.{toe}", f"cone+.{toe}", f"cone-.{toe}")]
 
@@ -449,8 +484,8 @@ class GaitNLP:
 
                 names = [f"defect[{ph.name},{i}].{k}" for k in range(nx)]
                 if power:
-                    names += [f"power[{ph.name},{i},{k}].{mo}" for k in range(self.opts.substeps + 1)
-                              for mo in ph.motors]
+                    names += [f"power[{ph.name},{i},{k}].{bm.joint_names[mo]}" for k in range(self.opts.substeps + 1)
+                              for mo in self.motor_idx[p]]
                 npow = len(names) - nx
                 lo_inner = np.array([float(self.clearance_floor(ph, (i + (int(nme.split(",")[2].split("]")[0]) + 1)
                                                                         / self.opts.substeps) / S))
@@ -467,9 +502,9 @@ class GaitNLP:
                     pairs = self.P_idx[p][i].reshape(npow, 2)
                     for r, pair in zip(rows[nx: nx + npow], pairs):
                         blocks.append(_Block(np.array([r]), pair, None, _SLACK_ROW))
-            # path constraints at nodes
+            # path constraints at nodes (none for an instant: its nodes are the previous end state)
             cs = ph.constraints
-            for i in range(S + 1):
+            for i in range(0 if instant else S + 1):
                 last = i == S
                 cols = np.concatenate([X[i], U[i]])
                 names = []
@@ -479,8 +514,7 @@ class GaitNLP:
                     names += [f"cone+[{ph.name},{i}].{toe}", f"cone-[{ph.name},{i}].{toe}"]
                 # A toe that has just left the ground sits at z = 0 at node 0 by the constraints
                 # (it was in contact); its height bound there would be degenerate, so it starts at i = 1.
-                prev_contacts = (self.phases[p - 1].contacts if p > 0
-                                 else tuple(_swap(c) for c in self.phases[-1].contacts))
+                prev_contacts = self.previous_contacts(p)
                 free_toes = [t for t in bm.toe_frame if t not in cs.contacts
                              and not (ph.end.kind == "touch_down" and ph.end.target == t and last)
                              and not (i == 0 and t in prev_contacts)]
@@ -506,9 +540,10 @@ class GaitNLP:
                 add(names, cols, path, lo_path, np.inf)
             # a knee released at the phase start (locked before, free now, at its limit with zero
             # rate) must accelerate into flexion, or it would lock again at once
-            before = (self.phases[p - 1].locked + (bm.mechanism.impact_constraints(p - 1).locked)) if p > 0 else \
+            q_prev = self.previous(p)
+            before = (self.phases[q_prev].locked + (bm.mechanism.impact_constraints(q_prev).locked)) if q_prev >= 0 else \
                 tuple(_swap(j) for j in self.phases[-1].locked + bm.mechanism.impact_constraints(len(self.phases) - 1).locked)
-            released = [j for j in dict.fromkeys(before) if j not in ph.locked and j.startswith("knee_")]
+            released = [] if instant else [j for j in dict.fromkeys(before) if j not in ph.locked and j.startswith("knee_")]
             if released:
                 idxs = [bm.idx(j) for j in released]
 

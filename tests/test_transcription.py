@@ -33,6 +33,9 @@ def test_layout_and_sparsity(problem):
     # the torque variables are bounded by the motor limit, the power slacks are non-negative
     for p in range(len(nlp.phases)):
         assert np.all(nlp.upper[nlp.U_idx[p]] == nlp.bm.torque_limit)
+        if nlp.instant[p]:  # an instant has no torques and no power
+            assert nlp.U_idx[p].size == 0 and nlp.P_idx[p].size == 0
+            continue
         assert nlp.P_idx[p].size > 0 and np.all(nlp.lower[nlp.P_idx[p]] == 0.0)
 
 
@@ -45,7 +48,7 @@ def test_power_slacks_satisfy_their_rows_and_bound_the_absolute_power(problem):
     # any feasible slack pair bounds |power| from above: raising both parts keeps the rows
     # satisfied and only increases the work, so the minimum is the |power| trapezoid
     z2 = z.copy()
-    z2[nlp.P_idx[0]] += 0.5
+    z2[nlp.P_idx[nlp.instant.index(False)]] += 0.5
     assert np.max(np.abs(nlp.constraints(z2)[rows])) < 1e-12
     assert nlp.work(z2) > nlp.work(z) > 0.0
 
@@ -113,16 +116,42 @@ def test_sparse_jacobian_matches_central_differences(problem):
 
 @pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
 def test_the_springy_shin_return_is_a_short_phase_ending_on_its_stop(mechanism):
-    nlp = GaitNLP(load_model(mechanism), OPTS)
+    opts = dataclasses.replace(OPTS, instant_short=False)
+    nlp = GaitNLP(load_model(mechanism), opts)
     ret = [p for p, ph in enumerate(nlp.phases) if ph.may_be_empty]
-    assert ret == [0]
-    assert nlp.lower[nlp.T_idx[0]] == OPTS.min_short_duration < OPTS.min_duration
-    assert nlp.upper[nlp.T_idx[0]] == OPTS.max_short_duration < OPTS.max_duration
-    assert all(nlp.lower[nlp.T_idx[p]] == OPTS.min_duration for p in range(1, len(nlp.phases)))
+    assert ret == [0] and not any(nlp.instant)
+    assert nlp.lower[nlp.T_idx[0]] == opts.min_short_duration < opts.min_duration
+    assert nlp.upper[nlp.T_idx[0]] == opts.max_short_duration < opts.max_duration
+    assert all(nlp.lower[nlp.T_idx[p]] == opts.min_duration for p in range(1, len(nlp.phases)))
     assert "event[swing_shin_return].shin_right" in nlp.row_names
     assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
     z = kinematic_guess(nlp)
     assert z[nlp.T_idx[0]] == pytest.approx(0.005)
+
+
+@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
+def test_the_springy_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop(mechanism):
+    """Default: the return is an instant (duration 0, no torques, no path rows): the take-off
+    leg's spring must be at its stop and extending when the step ends, then the stop strike."""
+    nlp = GaitNLP(load_model(mechanism), OPTS)
+    assert nlp.instant == [True] + [False] * (len(nlp.phases) - 1)
+    assert nlp.lower[nlp.T_idx[0]] == nlp.upper[nlp.T_idx[0]] == 0.0
+    assert nlp.U_idx[0].size == 0 and nlp.P_idx[0].size == 0
+    assert not [n for n in nlp.row_names if n.startswith(("inner[swing_shin_return", "fz[swing_shin_return",
+                                                           "toe_z[swing_shin_return", "release[swing_shin_return"))]
+    assert "event[swing_shin_return].shin_right" in nlp.row_names
+    assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
+    # no bound pins the spring that the stop event pins: not in the instant, not at the take-off
+    ib = nlp.bm.idx("shin_left")
+    assert np.all(np.isinf(nlp.lower[nlp.X_idx[0]]))
+    assert np.isinf(nlp.lower[nlp.X_idx[-1][-1][ib]]) and nlp.lower[nlp.X_idx[-1][-2][ib]] == 0.0
+    # the instant's nodes are joined by the identity: a guess whose nodes are equal has no defect there
+    z = kinematic_guess(nlp)
+    assert z[nlp.T_idx[0]] == 0.0
+    c = nlp.constraints(nlp.with_slacks(z))
+    rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("defect[swing_shin_return")]
+    X = z[nlp.X_idx[0]]
+    assert np.max(np.abs(c[rows])) <= np.max(np.abs(X[1:] - X[:-1])) + 1e-12
 
 
 @pytest.mark.slow
