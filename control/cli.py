@@ -218,8 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
     p.add_argument("--substeps", type=int, default=None,
                    help="RK4 substeps per segment for every stage (default: 3, then 8 to refine)")
-    p.add_argument("--impulse-margin", type=float, default=TranscriptionOptions.impulse_margin,
-                   help="N s, least normal impulse of a toe held through an impact (default %(default)s)")
+    p.add_argument("--impulse-margin", type=float, default=None,
+                   help="N s, least normal impulse of a toe held through an impact (default 0.01 for rigid "
+                        "shins, 0 for springy ones: their spring isolates the held toe from the touch-down)")
     p.add_argument("--error-tol", type=float, default=1e-7,
                    help="refine the integrator (more RK4 substeps) until the exported gait's periodicity error, "
                         "recomputed by accurate re-integration, is below this (default %(default)s)")

@@ -109,9 +109,11 @@ def related_gait(nlp: GaitNLP, gait):
     related model's phase dynamics at each sample) over the stiffness, within the stroke; a free
     shin sits at its stop (0). The base is shifted so that the first stance toe stays where the
     rigid gait had it, and the spring and base rates are the finite differences of those
-    positions. A phase the file lacks is either the swing-shin return (the first 5 ms of the
-    next phase) or a double support (the previous phase's last sample held for 0.02 s). Every
-    phase of the file must be in the schedule.
+    positions. A phase the file lacks is either a continuation of the previous one with the
+    same contacts (double support with the rear spring at its stop: the file's phase is split
+    60 % / 40 %), a phase the schedule allows to be empty (the first 5 ms of the next phase) or
+    a double support (the previous phase's last sample held for 0.02 s). Every phase of the
+    file must be in the schedule.
     """
     import dataclasses
 
@@ -179,8 +181,17 @@ def related_gait(nlp: GaitNLP, gait):
 
     out = []
     for i, ph in enumerate(nlp.phases):
+        prev = nlp.phases[i - 1] if i > 0 else None
         if ph.name in have:
             out.append(mapped(have[ph.name], ph))
+        elif prev is not None and prev.name in have and prev.contacts == ph.contacts:
+            # a phase that splits the file's previous one (double support, then double support
+            # with the rear spring at its stop): the file's phase is shared, 60 % / 40 %
+            gp = have[prev.name]
+            t_split = gp.t[0] + 0.6 * (gp.t[-1] - gp.t[0])
+            t_split = float(gp.t[np.argmin(np.abs(gp.t - t_split))])
+            out[-1] = mapped(gp, prev, gp.t[0], t_split)
+            out.append(mapped(gp, ph, t_split, gp.t[-1]))
         elif ph.may_be_empty:
             nxt = next(have[p.name] for p in nlp.phases[i + 1:] if p.name in have)
             out.append(mapped(nxt, ph, nxt.t[0], nxt.t[0] + 0.005))

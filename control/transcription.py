@@ -83,7 +83,10 @@ class TranscriptionOptions:
     max_duration: float = 0.8  # s, per phase
     cot_weight: float = 1.0  # objective = cot_weight * COT + torque_weight * sum(h u^2) (N^2 m^2 s)
     torque_weight: float = 0.0  # a small torque regularization; 0 for the pure COT objective
-    impulse_margin: float = 1e-2  # N s, normal impulses of held toes at least this (robust to re-simulation)
+    # N s, normal impulses of held toes at least this (robust to re-simulation). None: 1e-2 for
+    # rigid shins, 0 for springy ones, whose spring isolates the held toe from the touch-down
+    # (only the new leg's 0.1 kg lower shin is stopped, so the old toe's impulse is ~0 by design).
+    impulse_margin: float | None = None
     release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
     friction_margin: float = 0.05  # the NLP's cone is mu (1 - margin): room for a replay's drift
     lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above (4 s (1 - s))^2 x this
@@ -102,6 +105,7 @@ class _SegmentSpec:
     power: bool  # the motor powers at every substep point (for the slacks)
     segment: int = 0  # index of the segment in its phase
     locking: int = -1  # index of the knee the phase's end locks (-1: none)
+    rates: tuple[int, ...] = ()  # free motor joints: |rate| within the motor limit at the interior points
 
 
 @dataclass
@@ -153,6 +157,8 @@ class GaitNLP:
         self.n = n
         self.anchor: tuple[np.ndarray, np.ndarray, float] | None = None  # see set_anchor
         self.mu = bm.friction * (1.0 - self.opts.friction_margin)  # the cone the NLP holds
+        m = self.opts.impulse_margin
+        self.impulse_margin = (0.0 if bm.springs else 1e-2) if m is None else float(m)  # N s
         self._build_bounds()
         self._build_constraints()
 
@@ -385,6 +391,12 @@ class GaitNLP:
                     pin.computeJointJacobians(bm.model, self.data, xi[:nv])
                     Jz = pin.getFrameJacobian(bm.model, self.data, bm.toe_frame[t], _LWA)[2]
                     jacs.append((Jz @ dpoints[k + 1][:nv])[None])
+        vmax = bm.velocity_limit
+        for k, xi in enumerate(inner):  # motor rates within their limit (they would leak between nodes)
+            for j in spec.rates:
+                vals.append([vmax - xi[nv + j], vmax + xi[nv + j]])
+                if jacobian:
+                    jacs.append(np.vstack([-dpoints[k + 1][nv + j], dpoints[k + 1][nv + j]]))
         if spec.contacts:  # ground forces at the interior points: pushing, inside the cone
             mu = self.mu
             for k, xi in enumerate(inner):
@@ -459,8 +471,9 @@ class GaitNLP:
                 # ground forces pushing and inside the friction cone (they would leak between nodes)
                 knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in ph.locked]
                 shins = [bm.idx(j) for j in bm.joint_names if j.startswith("shin_") and j not in ph.locked]
-                toes_in = [t for t in bm.toe_frame if t not in ph.contacts
-                           and not (i == 0 and t in self.previous_contacts(p))]
+                # (a toe that has just left the ground is checked from the first interior point:
+                # it must lift, z ~ t^3 after a take-off, not dip before the next node)
+                toes_in = [t for t in bm.toe_frame if t not in ph.contacts]
                 if instant:  # its interior points are its nodes, the previous phase's end state
                     knees, shins, toes_in = [], [], []
                 n_inner = self.opts.substeps - 1
@@ -468,13 +481,16 @@ class GaitNLP:
                 inner_names += [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}{s}" for k in range(n_inner)
                                 for j in shins for s in ("_stop", "_stroke")]
                 inner_names += [f"inner[{ph.name},{i},{k}].{t}_z" for k in range(n_inner) for t in toes_in]
+                rates = () if instant else tuple(int(j) for j in bm.motor_indices if bm.joint_names[j] not in ph.locked)
+                inner_names += [f"inner[{ph.name},{i},{k}].{bm.joint_names[j]}_rate{sg}" for k in range(n_inner)
+                                for j in rates for sg in ("+", "-")]
                 contacts = () if instant else ph.constraints.contacts
                 inner_names += [f"inner[{ph.name},{i},{k}].{c}" for k in range(n_inner) for toe in contacts
                                 for c in (f"fz.{toe}", f"cone+.{toe}", f"cone-.{toe}")]
 
                 power = self.has_power
                 locking = bm.idx(ph.end.target) if ph.end.kind == "knee_lock" else -1
-                spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking)
+                spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking, rates)
 
                 def rk(zz, p=p, spec=spec):
                     return self.segment_rows(p, zz, spec)
@@ -607,7 +623,7 @@ class GaitNLP:
                     return np.asarray(out)
 
                 lo_adm = np.zeros(len(names))
-                lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.opts.impulse_margin
+                lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.impulse_margin
                 add(names, xe, adm, lo_adm, np.inf)
             # the next phase starts from the event map of this end state
             if p + 1 < P:

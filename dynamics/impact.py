@@ -85,11 +85,14 @@ def touch_down_map(
     released_toes: tuple[str, ...] = (),
     stop_joints: tuple[str, ...] = (),
     tol: float = 1e-9,
+    impulse_tol: float = 1e-9,
 ) -> tuple[ImpactResult, ConstraintSet]:
     """Touch-down of ``new_toe``: a plastic impact onto ``cset`` with the checks the model needs.
 
-    - Every contact held through the impact must get a non-negative normal impulse: a negative
-      one would mean the ground pulls the toe (an adhesive impact), an :class:`ImpactError`.
+    - Every contact held through the impact must get a non-negative normal impulse (N s, down to
+      ``-impulse_tol``): a negative one would mean the ground pulls the toe (an adhesive impact),
+      an :class:`ImpactError`. Behind a springy leg the held toe's impulse is zero by design (only
+      the new leg's lower shin is stopped), so a closed loop may pass a tolerance for its drift.
     - Whether the new toe's impulse lies in the friction cone is the caller's check
       (:meth:`ImpactResult.friction_ratio`): the simulator flags an impact that would slide.
     - A toe released at the impact (``released_toes``, e.g. the old stance toe of semi_compass)
@@ -108,7 +111,7 @@ def touch_down_map(
         if not pulled:
             break
         held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
-    _check_contact_impulses(bm, res, held.contacts, f"touch-down of {new_toe}", tol)
+    _check_contact_impulses(bm, res, held.contacts, f"touch-down of {new_toe}", impulse_tol)
     if released_toes:
         pin.computeJointJacobians(bm.model, data, q)
         pin.updateFramePlacements(bm.model, data)
@@ -149,7 +152,8 @@ def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[s
             raise ImpactError(f"{bm.name}: {what} needs a pulling ground impulse {lam_z:.4g} N s on {toe}")
 
 
-def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np.ndarray) -> ImpactResult | None:
+def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np.ndarray,
+              impulse_tol: float = 1e-9) -> ImpactResult | None:
     """The map of the event that ends phase ``k`` of the mechanism's schedule, at (q, v-).
 
     ``None`` for a take-off (no impulse: the velocity is unchanged). A touch-down is checked as in
@@ -165,7 +169,8 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
     if ev.kind == "touch_down":
         released = tuple(c for c in phase.contacts if c not in cset.contacts)
         stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
-        res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops)
+        res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops,
+                                    impulse_tol=impulse_tol)
         ratio = res.friction_ratio(ev.target)
         if ratio > bm.friction:
             raise ImpactError(

@@ -71,6 +71,10 @@ class PlantOptions:
     # instead (the unilateral-contact solution), when the next phase is that toe's take-off: double
     # support then lasts zero time. False = the simulator's rule (an ImpactError, a failure).
     release_pulling_toe: bool = True
+    # N s: a held toe's touch-down impulse down to -impulse_tol counts as zero. Behind a springy
+    # leg it is zero by design (only the new leg's 0.1 kg lower shin is stopped) and the closed
+    # loop's drift makes it +-3e-5 N s (a 7 um/s velocity change of the 4 kg robot), not a pull.
+    impulse_tol: float = 1e-4
 
 
 @dataclass
@@ -430,7 +434,7 @@ class Plant:
         phase = self.phase
         q, v = self._x[:n], self._x[n: 2 * n]
         try:
-            res = event_map(bm, self.data, self.k, q, v)
+            res = event_map(bm, self.data, self.k, q, v, impulse_tol=self.opts.impulse_tol)
         except (ImpactError, SingularConstraintError) as exc:
             released = self._released_touch_down(q, v) if self.opts.release_pulling_toe else None
             if released is None:

@@ -1,9 +1,17 @@
 #!/bin/sh
-# Regenerate the committed optimal gaits, gaits/<mechanism>.json, from cold starts (or, for the
-# springy mechanisms, from their rigid-shin relative's committed gait). Each line is the exact
-# command that wrote the committed file; its options are also recorded in the file ("options").
+# Regenerate the optimal gaits, gaits/<mechanism>.json: kneed and semi_compass from cold starts,
+# the springy mechanisms from seeds in gaits/seeds/. Each line is the command that wrote the
+# committed file; its options are also recorded in the file ("options"). The kneed and
+# semi_compass files were written by their lines at commit e0d5b2d; the NLP has since gained
+# interior rate rows and lift-off toe rows, and the same lines now give kneed COT 0.0823 (the
+# seed below) and semi_compass COT 0.0523 (README, "Gait optimization").
 # Interrupted runs resume from .checkpoints/. Run from the repository root: sh scripts/make_gaits.sh
 set -e
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4
 biped optimize --mechanism semi_compass
-biped optimize --mechanism springy_shin --warm-start gaits/kneed.json
+# seed: a semi_telescopic optimum of an earlier NLP version (README, "Gait optimization")
+biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic.json
+# the current NLP's kneed optimum (see README: gaits/kneed.json was written by the line above at
+# an earlier version of the NLP), the seed of springy_shin
+biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4 --out gaits/seeds/kneed.json
+biped optimize --mechanism springy_shin --warm-start gaits/seeds/kneed.json

@@ -104,6 +104,9 @@ def double_support_state(bm: BipedModel, cset: ConstraintSet, x_right: float | N
     """
     j = _own(bm, DS_JOINTS if joints is None else joints)
     j.update(_own(bm, guess or {"hip_right": 0.2, "knee_right": 0.05, "shin_right": 0.012}))
+    if "shin_left" in cset.locked and guess is None:
+        # the rear spring at its stop makes the rear leg longer: the front spring nearly extended too
+        j["shin_left"], j["shin_right"] = 0.0, 0.002
     q, v = single_support_state(bm, cset, j, DS_RATES if rates is None else rates)
     if x_right is None:
         x_right = 2.0 * q[bm.idx("base_x")] - 0.005

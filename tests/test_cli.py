@@ -34,7 +34,7 @@ def test_urdf_command_writes_four_files(tmp_path):
 
 
 # The mechanisms whose committed demo step completes (see README, "The demonstration step").
-COMPLETE = ["springy_shin", "semi_compass"]
+COMPLETE = ["semi_compass"]
 
 
 @pytest.mark.parametrize("mech", COMPLETE)

@@ -19,12 +19,12 @@ from biped.dynamics.simulate import simulate
 
 @lru_cache(maxsize=None)
 def demo_gait():
-    bm = load_model("springy_shin")
+    bm = load_model("semi_compass")  # a demo step that completes (see test_cli.COMPLETE)
     ctl = KeyframePD(bm, load_demo_step(bm))
     q, v = ctl.initial_state()
     res = simulate(bm, q, v, ctl, steps=1)
     assert res.steps_completed == 1
-    return bm, res, gait_from_result(bm, res, "robots/urdf/springy_shin.urdf")
+    return bm, res, gait_from_result(bm, res, "robots/urdf/semi_compass.urdf")
 
 
 def raw():
@@ -47,7 +47,7 @@ def test_claims_match_the_simulation():
     assert g.stride >= 0.05 and g.velocity == pytest.approx(g.stride / g.period)  # the demo search accepts >= 5 cm
     assert g.cot == pytest.approx(g.energy / (bm.total_mass * bm.gravity * g.stride))
     assert [p.name for p in g.phases] == [p.name for p in bm.mechanism.phases]
-    assert g.phases[0].locked == () and g.phases[1].locked == ("shin_right",)
+    assert [p.locked for p in g.phases] == [p.locked for p in bm.mechanism.phases]
 
 
 def test_a_tampered_claim_is_caught():
@@ -57,7 +57,7 @@ def test_a_tampered_claim_is_caught():
     with pytest.raises(GaitFileError, match="cot"):
         check_claims(gait_from_dict(d), bm.total_mass)
     d = raw()
-    d["phases"][1]["tau"][10][2] += 0.5
+    d["phases"][0]["tau"][10][2] += 0.5
     with pytest.raises(GaitFileError, match="energy"):
         check_claims(gait_from_dict(d), bm.total_mass)
 
@@ -67,13 +67,15 @@ def test_a_tampered_claim_is_caught():
     (lambda d: d.pop("stride"), "stride"),
     (lambda d: d.update(cot=float("nan")), "cot"),
     (lambda d: d.update(actuated=["hip_left", "elbow"]), "actuated"),
-    (lambda d: d["springs"][0].update(joint="nope"), r"springs\[0\].joint"),
-    (lambda d: d["phases"][1].pop("tau"), r"phases\[1\] \(single_support\).tau"),
-    (lambda d: d["phases"][1]["q"][3].append(0.0), r"phases\[1\] \(single_support\).q"),
-    (lambda d: d["phases"][1]["locked"].append("wrist"), "locked"),
-    (lambda d: d["phases"][1]["tau"][5].__setitem__(0, 1.0), "unactuated"),
-    (lambda d: d["phases"][1]["t"].__setitem__(5, d["phases"][1]["t"][4]), "increase"),
-    (lambda d: [d["phases"][1][k].pop(5) for k in ("t", "q", "v", "tau")], "1 ms"),
+    (lambda d: d.update(springs=[{"joint": "nope", "stiffness": 2000.0, "rest": 0.0, "damping": 0.0}]),
+     r"springs\[0\].joint"),
+    (lambda d: d.update(springs=[{"joint": "knee_left", "rest": 0.0, "damping": 0.0}]), r"springs\[0\]"),
+    (lambda d: d["phases"][0].pop("tau"), r"phases\[0\] \(single_support_kneed\).tau"),
+    (lambda d: d["phases"][0]["q"][3].append(0.0), r"phases\[0\] \(single_support_kneed\).q"),
+    (lambda d: d["phases"][0]["locked"].append("wrist"), "locked"),
+    (lambda d: d["phases"][0]["tau"][5].__setitem__(0, 1.0), "unactuated"),
+    (lambda d: d["phases"][0]["t"].__setitem__(5, d["phases"][0]["t"][4]), "increase"),
+    (lambda d: [d["phases"][0][k].pop(5) for k in ("t", "q", "v", "tau")], "1 ms"),
     (lambda d: d.update(phases=[]), "phases"),
 ])
 def test_malformed_files_name_the_field(edit, field):

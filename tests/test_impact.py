@@ -167,7 +167,7 @@ def test_springy_touch_down_holds_a_shin_pulled_beyond_its_stop():
     of such states with every impulse pushing is narrow: a slightly faster extension makes the
     rigid leg pull the new toe, an ImpactError.)"""
     bm = model("springy_shin")
-    k = 1
+    k = [p.name for p in bm.mechanism.phases].index("single_support")
     joints = {**TD_JOINTS, "hip_left": -0.22, "knee_left": 0.22, "knee_right": 0.096}
     q, v = touch_down_state(bm, k, toe_velocity_target=(-0.6, -0.214), joints=joints)
     phase, cset, released, stops = event_args(bm, k)
@@ -187,3 +187,20 @@ def test_springy_touch_down_holds_a_shin_pulled_beyond_its_stop():
     q2, v2 = touch_down_state(bm, k, **GOOD_TOUCH_DOWN["springy_shin"])
     res2, held2 = touch_down_map(bm, bm.create_data(), q2, v2, cset, "toe_right", released, stops)
     assert held2 == cset and res2.v_plus[j] > 0
+
+
+def test_held_toe_impulse_tolerance_is_the_callers():
+    """The strict rule by default (a pulling held-toe impulse is an ImpactError); a caller whose
+    held toes sit behind a spring (impulse ~0 by design, the closed loop's drift) may pass a
+    tolerance in N s, and the same touch-down is then accepted."""
+    from biped.dynamics.impact import ImpactError, event_map
+
+    bm = model("kneed")
+    k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "touch_down")
+    q, v = touch_down_state(bm, k)
+    data = bm.create_data()
+    with pytest.raises(ImpactError, match="pulling"):
+        event_map(bm, data, k, q, v)
+    res = event_map(bm, data, k, q, v, impulse_tol=1.0)
+    lz = res.toe_impulse("toe_left")[1]
+    assert -1.0 < lz < 0.0

@@ -56,6 +56,10 @@ def test_related_gait_springs_carry_the_rigid_gaits_axial_ground_force(mechanism
             assert bm.toe_position(d, q, toe0) == pytest.approx(rigid.toe_position(rd, sp.q[r], toe0), abs=1e-9)
     assert checked >= 10
     if "double_support" in src:
-        # the take-off leg's spring unloads with its ground force: at its stop at the step end
-        last = g.phases[-1]
-        assert last.q[-1, bm.idx("shin_left")] < 1e-3 < last.q[0, bm.idx("shin_left")]
+        # the rigid double support is split: the rear spring unloads with its ground force over
+        # the first part, and is held at its stop over the second
+        ds, stop = g.phases[-2], g.phases[-1]
+        assert (ds.name, stop.name) == ("double_support", "double_support_rear_stop")
+        assert ds.t[-1] == stop.t[0] and ds.t[0] == src["double_support"].t[0]
+        assert ds.q[-1, bm.idx("shin_left")] < ds.q[0, bm.idx("shin_left")]
+        assert np.all(stop.q[:, bm.idx("shin_left")] == 0.0)

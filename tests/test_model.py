@@ -243,9 +243,9 @@ def test_swap_state(bm):
 # ---- degrees of freedom of each phase -------------------------------------------------------
 EXPECTED_DOF = {
     "kneed": {"single_support": 4, "double_support": 2},
-    "springy_shin": {"swing_shin_return": 6, "single_support": 5, "double_support": 4},
+    "springy_shin": {"single_support": 5, "double_support": 4, "double_support_rear_stop": 3},
     "semi_telescopic": {
-        "swing_shin_return": 5, "single_support_kneed": 4, "single_support_straight": 3, "double_support": 2,
+        "single_support_kneed": 4, "single_support_straight": 3, "double_support": 2, "double_support_rear_stop": 1,
     },
     "semi_compass": {"single_support_kneed": 3, "single_support_straight": 2},
 }
@@ -345,13 +345,13 @@ _DELETE = object()
         ("kneed", _set(["phase", 0, "end", "target"], "toe_left"),
          ["'single_support'.end.target", "already in contact"]),
         ("kneed", _set(["phase", 0, "locked"], ["ankle_left"]), ["'single_support'.locked", "ankle_left"]),
-        ("springy_shin", _set(["phase", 1, "locked"], ["shin_right", "elbow"]), ["'single_support'.locked", "elbow"]),
+        ("springy_shin", _set(["phase", 0, "locked"], ["shin_right", "elbow"]), ["'single_support'.locked", "elbow"]),
         ("kneed", _set(["phase", 1, "end"], _DELETE), ["'double_support'.end"]),
         ("semi_compass", _set(["phase", 1, "locked"], ["knee_left"]),
          ["'single_support_kneed'.end", "must lock knee_right"]),
-        ("semi_telescopic", _set(["phase", 2, "locked"], ["knee_left", "shin_right"]),
+        ("semi_telescopic", _set(["phase", 1, "locked"], ["knee_left", "shin_right"]),
          ["'single_support_kneed'.end", "must lock knee_right"]),
-        ("springy_shin", _set(["phase", 1, "locked"], []), ["'swing_shin_return'.end", "must lock shin_right"]),
+        ("springy_shin", _set(["phase", 2, "locked"], []), ["'double_support'.end", "must lock shin_left"]),
         ("kneed", _set(["mechanism"], "wheeled"), ["mechanism", "wheeled"]),
         ("kneed", _set(["phase", 0, "contacts"], []), ["'single_support'.contacts"]),
     ],

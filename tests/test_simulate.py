@@ -17,7 +17,8 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 from states import (
-    JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id, single_support_state,
+    DS_JOINTS, DS_RATES, JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id,
+    single_support_state,
     zero_torque_budgeted,
 )
 
@@ -318,26 +319,30 @@ def test_passive_single_support_run_is_flagged_not_raised(item):
 
 
 def test_stop_strike_event_record():
-    """springy_shin: the swing shin springs back to its stop (joint_stop), a plastic stop strike."""
+    """springy_shin: in double support the unloading rear spring extends to its stop (joint_stop),
+    a plastic stop strike; the next phase holds it there."""
     bm = model("springy_shin")
-    cset = bm.mechanism.phases[0].constraints
-    q0, v0 = single_support_state(bm, cset)
-    assert q0[bm.idx("shin_right")] > 0  # compressed: it springs back
-    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=0)
+    k = [p.name for p in bm.mechanism.phases].index("double_support")
+    cset = bm.mechanism.phases[k].constraints
+    q0, v0 = double_support_state(bm, cset, x_right=0.25, joints=dict(DS_JOINTS, shin_left=2e-4),
+                                  rates={"shin_left": -0.3, "hip_left": -0.3},
+                                  guess={"hip_right": 0.2, "knee_right": 0.2, "shin_right": 0.002})
+    j = bm.idx("shin_left")
+    assert q0[j] > 0 and v0[j] < 0  # compressed and extending: it reaches its stop
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k)
     ev = res.events[0]
-    assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_right", "single_support")
-    j = bm.idx("shin_right")
+    assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_left", "double_support_rear_stop")
     seg0, seg1 = res.segments[0], res.segments[1]
     assert abs(seg0.q[-1, j]) < 1e-10 and ev.v_minus[j] < 0  # at the stop, moving into it
-    assert ev.v_plus[j] == pytest.approx(0.0, abs=1e-12) and ev.impulse[ev.rows.index("shin_right")] > 0
+    assert ev.v_plus[j] == pytest.approx(0.0, abs=1e-12) and ev.impulse[ev.rows.index("shin_left")] > 0
     assert ev.energy_loss > 0
-    assert seg1.locked == ("shin_right",)
+    assert seg1.locked == ("shin_left",)
     np.testing.assert_allclose(seg1.v[0], ev.v_plus, atol=1e-12)
-    cset1 = bm.mechanism.phases[1].constraints
+    cset1 = bm.mechanism.phases[k + 1].constraints
     anchors = anchors_of(bm, bm.create_data(), seg1.q[0], cset1)
-    assert abs(anchors["shin_right"]) < 1e-10
+    assert abs(anchors["shin_left"]) < 1e-10
     for qq in seg1.q:  # the lock holds through the next phase
-        assert abs(constraint_residual(bm, bm.create_data(), qq, cset1, anchors)[-1]) < 1e-9
+        assert np.max(np.abs(constraint_residual(bm, bm.create_data(), qq, cset1, anchors))) < 1e-9
 
 
 def test_work_matches_trapezoid_of_recorded_power():
@@ -375,7 +380,7 @@ def test_stance_shin_reaching_its_stop_strikes_then_releases_under_load():
     range), then the weight compresses it again, so the held stop is released (its force would
     have to pull) without an impulse. No joint-limit flag: the stop is a mode, not a failure."""
     bm = model("springy_shin")
-    k = 1
+    k = [p.name for p in bm.mechanism.phases].index("single_support")
     cset = bm.mechanism.phases[k].constraints
     joints = dict(JOINTS, shin_left=0.0005)
     rates = dict(RATES, shin_left=-0.5)

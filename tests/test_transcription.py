@@ -114,10 +114,46 @@ def test_sparse_jacobian_matches_central_differences(problem):
         assert undeclared.size == 0, [nlp.row_names[i] for i in undeclared]
 
 
-@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
-def test_the_springy_shin_return_is_a_short_phase_ending_on_its_stop(mechanism):
+# A user schedule with a swing-shin return (a phase the schedule allows to be empty): the new
+# swing shin, still compressed at take-off, springs back to its stop. The shipped schedules have
+# none (their rear spring reaches its stop in double support), but the NLP supports it.
+RETURN_SCHEDULE = """
+mechanism = "springy_shin"
+[[phase]]
+name = "swing_shin_return"
+contacts = ["toe_left"]
+locked = []
+motors = ["hip_left", "knee_left", "hip_right", "knee_right"]
+end = { event = "joint_stop", target = "shin_right" }
+may_be_empty = true
+[[phase]]
+name = "single_support"
+contacts = ["toe_left"]
+locked = ["shin_right"]
+motors = ["hip_left", "knee_left", "hip_right", "knee_right"]
+end = { event = "touch_down", target = "toe_right" }
+[[phase]]
+name = "double_support"
+contacts = ["toe_left", "toe_right"]
+locked = []
+motors = ["hip_left", "knee_left", "hip_right", "knee_right"]
+end = { event = "take_off", target = "toe_left" }
+"""
+
+
+def _with_return(tmp_path):
+    from biped.robots.mechanisms import load_mechanism
+
+    bm = load_model("springy_shin")
+    path = tmp_path / "springy_shin.toml"
+    path.write_text(RETURN_SCHEDULE)
+    m = load_mechanism("springy_shin", bm.joint_names, tuple(bm.toe_frame), path)
+    return dataclasses.replace(bm, mechanism=m)
+
+
+def test_a_swing_shin_return_is_a_short_phase_ending_on_its_stop(tmp_path):
     opts = dataclasses.replace(OPTS, instant_short=False)
-    nlp = GaitNLP(load_model(mechanism), opts)
+    nlp = GaitNLP(_with_return(tmp_path), opts)
     ret = [p for p, ph in enumerate(nlp.phases) if ph.may_be_empty]
     assert ret == [0] and not any(nlp.instant)
     assert nlp.lower[nlp.T_idx[0]] == opts.min_short_duration < opts.min_duration
@@ -129,11 +165,10 @@ def test_the_springy_shin_return_is_a_short_phase_ending_on_its_stop(mechanism):
     assert z[nlp.T_idx[0]] == pytest.approx(0.005)
 
 
-@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
-def test_the_springy_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop(mechanism):
-    """Default: the return is an instant (duration 0, no torques, no path rows): the take-off
-    leg's spring must be at its stop and extending when the step ends, then the stop strike."""
-    nlp = GaitNLP(load_model(mechanism), OPTS)
+def test_a_swing_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop(tmp_path):
+    """Default: a return is an instant (duration 0, no torques, no path rows): the take-off leg's
+    spring must be at its stop and extending when the step ends, then the stop strike."""
+    nlp = GaitNLP(_with_return(tmp_path), OPTS)
     assert nlp.instant == [True] + [False] * (len(nlp.phases) - 1)
     assert nlp.lower[nlp.T_idx[0]] == nlp.upper[nlp.T_idx[0]] == 0.0
     assert nlp.U_idx[0].size == 0 and nlp.P_idx[0].size == 0
@@ -152,6 +187,15 @@ def test_the_springy_shin_return_as_an_instant_holds_the_take_off_spring_at_its_
     rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("defect[swing_shin_return")]
     X = z[nlp.X_idx[0]]
     assert np.max(np.abs(c[rows])) <= np.max(np.abs(X[1:] - X[:-1])) + 1e-12
+
+
+def test_shipped_springy_schedules_stop_the_rear_spring_in_double_support():
+    for mech in ("springy_shin", "semi_telescopic"):
+        nlp = GaitNLP(load_model(mech), OPTS)
+        assert not any(nlp.instant)
+        ds, stop = nlp.phases[-2], nlp.phases[-1]
+        assert (ds.end.kind, ds.end.target) == ("joint_stop", "shin_left") and "shin_left" in stop.locked
+        assert "lock_impulse[double_support].shin_left" in nlp.row_names
 
 
 @pytest.mark.slow
@@ -236,3 +280,17 @@ def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
     res = optimize(nlp, z + 1.0, max_iter=1, checkpoint=ck, progress=lines.append)  # max_iter=1 would fail
     assert res.success and res.iterations == 42 and np.array_equal(res.z, z)
     assert any("finished before" in s for s in lines)
+
+
+@pytest.mark.parametrize("mechanism,margin", [("kneed", 1e-2), ("semi_compass", 1e-2), ("springy_shin", 0.0),
+                                              ("semi_telescopic", 0.0)])
+def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, margin):
+    """A springy leg's touch-down stops only the new leg's lower shin, so the held toe's impulse
+    is about zero by design: a positive floor there would be infeasible (or force a contorted
+    touch-down); rigid legs keep the 0.01 N s floor. An explicit option overrides either."""
+    bm = load_model(mechanism)
+    nlp = GaitNLP(bm, OPTS)
+    rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("impulse_z[")]
+    assert rows and nlp.impulse_margin == margin
+    assert all(nlp.cl[i] == margin for i in rows)
+    assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3

@@ -103,17 +103,18 @@ def test_qp_solution_is_the_constrained_dynamics_inside_the_cone(item):
 
 
 def test_qp_dimensions_are_fixed_per_mode_and_allocated_once():
-    ctrl = controller_in_phase("springy_shin", 1)
     bm = model("springy_shin")
-    cset = bm.mechanism.phases[1].constraints
+    k = [p.name for p in bm.mechanism.phases].index("single_support")
+    ctrl = controller_in_phase("springy_shin", k)
+    cset = bm.mechanism.phases[k].constraints
     qps = {key: id(m.qp) for key, m in ctrl.modes.items()}
     rng = np.random.default_rng(3)
     for _ in range(3):
-        q, v = random_state(bm, 1, rng)
+        q, v = random_state(bm, k, rng)
         ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
     assert {key: id(m.qp) for key, m in ctrl.modes.items()} == qps
     # single support of springy_shin: its free stance shin may be held at its stop -> two modes
-    assert (1, ()) in ctrl.modes and (1, ("shin_left",)) in ctrl.modes
+    assert (k, ()) in ctrl.modes and (k, ("shin_left",)) in ctrl.modes
 
 
 def test_impossible_force_request_ends_in_the_counted_fallback():
