@@ -400,7 +400,9 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
         hit = ode.guards[i]
         if hit.name == f"slip:{phase.end.target}" and phase.end.kind == "take_off":
             # mu f_z - |f_x| and f_z reach zero together when the toe unloads inside the cone; a
-            # cone exit in the last microseconds of unloading is the take-off, not a slip.
+            # cone exit in the last millisecond of a steep unloading is the take-off, not a slip
+            # (the tangential impulse left is below mu f_z x 1 ms: ~1e-3 N s for the rigid rear
+            # leg of a springy mechanism, whose f_z falls ~2500 N/s into its take-off).
             target = phase.end.target
             fz = ode.evaluate(t_end, x_end)[2].forces[target][1]
             dt = min(1e-5, 0.5 * (t_end - t0)) if t_end > t0 else 0.0
@@ -423,7 +425,7 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
 
 
 _TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip of the unloading toe with |f_z| below this is its take-off
-_TAKE_OFF_TIME_TOL = 1e-5  # s: ... and so is one whose f_z, at its current rate, reaches zero this soon
+_TAKE_OFF_TIME_TOL = 1e-3  # s: ... and so is one whose f_z, at its current rate, reaches zero this soon
 _ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
 
 

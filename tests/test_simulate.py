@@ -411,3 +411,23 @@ def test_take_off_wins_a_tie_with_the_slip_guard():
     res, (bm, cset, *_rest) = take_off_run(1)
     assert res.events[0].kind == "take_off"
     assert not any(f.name.startswith("slip:toe_left") for f in res.flags)
+
+
+def test_committed_semi_telescopic_gait_replays_its_step_through_the_rigid_rear_leg_take_off():
+    """Open loop from the gait file's first sample: the rear toe unloads steeply (~2500 N/s) on its
+    rigid leg, and a cone exit in its last millisecond is the take-off, not a slip; the step
+    completes with the file's events and COT."""
+    from pathlib import Path
+
+    from biped.control.gait_replay import GaitReplay
+    from biped.control.gaitfile import read_gait
+
+    bm = model("semi_telescopic")
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json")
+    ctl = GaitReplay(bm, gait)
+    q0, v0 = ctl.initial_state()
+    res = simulate(bm, q0, v0, ctl, steps=1)
+    assert res.steps_completed == 1 and not res.flags
+    kinds = [e.kind for e in res.events if not e.kind.startswith("stop_")]
+    assert kinds == ["knee_lock", "touch_down", "joint_stop", "take_off"]
+    assert abs(res.events[-1].t - gait.period) < 1e-3
