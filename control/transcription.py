@@ -1,8 +1,8 @@
 """Our gait NLP: multiple shooting over the mechanism's phase sequence, with exact periodicity.
 
 Per phase p of the schedule (one step, left leg in stance; the sequence is fixed, so a phase the
-schedule allows to be empty, the springy swing-shin return, is kept with a short minimum
-duration and its ending stop strike):
+schedule allows to be empty, e.g. a swing-shin return in a user's schedule, is kept: by default
+as an instant of duration 0 with its ending stop strike, see ``TranscriptionOptions``):
 
 - a duration T_p (s);
 - states x_{p,0..S} = [q, v] at S + 1 equally spaced nodes;
@@ -73,10 +73,10 @@ class TranscriptionOptions:
     segments: int = 12  # shooting segments per phase
     substeps: int = 4  # RK4 steps per segment
     min_duration: float = 0.02  # s, per phase
-    # Phases the schedule allows to be empty (the springy swing-shin return): with ``instant_short``
-    # they are instants (duration 0, no torques: the spring reaches its stop at the take-off that
-    # precedes it, and the stop strike follows at once, as the paper's 'the swing shin sits at its
-    # stop'); otherwise phases of a free duration within [min_short_duration, max_short_duration].
+    # Phases the schedule allows to be empty (a swing-shin return in a user's schedule; the shipped
+    # ones stop the rear spring in double support instead): with ``instant_short`` they are
+    # instants (duration 0, no torques: their event holds at the previous phase's end and its map
+    # follows at once); otherwise phases of a free duration within [min_short_duration, max_short_duration].
     instant_short: bool = True
     min_short_duration: float = 1e-3  # s
     max_short_duration: float = 0.03  # s (a free 0.1 kg lower shin springs back in ~ 10 ms)
