@@ -9,6 +9,7 @@ Subcommands:
   documented initial state with the keyframe PD controller and write the trajectory (JSON).
 - ``biped optimize --mechanism NAME``: the staged gait NLP (IPOPT), exported as a gait file
   with its re-simulation and path checks; resumes from its checkpoints when run again.
+  ``--optimize-stiffness LO:HI`` (springy mechanisms) co-optimizes the spring stiffness (N/m).
 
 Every subcommand takes ``--params FILE`` (a robot parameter file; default: TARMER). Bad input
 (unknown mechanism, malformed file, inconsistent state) ends with a one-line error and exit 2.
@@ -105,6 +106,24 @@ def _cmd_simulate(args) -> int:
     return 1 if res.fell else 0
 
 
+def _stiffness_bounds(text: str | None, bm) -> tuple[float, float] | None:
+    """``--optimize-stiffness LO:HI`` (N/m) -> (lo, hi), or None; a clear error for a mechanism
+    without springs or malformed bounds."""
+    if text is None:
+        return None
+    if not bm.springs:
+        raise ValueError(f"--optimize-stiffness: {bm.name} has no springs (the springy mechanisms are "
+                         "springy_shin and semi_telescopic)")
+    lo, sep, hi = text.partition(":")
+    try:
+        bounds = (float(lo), float(hi)) if sep else None
+    except ValueError:
+        bounds = None
+    if bounds is None or not 0.0 < bounds[0] <= bounds[1] < float("inf"):
+        raise ValueError(f"--optimize-stiffness: expected LO:HI in N/m with 0 < LO <= HI, got {text!r}")
+    return bounds
+
+
 def _cmd_optimize(args) -> int:
     import dataclasses
 
@@ -119,7 +138,8 @@ def _cmd_optimize(args) -> int:
 
     bm = load_model(args.mechanism, load_params(args.params))
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
-                                swing_clearance=args.clearance, impulse_margin=args.impulse_margin)
+                                swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
+                                stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     by_name = {st.name: st for st in DEFAULT_STAGES}
     names = args.stages.split(",") if args.stages else list(by_name)
     unknown = [n for n in names if n not in by_name]
@@ -130,7 +150,7 @@ def _cmd_optimize(args) -> int:
         stages = tuple(dataclasses.replace(st, substeps=max(st.substeps, args.substeps)) for st in stages)
     z0 = None
     if args.warm_start:
-        from biped.control.gaitfile import read_gait
+        from biped.control.gaitfile import file_stiffness, read_gait
         from biped.control.initial_guess import guess_from_gait
         from biped.control.transcription import GaitNLP
 
@@ -139,6 +159,13 @@ def _cmd_optimize(args) -> int:
                                                 torque_weight=stages[0].torque_weight, substeps=stages[0].substeps))
         z0 = first.with_slacks(guess_from_gait(first, start, time_scale=start.velocity / args.speed))
         print(f"{bm.name}: warm start from {args.warm_start} ({start.velocity:.3f} m/s, COT {start.cot:.4f})")
+        k_file = file_stiffness(start) if start.mechanism == bm.name else None
+        if first.k_idx is not None:
+            print(f"  the stiffness starts at {first.stiffness(z0):.1f} N/m, free in "
+                  f"{opts.stiffness_bounds[0]:g}:{opts.stiffness_bounds[1]:g} N/m")
+        elif k_file is not None and k_file != first.model_stiffness:
+            print(f"  note: the file's springs are {k_file:g} N/m, the model's {first.model_stiffness:g} N/m: "
+                  "its states are only a guess, the gait is optimized for the model's")
     t0 = time.perf_counter()
     try:
         nlp, z, results = optimize_gait(bm, opts, stages=stages, z0=z0,
@@ -176,6 +203,9 @@ def _cmd_optimize(args) -> int:
     durations = ", ".join(f"{p.name} {p.t[-1] - p.t[0]:.4f} s" for p in gait.phases)
     print(f"{bm.name}: COT {gait.cot:.4f} (exact, from the samples), error {gait.error:.2e}, "
           f"speed {gait.velocity:.4f} m/s, stride {gait.stride:.4f} m, period {gait.period:.4f} s ({durations})")
+    if nlp.k_idx is not None:
+        print(f"  optimal spring stiffness {nlp.stiffness(z):.2f} N/m (bounds {opts.stiffness_bounds[0]:g}:"
+              f"{opts.stiffness_bounds[1]:g} N/m; the model's {nlp.model_stiffness:g} N/m), in springs[*].stiffness")
     print(f"  wall time {wall:.1f} s; shooting defect vs accurate integration {defect:.1e}; "
           f"20 ms re-simulation error {resim.position:.1e} m/rad, {resim.velocity:.1e} m/s, rad/s")
     print("  path constraints on the samples: " + ", ".join(f"{k} {v:.1e}" for k, v in viol.items()))
@@ -232,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stages", default=None,
                    help="comma-separated subset of the solve stages, in order (default: all: "
                         "feasible,min_cot,refine)")
+    p.add_argument("--optimize-stiffness", default=None, metavar="LO:HI",
+                   help="springy mechanisms: optimize the spring stiffness too (one k for both legs, N/m, within "
+                        "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")
     p.set_defaults(func=_cmd_optimize)
 
     from biped.viz.cli import register

@@ -22,12 +22,13 @@ from biped.control.transcription import GaitNLP
 
 
 def segment_samples(nlp: GaitNLP, p: int, x0: np.ndarray, u0: np.ndarray, u1: np.ndarray, t0: float, h: float,
-                    dt: float = 1e-3, rtol: float = 1e-11, atol: float = 1e-11):
-    """Accurate integration of one segment; returns (t samples, x samples, u samples, x_end)."""
+                    dt: float = 1e-3, rtol: float = 1e-11, atol: float = 1e-11, k: float | None = None):
+    """Accurate integration of one segment (springs of stiffness k, N/m; None: the model's);
+    returns (t samples, x samples, u samples, x_end)."""
 
     def rhs(t, x):
         s = (t - t0) / h
-        return nlp.xdot(p, x, u0 + s * (u1 - u0))
+        return nlp.xdot(p, x, u0 + s * (u1 - u0), k)
 
     k0 = math.floor(t0 / dt + 1e-9) + 1
     grid = [k * dt for k in range(k0, math.ceil((t0 + h) / dt)) if t0 + 1e-9 < k * dt < t0 + h - 1e-9]
@@ -41,8 +42,13 @@ def segment_samples(nlp: GaitNLP, p: int, x0: np.ndarray, u0: np.ndarray, u1: np
 
 
 def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = None) -> tuple[Gait, float]:
-    """The gait file of solution ``z`` and the largest node mismatch of the accurate re-integration."""
-    bm, S, nv = nlp.bm, nlp.opts.segments, nlp.nv
+    """The gait file of solution ``z`` and the largest node mismatch of the accurate re-integration.
+
+    An optimized stiffness (``TranscriptionOptions.stiffness_bounds``) is the file's: its samples
+    are the dynamics of that k and its ``springs[*].stiffness`` record it."""
+    S, nv = nlp.opts.segments, nlp.nv
+    bm = nlp.model_at(z)  # the model with z's springs
+    k = nlp.stiffness(z) if nlp.k_idx is not None else None
     phases: list[GaitPhase] = []
     defect = 0.0
     t = 0.0
@@ -58,7 +64,7 @@ def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = Non
         h = T / S
         tt, xx, uu = [], [], []
         for i in range(S):
-            ts, xs, us, x_end = segment_samples(nlp, p, X[i], U[i], U[i + 1], t + i * h, h)
+            ts, xs, us, x_end = segment_samples(nlp, p, X[i], U[i], U[i + 1], t + i * h, h, k=k)
             tt.append(ts)
             xx.append(xs)
             uu.append(us)

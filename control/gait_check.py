@@ -7,6 +7,10 @@
 - :func:`path_violations`: normal forces >= 0, friction cone, toes not in contact above the
   ground, torque and rate limits and joint ranges, evaluated on every sample (not only on the
   optimizer's nodes, between which constraints can leak).
+
+Both run the dynamics of the file's springs: a file whose stiffness differs from the model's (a
+co-optimized k, ``springs[*].stiffness``) is checked on the model with the file's stiffness
+(:func:`biped.control.gaitfile.model_for_gait`); springs that differ otherwise are refused.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from biped.control.gaitfile import Gait
+from biped.control.gaitfile import Gait, model_for_gait
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics
@@ -44,6 +48,7 @@ def _phase_rhs(bm: BipedModel, data, gait: Gait, p: int):
 
 def resimulate_from(bm: BipedModel, gait: Gait, p: int, k: int, horizon: float = 0.02) -> tuple[float, float]:
     """Largest position and velocity error over ``horizon`` s from sample k of phase p."""
+    bm = model_for_gait(bm, gait)
     data = bm.create_data()
     nv = bm.nv
     ph = gait.phases[p]
@@ -81,6 +86,7 @@ def resimulate_from(bm: BipedModel, gait: Gait, p: int, k: int, horizon: float =
 
 def resimulation_error(bm: BipedModel, gait: Gait, every: int = 25, horizon: float = 0.02) -> ResimulationError:
     """Re-simulate from every ``every``-th sample of each phase (and each phase's first sample)."""
+    bm = model_for_gait(bm, gait)
     worst = (0.0, 0.0, (0, 0))
     for p, ph in enumerate(gait.phases):
         for k in sorted(set(range(0, len(ph.t), every)) | {0}):
@@ -92,6 +98,7 @@ def resimulation_error(bm: BipedModel, gait: Gait, every: int = 25, horizon: flo
 
 def path_violations(bm: BipedModel, gait: Gait) -> dict[str, float]:
     """Largest violation of each path constraint over all samples (0 where it holds)."""
+    bm = model_for_gait(bm, gait)
     data = bm.create_data()
     mu = bm.friction
     out = {"normal_force": 0.0, "friction_cone": 0.0, "toe_height": 0.0, "torque": 0.0, "rate": 0.0,

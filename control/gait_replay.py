@@ -6,14 +6,16 @@ simulated time t is the file's phase-p torque at (t - simulated start of p + fil
 linearly interpolated between samples and held past the file's phase end. Events are detected
 by the simulator, not taken from the file. Past the end of a file phase (the replay drifts a
 little) the last segment's torque trend continues for at most 1 ms, then holds. An optimal gait is open-loop unstable, so a replay
-drifts; over one step it shows that the file's trajectory is the dynamics' own.
+drifts; over one step it shows that the file's trajectory is the dynamics' own. The simulator
+runs its own model, so a file whose springs differ from it (``springs[*]``, e.g. a co-optimized
+stiffness) is refused with the field named.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from biped.control.gaitfile import Gait
+from biped.control.gaitfile import Gait, GaitFileError, spring_mismatch
 from biped.dynamics.model import BipedModel
 from biped.robots.mechanisms import Phase
 
@@ -30,6 +32,10 @@ class GaitReplay:
         names = [p.name for p in bm.mechanism.phases]
         if [p.name for p in gait.phases] != names:
             raise ValueError(f"gait phases {[p.name for p in gait.phases]} are not {bm.name}'s schedule {names}")
+        bad = spring_mismatch(bm, gait)
+        if bad is not None:  # the simulator runs bm's springs: the file's torques are for others
+            raise GaitFileError(f"{bad}; replay it on a model with the file's springs (a --params file "
+                                "whose [springy_shin] stiffness is the file's)")
         self.bm, self.gait = bm, gait
         self.index = {n: i for i, n in enumerate(names)}
         self._start: dict[tuple[int, str], float] = {}

@@ -299,3 +299,55 @@ def gait_from_samples(bm, phases: list[GaitPhase], urdf: str, extra: dict[str, A
         setattr(g, key, val)
     g.error = recompute_error(g, bm)
     return g
+
+
+# ---- the file's springs against a model's ---------------------------------------------------
+
+def spring_mismatch(bm, gait: Gait) -> str | None:
+    """The first field of the file's ``springs`` that differs from the model's, as a message naming
+    it (``springs[i].stiffness: ...``), or None when the springs are the model's."""
+    mine = [{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest, "damping": s.damping} for s in bm.springs]
+    if len(gait.springs) != len(mine):
+        return f"springs: the file has {len(gait.springs)} springs, the {bm.name} model {len(mine)}"
+    for i, (theirs, ours) in enumerate(zip(gait.springs, mine)):
+        for key, val in ours.items():
+            if theirs.get(key) != val:
+                unit = {"stiffness": " N/m", "rest": " m", "damping": " N s/m"}.get(key, "")
+                return (f"springs[{i}].{key}: the file's {theirs.get(key)!r}{unit} is not the {bm.name} model's "
+                        f"{val!r}{unit}")
+    return None
+
+
+def file_stiffness(gait: Gait) -> float | None:
+    """N/m, the one stiffness shared by the file's springs (None: no springs); GaitFileError if
+    they differ (a model has one springy-shin stiffness for both legs)."""
+    ks = {float(s["stiffness"]) for s in gait.springs}
+    if len(ks) > 1:
+        raise GaitFileError(f"springs[*].stiffness: the file's springs differ ({sorted(ks)} N/m); a model has one")
+    return ks.pop() if ks else None
+
+
+def model_with_stiffness(bm, stiffness: float | None):
+    """The model ``bm`` with its springs' stiffness k (N/m): the robot parameters with that k
+    (:func:`biped.control.study.with_stiffness`) rebuilt, ``bm``'s phase schedule kept. ``bm``
+    itself when k is None or already its springs'."""
+    import dataclasses
+
+    if stiffness is None or all(s.stiffness == float(stiffness) for s in bm.springs):
+        return bm
+    from biped.control.study import with_stiffness
+    from biped.dynamics.model import load_model
+
+    return dataclasses.replace(load_model(bm.name, with_stiffness(bm.params, stiffness)), mechanism=bm.mechanism)
+
+
+def model_for_gait(bm, gait: Gait):
+    """The model whose springs are the file's: ``bm``, or ``bm`` with the file's stiffness
+    (a co-optimized k). Raises :class:`GaitFileError`, naming the field, when the springs differ
+    in anything but their shared stiffness (joints, rest lengths, damping)."""
+    k = file_stiffness(gait)
+    out = model_with_stiffness(bm, k) if bm.springs else bm
+    bad = spring_mismatch(out, gait)
+    if bad is not None:
+        raise GaitFileError(bad)
+    return out

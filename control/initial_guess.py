@@ -65,6 +65,8 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
         vs = np.gradient(qs, T / S, axis=0) if T > 0 else np.zeros_like(qs)
         z[nlp.X_idx[p]] = np.hstack([qs, vs])
         t0 += T
+    if nlp.k_idx is not None:  # an optimized stiffness starts at the model's
+        z[nlp.k_idx] = nlp.stiffness_variable(k)
     return np.clip(z, nlp.lower, nlp.upper)
 
 
@@ -75,6 +77,11 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
     nodes when it was written with the same number of segments). ``time_scale`` stretches the
     clock (durations x s, velocities / s): a gait of speed c0 becomes a guess for speed
     c0 / s with the same stride. Slacks are zero (see ``GaitNLP.with_slacks``).
+
+    The file's spring stiffness (``springs[*].stiffness``) is the start of an optimized
+    stiffness, clipped to its bounds (a rigid relative's file has none: the model's k). An NLP
+    of a fixed k takes a file of another k as a guess only (the study's continuation in k):
+    its dynamics are the NLP's k, re-solved from the file's states.
     """
     bm, S = nlp.bm, nlp.opts.segments
     if gait.mechanism != bm.name or tuple(gait.joints) != tuple(bm.joint_names):
@@ -96,6 +103,11 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
         z[nlp.T_idx[p]] = T * time_scale
         z[nlp.X_idx[p]] = np.hstack([q, v])
         z[nlp.U_idx[p]] = u
+    if nlp.k_idx is not None:
+        from biped.control.gaitfile import file_stiffness
+
+        k = file_stiffness(gait)
+        z[nlp.k_idx] = nlp.stiffness_variable(nlp.model_stiffness if k is None else k)
     return z
 
 

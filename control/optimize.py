@@ -94,12 +94,21 @@ def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP, result: "Optimizati
     if result is not None:
         extra = {"status": result.status, "message": result.message, "iterations": result.iterations,
                  "wall_time": result.wall_time, "cot": result.cot}
-    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments, **extra)
+    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments,
+             stiffness_bounds=_bounds_record(nlp), **extra)
     tmp.replace(path)
 
 
+def _bounds_record(nlp: GaitNLP) -> np.ndarray:
+    """N/m, the optimized stiffness's bounds, or [model k, model k] when k is fixed (empty without springs)."""
+    if nlp.stiffness_bounds is not None:
+        return np.asarray(nlp.stiffness_bounds, dtype=float)
+    return np.array([nlp.model_stiffness] * 2 if nlp.bm.springs else [], dtype=float)
+
+
 def load_checkpoint(path: Path, nlp: GaitNLP) -> np.ndarray | None:
-    """The saved iterate, or None if there is none for this NLP (other mechanism or size)."""
+    """The saved iterate, or None if there is none for this NLP (other mechanism, size, or spring
+    stiffness: a fixed k or the bounds of an optimized one)."""
     found = _load(path, nlp)
     return None if found is None else found[0]
 
@@ -109,6 +118,8 @@ def _load(path: Path, nlp: GaitNLP):
         return None
     with np.load(path) as d:
         if int(d["n"]) != nlp.n or str(d["mechanism"]) != nlp.bm.name or int(d["m"]) != nlp.m:
+            return None
+        if "stiffness_bounds" in d.files and not np.array_equal(d["stiffness_bounds"], _bounds_record(nlp)):
             return None
         done = None
         if "status" in d.files and int(d["status"]) in (0, 1):
@@ -266,8 +277,9 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
                 break
         res.iterations += iters
         if progress:
+            k = f", stiffness {nlp.stiffness(res.z):.1f} N/m" if nlp.k_idx is not None else ""
             progress(f"  {res.message} after {res.iterations} iterations, {res.wall_time:.1f} s; "
-                     f"COT on nodes {nlp.cot_on_nodes(res.z):.5f}, violation {res.violation:.1e}")
+                     f"COT on nodes {nlp.cot_on_nodes(res.z):.5f}, violation {res.violation:.1e}{k}")
         results.append(res)
         z = res.z
     return nlp, z, results

@@ -21,7 +21,9 @@ from pathlib import Path
 from biped.robots.generate import MECHANISMS
 
 
-_PER_POINT = ("speed", "segments", "substeps", "cot_weight", "torque_weight")  # set by the study and its stages
+# set by the study and its stages (a study's stiffness is its grid axis: a seed that co-optimized
+# its stiffness, ``stiffness_bounds``, does not make every point co-optimize it)
+_PER_POINT = ("speed", "segments", "substeps", "cot_weight", "torque_weight", "stiffness_bounds")
 
 
 def seed_options(seed: dict | None) -> dict:

@@ -16,6 +16,12 @@ as an instant of duration 0 with its ending stop strike, see ``TranscriptionOpti
   the objective is that work / (m g stride), Eq. 12. No smoothing of |.| is involved; the
   exported gait reports the exact COT of its 1 kHz samples.
 
+- optionally (``TranscriptionOptions.stiffness_bounds``, the springy mechanisms) the spring
+  stiffness k (N/m) shared by both legs' springy shins, as one variable k / STIFFNESS_SCALE within
+  its bounds: every phase's dynamics and constraint forces use it (the model's springs plus the
+  generalized force (k - k_model) * -(q - rest) on the spring joints); impact maps (velocity
+  level) and the motor work do not depend on it directly.
+
 Constraints (all as equalities or inequalities of a sparse NLP):
 
 - shooting defects x_{p,i+1} = RK4(x_{p,i}; u linear; T_p / S) with the phase's constrained
@@ -36,7 +42,8 @@ Constraints (all as equalities or inequalities of a sparse NLP):
 
 Jacobians are exact in sparsity, block by block: the shooting segments (the bulk of the work)
 by forward sensitivities of the RK4 steps through Pinocchio's analytic dynamics derivatives
-(:mod:`biped.dynamics.derivatives`); the small blocks of events, impact maps, periodicity and
+(:mod:`biped.dynamics.derivatives`), the stiffness column included (d qdd / dk is the
+constrained dynamics' response to the generalized force -(q - rest) on the spring joints); the small blocks of events, impact maps, periodicity and
 node path rows by central differences. The Hessian is IPOPT's limited-memory approximation.
 """
 
@@ -57,6 +64,23 @@ from biped.robots.mechanisms import Phase, swap_name as _swap
 _FD_EPS = 1e-6  # central differences of the small blocks without an analytic Jacobian
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _SLACK_ROW = np.array([[-1.0, 1.0]])  # d(power - s+ + s-)/d(s+, s-)
+STIFFNESS_SCALE = 1e3  # N/m per unit of the stiffness variable (k = 500-8000 N/m is 0.5-8)
+
+
+def check_stiffness_bounds(bm: BipedModel, bounds) -> tuple[float, float] | None:
+    """The stiffness bounds (N/m) as floats, or None; raises ValueError for a model without
+    springs, springs of different stiffness, or bounds that are not 0 < lowest <= highest."""
+    if bounds is None:
+        return None
+    if not bm.springs:
+        raise ValueError(f"stiffness_bounds: {bm.name} has no springs (the springy mechanisms are "
+                         "springy_shin and semi_telescopic)")
+    if len({s.stiffness for s in bm.springs}) != 1:
+        raise ValueError(f"stiffness_bounds: {bm.name}'s springs differ in stiffness; one shared k is optimized")
+    lo, hi = (float(b) for b in bounds)
+    if not (0.0 < lo <= hi < np.inf):
+        raise ValueError(f"stiffness_bounds: need 0 < lowest <= highest (N/m), got {lo:g}:{hi:g}")
+    return lo, hi
 
 
 def _bump(s):
@@ -92,6 +116,9 @@ class TranscriptionOptions:
     lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above (4 s (1 - s))^2 x this
     swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
+    # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
+    # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
+    stiffness_bounds: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -154,6 +181,15 @@ class GaitNLP:
                               else np.zeros((S, npt, nm, 2), dtype=int)[:0])
             n += npw
             self.motor_idx.append(np.array([bm.idx(m) for m in motors], dtype=int))
+        # the spring stiffness, when it is optimized: one variable k / STIFFNESS_SCALE, last
+        self.stiffness_bounds = check_stiffness_bounds(bm, self.opts.stiffness_bounds)
+        self.k_idx: int | None = None
+        if self.stiffness_bounds is not None:
+            self.k_idx = n
+            n += 1
+        self.model_stiffness = float(bm.springs[0].stiffness) if bm.springs else 0.0  # N/m, k of bm
+        self._spring_index = np.array([s.index for s in bm.springs], dtype=int)
+        self._spring_rest = np.array([s.rest for s in bm.springs], dtype=float)
         self.n = n
         self.anchor: tuple[np.ndarray, np.ndarray, float] | None = None  # see set_anchor
         self.mu = bm.friction * (1.0 - self.opts.friction_margin)  # the cone the NLP holds
@@ -217,6 +253,8 @@ class GaitNLP:
             hi[self.U_idx[p]] = bm.torque_limit
             if self.has_power:
                 lo[self.P_idx[p]] = 0.0
+        if self.k_idx is not None:
+            lo[self.k_idx], hi[self.k_idx] = np.asarray(self.stiffness_bounds) / STIFFNESS_SCALE
         self.lower, self.upper = lo, hi
 
     def previous(self, p: int) -> int:
@@ -251,32 +289,79 @@ class GaitNLP:
         tau[self.motor_idx[p]] = u
         return tau
 
+    # ---- the spring stiffness ---------------------------------------------------------------
+    def stiffness(self, z: np.ndarray) -> float | None:
+        """N/m, the springs' stiffness k at z: the variable's when it is optimized, else the
+        model's (None for a model without springs)."""
+        if self.k_idx is not None:
+            return float(z[self.k_idx]) * STIFFNESS_SCALE
+        return self.model_stiffness if self.bm.springs else None
+
+    def stiffness_variable(self, k: float) -> float:
+        """The value of the stiffness variable for k (N/m), clipped to its bounds."""
+        lo, hi = self.stiffness_bounds
+        return float(np.clip(k, lo, hi)) / STIFFNESS_SCALE
+
+    def model_at(self, z: np.ndarray) -> BipedModel:
+        """The robot model whose springs have the stiffness of z (the NLP's own model if k is fixed)."""
+        if self.k_idx is None:
+            return self.bm
+        from biped.control.gaitfile import model_with_stiffness
+
+        return model_with_stiffness(self.bm, self.stiffness(z))
+
+    def _with_k(self, cols) -> np.ndarray:
+        """A block's variable indices with the stiffness variable appended when it is optimized."""
+        cols = np.asarray(cols, dtype=int)
+        return cols if self.k_idx is None else np.append(cols, self.k_idx)
+
+    def _k_of(self, zz: np.ndarray) -> float | None:
+        """N/m, k from a block's variables built by _with_k (None: the model's own)."""
+        return None if self.k_idx is None else float(zz[-1]) * STIFFNESS_SCALE
+
+    def spring_direction(self, q: np.ndarray) -> np.ndarray:
+        """m, d(generalized spring force)/dk = -(q - rest) on the spring joints, 0 elsewhere (nv)."""
+        d = np.zeros(self.nv)
+        d[self._spring_index] = -(q[self._spring_index] - self._spring_rest)
+        return d
+
+    def spring_tau(self, q: np.ndarray, k: float | None) -> np.ndarray:
+        """N, the generalized force that turns the model's springs into springs of stiffness k:
+        (k - k_model) * -(q - rest) on the spring joints (zero for k None)."""
+        if k is None:
+            return np.zeros(self.nv)
+        return (k - self.model_stiffness) * self.spring_direction(q)
+
     # ---- dynamics pieces ------------------------------------------------------------------
-    def xdot(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def xdot(self, p: int, x: np.ndarray, u: np.ndarray, k: float | None = None) -> np.ndarray:
+        """[v, qdd] of phase p at x under motor torques u, the springs of stiffness k (N/m; None:
+        the model's)."""
         nv = self.nv
-        acc = forward_dynamics(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u), self.phases[p].constraints)
+        tau = self.full_tau(p, u) + self.spring_tau(x[:nv], k)
+        acc = forward_dynamics(self.bm, self.data, x[:nv], x[nv:], tau, self.phases[p].constraints)
         return np.concatenate([x[nv:], acc.qdd])
 
     def rk4_segment(self, p: int, x: np.ndarray, u0: np.ndarray, u1: np.ndarray, h: float,
-                    inner: list | None = None) -> np.ndarray:
-        """Integrate one segment of duration h (s) with u linear from u0 to u1 (RK4, substeps).
+                    inner: list | None = None, k: float | None = None) -> np.ndarray:
+        """Integrate one segment of duration h (s) with u linear from u0 to u1 (RK4, substeps),
+        the springs of stiffness k (N/m; None: the model's).
 
         ``inner``, if given, receives the states at the interior substep ends."""
         m = self.opts.substeps
         dt = h / m
-        for k in range(m):
-            a, b = k / m, (k + 0.5) / m
-            c = (k + 1) / m
+        for j in range(m):
+            a, b = j / m, (j + 0.5) / m
+            c = (j + 1) / m
             ua, ub, uc = u0 + a * (u1 - u0), u0 + b * (u1 - u0), u0 + c * (u1 - u0)
-            k1 = self.xdot(p, x, ua)
+            k1 = self.xdot(p, x, ua, k)
             x2 = x + 0.5 * dt * k1
-            k2 = self.xdot(p, x2, ub)
+            k2 = self.xdot(p, x2, ub, k)
             x3 = x + 0.5 * dt * k2
-            k3 = self.xdot(p, x3, ub)
+            k3 = self.xdot(p, x3, ub, k)
             x4 = x + dt * k3
-            k4 = self.xdot(p, x4, uc)
+            k4 = self.xdot(p, x4, uc, k)
             x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if inner is not None and k < m - 1:
+            if inner is not None and j < m - 1:
                 inner.append(x)
         return x
 
@@ -286,35 +371,57 @@ class GaitNLP:
         m = len(points) - 1
         return np.array([xk[nv:][mi] * (u0 + (k / m) * (u1 - u0)) for k, xk in enumerate(points)])
 
-    def _xdot_jac(self, p: int, x: np.ndarray, u: np.ndarray):
+    def _xdot_jac(self, p: int, x: np.ndarray, u: np.ndarray, k: float | None = None):
         """xdot, d xdot / dx (nx, nx), d xdot / du (nx, nm) and the constraint forces with their
-        derivatives (rows, nx) and (rows, nm), from Pinocchio's analytic dynamics derivatives."""
+        derivatives (rows, nx) and (rows, nm), from Pinocchio's analytic dynamics derivatives.
+
+        With a stiffness k (N/m, see :meth:`spring_tau`) the input derivatives get one more
+        column, d / dk (per N/m): the constrained dynamics' response to the generalized force
+        -(q - rest) on the spring joints, i.e. d qdd / d tau times :meth:`spring_direction`; and
+        d / dq gains that force's own dependence on q, -(k - k_model) on the spring joints."""
         nv = self.nv
-        d = forward_dynamics_derivatives(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u),
+        q = x[:nv]
+        d = forward_dynamics_derivatives(self.bm, self.data, q, x[nv:], self.full_tau(p, u) + self.spring_tau(q, k),
                                          self.phases[p].constraints)
+        mi = self.motor_idx[p]
+        dqdd_dq, dforces_dq = d.dqdd_dq, d.dforces_dq
+        if k is not None:
+            si, dk = self._spring_index, k - self.model_stiffness
+            dqdd_dq, dforces_dq = dqdd_dq.copy(), dforces_dq.copy()
+            dqdd_dq[:, si] -= dk * d.dqdd_dtau[:, si]
+            dforces_dq[:, si] -= dk * d.dforces_dtau[:, si]
+            sd = self.spring_direction(q)
+            mi_cols = (d.dqdd_dtau[:, mi], d.dqdd_dtau @ sd)
+            f_cols = (d.dforces_dtau[:, mi], d.dforces_dtau @ sd)
+            qdd_u, forces_u = np.column_stack(mi_cols), np.column_stack(f_cols)
+        else:
+            qdd_u, forces_u = d.dqdd_dtau[:, mi], d.dforces_dtau[:, mi]
         A = np.zeros((self.nx, self.nx))
         A[:nv, nv:] = np.eye(nv)
-        A[nv:, :nv] = d.dqdd_dq
+        A[nv:, :nv] = dqdd_dq
         A[nv:, nv:] = d.dqdd_dv
-        B = np.zeros((self.nx, len(self.motor_idx[p])))
-        B[nv:] = d.dqdd_dtau[:, self.motor_idx[p]]
-        Fx = np.hstack([d.dforces_dq, d.dforces_dv])
-        Fu = d.dforces_dtau[:, self.motor_idx[p]]
-        return np.concatenate([x[nv:], d.qdd]), A, B, d.forces, Fx, Fu
+        B = np.zeros((self.nx, qdd_u.shape[1]))
+        B[nv:] = qdd_u
+        Fx = np.hstack([dforces_dq, d.dforces_dv])
+        return np.concatenate([x[nv:], d.qdd]), A, B, d.forces, Fx, forces_u
 
     def segment_rows(self, p: int, zz: np.ndarray, spec: _SegmentSpec, jacobian: bool = False):
-        """The rows of one shooting segment from zz = [x_i, u_i, u_{i+1}, T]: -x_end (the defect's
-        integrator part), the motor powers at the substep points, and the interior path rows.
+        """The rows of one shooting segment from zz = [x_i, u_i, u_{i+1}, T] (plus the stiffness
+        variable when it is optimized): -x_end (the defect's integrator part), the motor powers at
+        the substep points, and the interior path rows.
 
         With ``jacobian`` returns (values, d values / d zz), the RK4 steps differentiated exactly
-        (forward sensitivities) through Pinocchio's dynamics derivatives."""
+        (forward sensitivities) through Pinocchio's dynamics derivatives; the stiffness enters
+        each RK4 stage like one more input (see :meth:`_xdot_jac`)."""
         bm, nx, nv, S, m = self.bm, self.nx, self.nv, self.opts.segments, self.opts.substeps
         nm = len(self.motor_idx[p])
-        x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: nx + 2 * nm], zz[-1]
+        iT = nx + 2 * nm
+        x, u0, u1, T = zz[:nx], zz[nx: nx + nm], zz[nx + nm: iT], zz[iT]
+        ks = self._k_of(zz)
         dt = T / (S * m)
         nz = len(zz)
         ddt = np.zeros(nz)
-        ddt[-1] = 1.0 / (S * m)  # d dt / dz
+        ddt[iT] = 1.0 / (S * m)  # d dt / dz
         points, dpoints, inner_f, inner_df = [x], [], [], []
         DX = np.zeros((nx, nz))
         DX[:, :nx] = np.eye(nx)
@@ -326,34 +433,43 @@ class GaitNLP:
             D[:, nx + nm: nx + 2 * nm] = alpha * np.eye(nm)
             return D
 
+        def inputs_dz(alpha):
+            """d (u, k) / dz: the torques at segment fraction alpha, then k (N/m) if optimized."""
+            D = udz(alpha)
+            if ks is None:
+                return D
+            dk = np.zeros((1, nz))
+            dk[0, -1] = STIFFNESS_SCALE
+            return np.vstack([D, dk])
+
         for k in range(m):
             a, b, c = k / m, (k + 0.5) / m, (k + 1) / m
             ua, ub, uc = u0 + a * (u1 - u0), u0 + b * (u1 - u0), u0 + c * (u1 - u0)
             if not jacobian:
-                k1 = self.xdot(p, x, ua)
-                k2 = self.xdot(p, x + 0.5 * dt * k1, ub)
-                k3 = self.xdot(p, x + 0.5 * dt * k2, ub)
-                k4 = self.xdot(p, x + dt * k3, uc)
+                k1 = self.xdot(p, x, ua, ks)
+                k2 = self.xdot(p, x + 0.5 * dt * k1, ub, ks)
+                k3 = self.xdot(p, x + 0.5 * dt * k2, ub, ks)
+                k4 = self.xdot(p, x + dt * k3, uc, ks)
                 x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
                 points.append(x)
                 continue
-            Ua, Ub, Uc = udz(a), udz(b), udz(c)
-            k1, A1, B1, f1, F1x, F1u = self._xdot_jac(p, x, ua)
+            Ua, Ub, Uc = inputs_dz(a), inputs_dz(b), inputs_dz(c)
+            k1, A1, B1, f1, F1x, F1u = self._xdot_jac(p, x, ua, ks)
             if k > 0:  # forces at the interior point (the state after substep k - 1)
                 inner_f.append(f1)
                 inner_df.append(F1x @ DX + F1u @ Ua)
             dk1 = A1 @ DX + B1 @ Ua
             x2 = x + 0.5 * dt * k1
             D2 = DX + 0.5 * dt * dk1 + 0.5 * np.outer(k1, ddt)
-            k2, A2, B2, *_ = self._xdot_jac(p, x2, ub)
+            k2, A2, B2, *_ = self._xdot_jac(p, x2, ub, ks)
             dk2 = A2 @ D2 + B2 @ Ub
             x3 = x + 0.5 * dt * k2
             D3 = DX + 0.5 * dt * dk2 + 0.5 * np.outer(k2, ddt)
-            k3, A3, B3, *_ = self._xdot_jac(p, x3, ub)
+            k3, A3, B3, *_ = self._xdot_jac(p, x3, ub, ks)
             dk3 = A3 @ D3 + B3 @ Ub
             x4 = x + dt * k3
             D4 = DX + dt * dk3 + np.outer(k3, ddt)
-            k4, A4, B4, *_ = self._xdot_jac(p, x4, uc)
+            k4, A4, B4, *_ = self._xdot_jac(p, x4, uc, ks)
             dk4 = A4 @ D4 + B4 @ Uc
             ksum = k1 + 2 * k2 + 2 * k3 + k4
             x = x + dt / 6.0 * ksum
@@ -403,7 +519,7 @@ class GaitNLP:
                 if jacobian:
                     f, df = inner_f[k], inner_df[k]
                 else:
-                    f = self.forces(p, xi, u0 + ((k + 1) / m) * (u1 - u0))
+                    f = self.forces(p, xi, u0 + ((k + 1) / m) * (u1 - u0), ks)
                 for c in range(len(spec.contacts)):
                     fx, fz = f[2 * c], f[2 * c + 1]
                     vals.append([fz, mu * fz - fx, mu * fz + fx])
@@ -415,9 +531,10 @@ class GaitNLP:
             return out
         return out, np.vstack(jacs)
 
-    def forces(self, p: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def forces(self, p: int, x: np.ndarray, u: np.ndarray, k: float | None = None) -> np.ndarray:
+        """Constraint forces of phase p (N, N m) at x under u, the springs of stiffness k (N/m)."""
         nv = self.nv
-        return forward_dynamics(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u),
+        return forward_dynamics(self.bm, self.data, x[:nv], x[nv:], self.full_tau(p, u) + self.spring_tau(x[:nv], k),
                                 self.phases[p].constraints).forces
 
     def toe_state(self, x: np.ndarray, toe: str) -> tuple[np.ndarray, np.ndarray]:
@@ -464,7 +581,7 @@ class GaitNLP:
             # shooting defects x_{i+1} - RK4(x_i, u_i, u_{i+1}, T/S) = 0, the power rows
             # power - (s+ - s-) = 0 at the substep points (RK part + linear part)
             for i in range(S):
-                cols = np.concatenate([X[i], U[i], U[i + 1], [it]])
+                cols = self._with_k(np.concatenate([X[i], U[i], U[i + 1], [it]]))
 
                 # path constraints inside the segment, at the interior RK4 substep ends: free knees
                 # above their limit, free springs inside their stroke, toes off the ground above it,
@@ -523,6 +640,8 @@ class GaitNLP:
             for i in range(0 if instant else S + 1):
                 last = i == S
                 cols = np.concatenate([X[i], U[i]])
+                if cs.contacts:  # the ground forces depend on the springs
+                    cols = self._with_k(cols)
                 names = []
                 for toe in cs.contacts:
                     if not (last and ph.end.kind == "take_off" and ph.end.target == toe):
@@ -540,7 +659,7 @@ class GaitNLP:
                     x, u = zz[:nx], zz[nx: nx + nm]
                     out = []
                     if ph.constraints.contacts:
-                        f = self.forces(p, x, u)
+                        f = self.forces(p, x, u, self._k_of(zz))
                         mu = self.mu
                         for k, toe in enumerate(ph.constraints.contacts):
                             fx, fz = f[2 * k], f[2 * k + 1]
@@ -564,11 +683,11 @@ class GaitNLP:
                 idxs = [bm.idx(j) for j in released]
 
                 def release(zz, p=p, idxs=idxs, nm=nm):
-                    x, u = zz[:nx], zz[nx:]
-                    qdd = self.xdot(p, x, u)[nv:]
+                    x, u = zz[:nx], zz[nx: nx + nm]
+                    qdd = self.xdot(p, x, u, self._k_of(zz))[nv:]
                     return qdd[idxs]
 
-                add([f"release[{ph.name}].{j}" for j in released], np.concatenate([X[0], U[0]]), release,
+                add([f"release[{ph.name}].{j}" for j in released], self._with_k(np.concatenate([X[0], U[0]])), release,
                     self.opts.release_acceleration, np.inf)
             # event at the end of the phase
             xe = X[S]
@@ -583,9 +702,9 @@ class GaitNLP:
                 k = ph.constraints.contacts.index(ev.target)
 
                 def g_to(zz, p=p, k=k, nm=nm):
-                    return np.array([self.forces(p, zz[:nx], zz[nx:])[2 * k + 1]])
+                    return np.array([self.forces(p, zz[:nx], zz[nx: nx + nm], self._k_of(zz))[2 * k + 1]])
 
-                add([f"event[{ph.name}].fz"], np.concatenate([xe, U[S]]), g_to, 0.0, 0.0)
+                add([f"event[{ph.name}].fz"], self._with_k(np.concatenate([xe, U[S]])), g_to, 0.0, 0.0)
             else:
                 j = bm.idx(ev.target)
 
@@ -693,11 +812,12 @@ class GaitNLP:
         w, S = self._trapezoid(), self.opts.segments
         if not self.has_power:  # no slacks: the same trapezoid of |power| from the segments' points
             total = 0.0
+            k = self.stiffness(z) if self.k_idx is not None else None
             for p in range(len(self.phases)):
                 T, X, U = self.unpack(z)[p]
                 for i in range(S):
                     inner: list = []
-                    xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner)
+                    xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner, k=k)
                     total += T / S * float(w @ np.abs(self.point_powers(p, [X[i], *inner, xe], U[i], U[i + 1])).sum(1))
             return total
         return float(sum(z[self.T_idx[p]] / S * np.einsum("k,ikmj->", w, z[self.P_idx[p]])
@@ -710,7 +830,9 @@ class GaitNLP:
         bounds (an interior-point start) and the power rows hold exactly.
 
         ``source`` is the NLP z belongs to if it is another one (other substeps or objective):
-        its durations, states and torques are copied (same phases and segments required)."""
+        its durations, states and torques are copied (same phases and segments required), and its
+        stiffness (the model's when it has no stiffness variable) goes to this NLP's stiffness
+        variable, clipped to its bounds."""
         src = source or self
         if src.opts.segments != self.opts.segments or [p.name for p in src.phases] != [p.name for p in self.phases]:
             raise ValueError("with_slacks: the source NLP has other phases or segments")
@@ -719,6 +841,10 @@ class GaitNLP:
             out[self.T_idx[p]] = z[src.T_idx[p]]
             out[self.X_idx[p]] = z[src.X_idx[p]]
             out[self.U_idx[p]] = z[src.U_idx[p]]
+        k = None
+        if self.k_idx is not None:
+            out[self.k_idx] = self.stiffness_variable(src.stiffness(z))
+            k = self.stiffness(out)
         if not self.has_power:
             return out
         S = self.opts.segments
@@ -726,7 +852,7 @@ class GaitNLP:
             T, X, U = out[self.T_idx[p]], out[self.X_idx[p]], out[self.U_idx[p]]
             for i in range(S):
                 inner: list = []
-                xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner)
+                xe = self.rk4_segment(p, X[i], U[i], U[i + 1], T / S, inner=inner, k=k)
                 pw = self.point_powers(p, [X[i], *inner, xe], U[i], U[i + 1])
                 out[self.P_idx[p][i][..., 0]] = np.maximum(pw, 0.0) + floor
                 out[self.P_idx[p][i][..., 1]] = np.maximum(-pw, 0.0) + floor
@@ -749,9 +875,12 @@ class GaitNLP:
         """Add weight / 2 * |(T, X, U) - their values in z|^2 to the objective (a projection).
 
         The refine stage uses it: the gait of the coarse integrator, projected onto the
-        constraints of the fine one, instead of a second search for the optimum."""
+        constraints of the fine one, instead of a second search for the optimum. An optimized
+        stiffness is part of the gait: it is anchored too."""
         idx = np.concatenate([np.concatenate([[self.T_idx[p]], self.X_idx[p].ravel(), self.U_idx[p].ravel()])
                               for p in range(len(self.phases))])
+        if self.k_idx is not None:
+            idx = np.append(idx, self.k_idx)
         self.anchor = (idx, np.asarray(z, dtype=float)[idx].copy(), float(weight))
 
     def objective(self, z: np.ndarray) -> float:

@@ -3,6 +3,7 @@
 import copy
 
 import numpy as np
+import pytest
 
 from biped.control.gait_check import path_violations, resimulate_from, resimulation_error
 from functools import lru_cache
@@ -74,3 +75,34 @@ def test_path_check_sees_a_toe_through_the_ground():
     q[100, bm.idx("base_z")] -= 0.3  # the whole robot 30 cm lower: the swing toe under the ground
     d["phases"][0]["q"] = q.tolist()
     assert path_violations(bm, gait_from_dict(d))["toe_height"] > 0.05
+
+
+def _springy_gait_with(key, value):
+    """The committed springy_shin gait with one field of both springs changed."""
+    from biped.control.gaitfile import read_gait
+
+    d = read_gait("gaits/springy_shin.json").to_dict()
+    for s in d["springs"]:
+        s[key] = value
+    return gait_from_dict(copy.deepcopy(d))
+
+
+def test_a_file_of_another_stiffness_is_checked_with_the_file_s_stiffness():
+    from biped.control.gaitfile import model_with_stiffness, read_gait
+
+    bm = load_model("springy_shin")
+    g, g3 = read_gait("gaits/springy_shin.json"), _springy_gait_with("stiffness", 3000.0)
+    bm3 = model_with_stiffness(bm, 3000.0)
+    # the check runs the file's springs, whichever model it is handed
+    assert resimulate_from(bm, g3, 0, 0) == resimulate_from(bm3, g3, 0, 0)
+    assert path_violations(bm, g3) == path_violations(bm3, g3)
+    # and they matter: the same samples under the stiffness they were made with re-simulate closer
+    assert sum(resimulate_from(bm, g3, 0, 0)) > 10 * sum(resimulate_from(bm, g, 0, 0))
+
+
+def test_a_file_whose_springs_differ_otherwise_is_refused_naming_the_field():
+    from biped.control.gaitfile import GaitFileError
+
+    bm = load_model("springy_shin")
+    with pytest.raises(GaitFileError, match=r"springs\[0\]\.damping"):
+        path_violations(bm, _springy_gait_with("damping", 1.0))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from biped.control.gaitfile import (
-    SCHEMA, GaitFileError, check_claims, gait_from_dict, gait_from_result, read_gait, recompute_error,
-    write_gait,
+    SCHEMA, GaitFileError, check_claims, file_stiffness, gait_from_dict, gait_from_result, model_for_gait, read_gait,
+    recompute_error, spring_mismatch, write_gait,
 )
 from biped.control.keyframe_pd import KeyframePD, load_demo_step
 from biped.control.periodicity import periodic_error, relabelled_end_state
@@ -113,3 +113,26 @@ def test_relabelling_twice_is_a_double_stride_shift_after_a_take_off():
     np.testing.assert_allclose(q2, q - e, atol=1e-15)
     np.testing.assert_allclose(v2, v, atol=1e-15)
     assert periodic_error(bm, q1, v1, q, v, 0.3) == pytest.approx(0.0, abs=1e-14)
+
+
+def _springy(stiffness=None):
+    g = read_gait("gaits/springy_shin.json")
+    if stiffness is not None:
+        for s, k in zip(g.springs, np.broadcast_to(stiffness, len(g.springs))):
+            s["stiffness"] = float(k)
+    return g
+
+
+def test_a_gait_s_model_has_the_file_s_springs():
+    bm = load_model("springy_shin")
+    assert model_for_gait(bm, _springy()) is bm and spring_mismatch(bm, _springy()) is None
+    g = _springy(4500.0)
+    assert "springs[0].stiffness" in spring_mismatch(bm, g)
+    m = model_for_gait(bm, g)
+    assert [s.stiffness for s in m.springs] == [4500.0, 4500.0] and spring_mismatch(m, g) is None
+    assert m.total_mass == bm.total_mass and m.joint_names == bm.joint_names
+    with pytest.raises(GaitFileError, match=r"springs\[\*\]\.stiffness"):
+        file_stiffness(_springy([3000.0, 4000.0]))
+    # a rigid mechanism's file has no springs: nothing to change
+    kneed = load_model("kneed")
+    assert model_for_gait(kneed, read_gait("gaits/kneed.json")) is kneed

@@ -294,3 +294,108 @@ def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, mar
     assert rows and nlp.impulse_margin == margin
     assert all(nlp.cl[i] == margin for i in rows)
     assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3
+
+
+# ---- the spring stiffness as a decision variable ----------------------------------------------
+
+def _stiffness_problem(mechanism, bounds, k):
+    """A small NLP with the stiffness optimized (variable at k N/m), random torques, its slacks set."""
+    bm = load_model(mechanism)
+    nlp = GaitNLP(bm, dataclasses.replace(OPTS, cot_weight=1.0, stiffness_bounds=bounds))
+    z = kinematic_guess(nlp)
+    rng = np.random.default_rng(4)
+    for p in range(len(nlp.phases)):
+        z[nlp.U_idx[p]] = rng.uniform(-2, 2, z[nlp.U_idx[p]].shape)
+    z[nlp.k_idx] = nlp.stiffness_variable(k)
+    return nlp, nlp.with_slacks(z)
+
+
+def _dense_jacobian(nlp, z):
+    rows, cols = nlp.jacobianstructure()
+    J = np.zeros((nlp.m, nlp.n))
+    np.add.at(J, (rows, cols), nlp.jacobian(z))
+    return J
+
+
+@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
+def test_the_stiffness_column_matches_central_differences(mechanism):
+    nlp, z = _stiffness_problem(mechanism, (500.0, 8000.0), 3100.0)
+    k = nlp.k_idx
+    assert nlp.stiffness(z) == pytest.approx(3100.0)
+    J = _dense_jacobian(nlp, z)
+    e = 1e-5
+    zp, zm = z.copy(), z.copy()
+    zp[k] += e
+    zm[k] -= e
+    fd = (nlp.constraints(zp) - nlp.constraints(zm)) / (2 * e)
+    # the springs move the dynamics: defects, forces and events all depend on k
+    assert np.max(np.abs(fd)) > 1.0
+    scale = max(1.0, float(np.max(np.abs(fd))))
+    worst = int(np.argmax(np.abs(J[:, k] - fd)))
+    assert np.max(np.abs(J[:, k] - fd)) < 1e-6 * scale, nlp.row_names[worst]
+    rows, cols = nlp.jacobianstructure()
+    undeclared = np.setdiff1d(np.flatnonzero(np.abs(fd) > 1e-9), rows[cols == k])
+    assert undeclared.size == 0, [nlp.row_names[i] for i in undeclared]
+    # impact maps are velocity-level: their rows do not depend on the springs
+    maps = [i for i, n in enumerate(nlp.row_names) if n.startswith(("map[", "impulse_", "periodic."))]
+    assert np.max(np.abs(fd[maps])) < 1e-9
+
+
+@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
+def test_stiffness_bounds_fixed_at_the_model_value_give_the_fixed_stiffness_nlp(mechanism):
+    k0 = load_model(mechanism).springs[0].stiffness
+    nlp, z = _stiffness_problem(mechanism, (k0, k0), k0)
+    fixed = GaitNLP(nlp.bm, dataclasses.replace(nlp.opts, stiffness_bounds=None))
+    zf = fixed.with_slacks(z, nlp)
+    assert nlp.n == fixed.n + 1 and nlp.m == fixed.m
+    assert nlp.lower[nlp.k_idx] == nlp.upper[nlp.k_idx] == pytest.approx(k0 / 1e3)
+    keep = np.arange(fixed.n)
+    assert np.array_equal(z[keep], zf)
+    assert np.array_equal(nlp.lower[keep], fixed.lower) and np.array_equal(nlp.upper[keep], fixed.upper)
+    assert np.array_equal(nlp.cl, fixed.cl) and np.array_equal(nlp.cu, fixed.cu)
+    assert nlp.row_names == fixed.row_names
+    np.testing.assert_array_equal(nlp.constraints(z), fixed.constraints(zf))
+    assert nlp.objective(z) == fixed.objective(zf)
+    np.testing.assert_array_equal(nlp.gradient(z)[keep], fixed.gradient(zf))
+    np.testing.assert_allclose(_dense_jacobian(nlp, z)[:, keep], _dense_jacobian(fixed, zf), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("mechanism", ["springy_shin", "semi_telescopic"])
+def test_an_optimized_stiffness_is_the_nlp_of_the_model_with_that_stiffness(mechanism):
+    """The stiffness variable at k against a fixed-k NLP of the robot rebuilt with k: same rows,
+    same Jacobian (the spring force's own dependence on q at the new k included)."""
+    from biped.control.gaitfile import model_with_stiffness
+
+    nlp, z = _stiffness_problem(mechanism, (500.0, 8000.0), 5300.0)
+    other = GaitNLP(model_with_stiffness(nlp.bm, 5300.0), dataclasses.replace(nlp.opts, stiffness_bounds=None))
+    assert other.bm.springs[0].stiffness == 5300.0 != nlp.bm.springs[0].stiffness
+    zo = other.with_slacks(z, nlp)
+    c, co = nlp.constraints(z), other.constraints(zo)
+    np.testing.assert_allclose(c, co, rtol=0, atol=1e-10 * max(1.0, float(np.max(np.abs(co)))))
+    J, Jo = _dense_jacobian(nlp, z)[:, : other.n], _dense_jacobian(other, zo)
+    np.testing.assert_allclose(J, Jo, rtol=0, atol=1e-7 * max(1.0, float(np.max(np.abs(Jo)))))
+    assert nlp.model_at(z).springs[0].stiffness == 5300.0
+
+
+def test_stiffness_bounds_need_springs():
+    with pytest.raises(ValueError, match="kneed has no springs"):
+        GaitNLP(load_model("kneed"), dataclasses.replace(OPTS, stiffness_bounds=(500.0, 8000.0)))
+    with pytest.raises(ValueError, match="0 < lowest <= highest"):
+        GaitNLP(load_model("springy_shin"), dataclasses.replace(OPTS, stiffness_bounds=(800.0, 500.0)))
+
+
+def test_the_exported_gait_records_and_runs_the_optimized_stiffness():
+    """Export of the stiffness variable at k = the export of the fixed-k NLP of the model with k."""
+    from biped.control.export import export_gait
+    from biped.control.gaitfile import model_with_stiffness
+
+    nlp, z = _stiffness_problem("springy_shin", (500.0, 8000.0), 4200.0)
+    other = GaitNLP(model_with_stiffness(nlp.bm, 4200.0), dataclasses.replace(nlp.opts, stiffness_bounds=None))
+    g, defect = export_gait(nlp, z, "robots/urdf/springy_shin.urdf")
+    go, defect_o = export_gait(other, other.with_slacks(z, nlp), "robots/urdf/springy_shin.urdf")
+    assert [s["stiffness"] for s in g.springs] == [4200.0, 4200.0]
+    assert g.springs == go.springs
+    assert defect == pytest.approx(defect_o, rel=1e-6, abs=1e-9)
+    for a, b in zip(g.phases, go.phases):
+        np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8)
+    assert g.error == pytest.approx(go.error, rel=1e-6, abs=1e-9)
