@@ -1,18 +1,19 @@
 """The gait file as a tracking reference, re-timed to the measured events.
 
-:class:`GaitReference` holds, per phase of the schedule, the file's samples of q, v, a (the
-derivative of v, by finite differences of the samples), the feed-forward torque and the
-constraint forces that the file's own dynamics need at each sample (from
-:func:`biped.dynamics.phase.forward_dynamics`: toe forces in N, lock forces in N m / N). A
+:class:`GaitReference` holds, per phase of the schedule, the file's samples of q, v, the
+feed-forward torque, and the accelerations and constraint forces that the file's own dynamics
+give at each sample under that torque (:func:`biped.dynamics.phase.forward_dynamics`: m/s^2,
+rad/s^2; toe forces in N, lock forces in N m / N). Finite differences of the samples would not
+do: the samples are irregular near events and a stiff spring's acceleration changes within one. A
 reference sample is looked up by *phase time*: the time since the phase began, measured on the
 robot (the phase variable). Past the end of a file phase (the robot is late: the toe has not
 touched down yet) q is extrapolated along the last velocity for at most ``extrapolate`` s, then
 held; a is zero there.
 
 :class:`PhaseTracker` follows the robot through the schedule from its sensors: a touch-down when
-the swing toe's foot switch closes (after it was seen open in the phase), a take-off when the
+the swing toe's foot switch closes after it was seen open in the phase, a take-off when the
 unloading toe's switch opens or when the file's phase time has run out (the controller then lifts
-the toe itself), a knee lock or shin stop when its latch reports it. It relabels the legs at each
+the toe itself), a knee lock or shin stop when its latch closes after it was seen open. It relabels the legs at each
 step's end, like the simulator, so the controller works in canonical names (stance = left).
 """
 
@@ -65,12 +66,9 @@ class GaitReference:
         for k, ph in enumerate(gait.phases):
             cset = bm.mechanism.phases[k].constraints
             t = ph.t - ph.t[0]
-            if len(t) >= 2:
-                a = np.gradient(ph.v, t, axis=0, edge_order=1)
-            else:
-                a = np.zeros_like(ph.v)
-            f = np.array([forward_dynamics(bm, data, q, v, tau, cset).forces
-                          for q, v, tau in zip(ph.q, ph.v, ph.tau)]).reshape(len(t), cset.rows)
+            acc = [forward_dynamics(bm, data, q, v, tau, cset) for q, v, tau in zip(ph.q, ph.v, ph.tau)]
+            a = np.array([r.qdd for r in acc]).reshape(len(t), n)
+            f = np.array([r.forces for r in acc]).reshape(len(t), cset.rows)
             self.t.append(t)
             self.table.append(np.hstack([ph.q, ph.v, a, ph.tau, f]))
             self.rows.append(cset.rows)
@@ -137,7 +135,7 @@ class PhaseTracker:
         self.bm, self.ref = bm, reference
         self.phases = bm.mechanism.phases
         self.k, self.step, self.t_start = k, 0, float(t0)
-        self.seen_off = False  # the touch-down target's switch was seen open in this phase
+        self.armed = False  # the phase's end target was seen not yet there (toe open, joint unlatched)
         self.transitions: list[tuple[float, int, str, str]] = []  # (t, step, phase left, cause)
 
     def canonical(self, names: frozenset[str]) -> frozenset[str]:
@@ -148,35 +146,42 @@ class PhaseTracker:
         c, lk = self.canonical(contacts), self.canonical(latched)
         changed = False
         for _ in range(len(self.phases) + 1):
-            ph = self.phases[self.k]
-            end = ph.end
-            cause = None
-            if end.kind == "touch_down":
-                if end.target not in c:
-                    self.seen_off = True
-                elif self.seen_off:
-                    cause = "switch"
-            elif end.kind == "take_off":
-                if end.target not in c:
-                    cause = "switch"
-                elif t - self.t_start >= self.ref.duration[self.k]:
-                    cause = "reference"
-            elif end.target in lk:
-                cause = "latch"
+            cause = self._end_cause(t, c, lk)
             if cause is None:
                 break
-            self._advance(t, cause)
+            self.advance(t, cause)
             c, lk = self.canonical(contacts), self.canonical(latched)
             changed = True
         return changed
 
-    def _advance(self, t: float, cause: str) -> None:
+    def _end_cause(self, t: float, c: frozenset[str], lk: frozenset[str]) -> str | None:
+        """Why the current phase has ended (canonical sensor sets), or None.
+
+        A touch-down needs its toe's switch to close after it was seen open in this phase, a
+        knee lock or shin stop its latch to close after it was seen open: at a step's end the
+        toe that is about to swing is still on the ground and its knee may still be locked.
+        """
+        end = self.phases[self.k].end
+        if end.kind == "touch_down":
+            if end.target not in c:
+                self.armed = True
+                return None
+            return "switch" if self.armed else None
+        if end.kind == "take_off":
+            if end.target not in c:
+                return "switch"
+            return "reference" if t - self.t_start >= self.ref.duration[self.k] else None
+        if end.target not in lk:
+            self.armed = True
+            return None
+        return "latch" if self.armed else None
+
+    def advance(self, t: float, cause: str) -> None:
+        """Leave the current phase at time t (s) for the schedule's next one (a new step after the last)."""
         self.transitions.append((t, self.step, self.phases[self.k].name, cause))
         self.k += 1
         if self.k == len(self.phases):
             self.k = 0
             self.step += 1
         self.t_start = t
-        # after a controller-initiated take-off the lifting toe may still touch: it must be seen open
-        # before its switch can mean a touch-down
-        self.seen_off = cause != "reference"
+        self.armed = False

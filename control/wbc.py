@@ -38,6 +38,7 @@ import pinocchio as pin
 import proxsuite
 
 from biped.control.reference import GaitReference, PhaseTracker
+from biped.dynamics.constraints import constraint_drift, constraint_jacobian
 from biped.dynamics.model import BipedModel
 from biped.robots.mechanisms import ConstraintSet, Phase
 
@@ -58,12 +59,14 @@ class WBCGains:
     w_base: float = 1.0  # weight of a hip acceleration error, (m/s^2)^-2
     w_spring: float = 0.01  # weight on a springy shin's acceleration (it is passive)
     w_tau: float = 1e-3  # (N m)^-2, torque close to the feed-forward
-    w_force: float = 1e-5  # N^-2, constraint forces close to the gait's
+    w_force: float = 0.1  # N^-2, constraint forces close to the gait's (fixes the internal force of a double support)
     f_min: float = 1.0  # N, least normal force on a held toe (the unloading toe may reach 0)
     friction_margin: float = 0.1  # the QP keeps |f_x| <= (mu - margin) f_z: forces drift within a tick
-    limit_rate: float = 40.0  # 1/s, knee range barrier
+    limit_rate: float = 200.0  # 1/s, knee range barrier (40/s would stop the gaits' fast swing-knee extensions)
     eps_abs: float = 1e-9  # ProxQP absolute tolerance (the dynamics equality holds to this)
     max_iter: int = 300
+    cone_lookahead: float = 1.0  # ticks: the cone also holds for the forces drifted this many ticks ahead
+    lift_force: float = 0.5  # N, the pull a toe the controller lifts must get in the held dynamics (it leaves at once)
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
     fallback_kd: float = 1.0  # N m s/rad
     phase_variable: str = "hip"  # "hip": hip position over the stance toe; "time": time since the phase began
@@ -84,6 +87,21 @@ class TickInfo:
     forces: np.ndarray  # QP constraint forces of the mode (N, N m); empty on a fallback
 
 
+def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndarray,
+                   motor_idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint forces as an affine map of the motor torques, f = F tau_m + f0 (N, N m).
+
+    From M qdd = S^T tau_m + J^T f + rhs and J qdd = -gamma (gamma = Jdot v, m/s^2; rhs = spring
+    forces - h, N m), with S selecting the joints ``motor_idx``:
+    f = -(J M^-1 J^T)^-1 (gamma + J M^-1 (S^T tau_m + rhs)).
+    """
+    JMi = np.linalg.solve(M, J.T).T  # M is symmetric
+    W = JMi @ J.T
+    F = -np.linalg.solve(W, JMi[:, motor_idx])
+    f0 = -np.linalg.solve(W, gamma + JMi @ rhs)
+    return F, f0
+
+
 class _ModeQP:
     """The fixed-size QP of one mode, with its preallocated matrices."""
 
@@ -100,7 +118,11 @@ class _ModeQP:
         end = phase.end
         self.free_knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in self.cset.locked
                            and not (end.kind == "knee_lock" and end.target == j)]
-        n_in = 3 * self.nc + self.nm + len(self.free_knees)
+        # toes off the ground in this phase: two lift rows each, active only while the toe's switch is
+        # still closed (the controller ended the phase before the plant's take-off)
+        self.swing_toes = tuple(t for t in bm.toe_frame if t not in phase.contacts)
+        self.swing_fids = [bm.toe_frame[t] for t in self.swing_toes]
+        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes)
         self.n_in = n_in
         # equality A x = b; the -S^T block and the lock rows are constant
         self.A = np.zeros((self.neq, n))
@@ -118,11 +140,14 @@ class _ModeQP:
         self.u = np.full(n_in, _INF)
         mu = bm.friction - gains.friction_margin
         unloading = end.target if end.kind == "take_off" else None
+        self.unloading = phase.contacts.index(unloading) if unloading else None
+        self.f_floor = np.array([0.0 if toe == unloading else gains.f_min for toe in phase.contacts])
+        self.qf_cols = np.r_[0:nv, f0:n]
         for c, toe in enumerate(phase.contacts):
             ix, iz = f0 + 2 * c, f0 + 2 * c + 1
             r = 3 * c
             self.C[r, iz] = 1.0
-            self.l[r] = 0.0 if toe == unloading else gains.f_min
+            self.l[r] = self.f_floor[c]
             self.C[r + 1, ix], self.C[r + 1, iz] = 1.0, -mu  # f_x - mu f_z <= 0
             self.u[r + 1] = 0.0
             self.C[r + 2, ix], self.C[r + 2, iz] = 1.0, mu  # f_x + mu f_z >= 0
@@ -134,6 +159,8 @@ class _ModeQP:
         self.knee_rows = r0 + self.nm
         for r, i in enumerate(self.free_knees):
             self.C[self.knee_rows + r, i] = 1.0
+        self.lift_rows = self.knee_rows + len(self.free_knees)
+        self.lifting = False  # lift rows set at the last update
         # cost: constant diagonal Hessian
         w = np.empty(nv)
         for i, jn in enumerate(bm.joint_names):
@@ -182,6 +209,9 @@ class WholeBodyController:
         self._zero = np.zeros(bm.nv)
         self.info: TickInfo | None = None
         self.recorded: list | None = None  # set to [] to keep every tick's QP (bench/bench_track.py)
+        self.phases = bm.mechanism.phases
+        self._prev: tuple | None = None  # (mode, step, tau_m, f) of the last solved tick
+        self._lift_at: tuple[int, int] | None = None  # (step, phase) to leave at the next tick
 
     # ---- the tick -----------------------------------------------------------------------------
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
@@ -189,12 +219,39 @@ class WholeBodyController:
         """Motor torques (N m, full length, physical names) for the measured state at time t (s)."""
         t_in = time.perf_counter()
         tr = self.tracker
+        if self._lift_at is not None and self._lift_at == (tr.step, tr.k):
+            tr.advance(t, "unloaded")  # the last tick predicted the unloading toe's force reaches zero in this one
+        self._lift_at = None
         tr.update(t, contacts, latched)
+        out = self._tick(t_in, t, q, v, contacts, latched, margins=True)
+        if not self.info.ok and self.info.status != "non-finite measurement":
+            # the margins cannot all be kept: solve again without the cone's look-ahead and the knee barrier
+            self._uncount(self.info.status)
+            out = self._tick(t_in, t, q, v, contacts, latched, margins=False)
+            if not self.info.ok and self.phases[tr.k].end.kind == "take_off":
+                # the unloading toe cannot stay in the cone: lift it now
+                self._uncount(self.info.status)
+                tr.advance(t, "unloaded")
+                out = self._tick(t_in, t, q, v, contacts, latched, margins=True)
+        return out
+
+    def _uncount(self, reason: str) -> None:
+        """Forget a fallback that a second solve replaces."""
+        self.failures -= 1
+        self.statuses[reason] -= 1
+        if not self.statuses[reason]:
+            del self.statuses[reason]
+
+    def _tick(self, t_in: float, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
+              latched: frozenset[str], margins: bool) -> np.ndarray:
+        """One QP in the tracker's current phase (see :meth:`compute`)."""
+        tr = self.tracker
         odd = tr.step % 2 == 1
         if odd:
             q, v = q[self.P], v[self.P]
         k = tr.k
-        held = tuple(sorted(j for j in tr.canonical(latched) if j in self._free[k]))
+        c_sensed, l_sensed = tr.canonical(contacts), tr.canonical(latched)
+        held = tuple(sorted(j for j in l_sensed if j in self._free[k]))
         mode = self.modes[(k, held)]
         nv = self.bm.nv
         if not np.isfinite(q @ q + v @ v):
@@ -209,15 +266,70 @@ class WholeBodyController:
         pin.updateFramePlacements(model, data)
         toe = data.oMf[self.stance_fid].translation
         if self._hip_phase:
-            ref = self.ref.row(k, self.ref.phase_time_from_hip(k, q[self.ix] - toe[0]))
+            s_ref = self.ref.phase_time_from_hip(k, q[self.ix] - toe[0])
         else:
-            ref = self.ref.row(k, t - tr.t_start)
+            s_ref = t - tr.t_start
+        ref = self.ref.row(k, s_ref)
         q_ref, v_ref, a_ref, tau_ff = ref[:nv], ref[nv: 2 * nv], ref[2 * nv: 3 * nv], ref[3 * nv: 4 * nv]
         st = self.ref.stance_toe[k]
         q_ref = q_ref.copy()
         q_ref[self.ix] += toe[0] - st[0]
         q_ref[self.iz] += toe[2] - st[1]
         a_star = a_ref + self.kp * (q_ref - q) + self.kd * (v_ref - v)
+        self._dynamics_rows(mode, q, v, M, h)
+        f0 = nv + mode.nm
+        gvec = mode.g
+        gvec[:nv] = -mode.wq * a_star
+        gvec[nv:f0] = -self.gains.w_tau * tau_ff[mode.motor_idx]
+        fr = ref[4 * nv:]
+        gvec[f0: f0 + len(fr)] = -self.gains.w_force * fr
+        self._knee_bounds(mode, q, v, margins)
+        drift = self._force_drift(mode, tr.step)
+        self._cone_bounds(mode, drift * (self.gains.cone_lookahead if margins else 0.0))
+        lifting = [i for i, name in enumerate(mode.swing_toes) if name in c_sensed]
+        c_changed = bool(lifting) or mode.lifting
+        if c_changed:
+            self._set_lift_rows(mode, lifting, M, mode.b[:nv], c_sensed, l_sensed)
+        A, b = mode.A, mode.b
+        qp = mode.qp
+        if not mode.initialized or not margins:  # a retry starts afresh: a failed solve leaves no warm start
+            qp.init(mode.H, gvec, A, b, mode.C, mode.l, mode.u)
+            mode.initialized = True
+        elif c_changed:
+            qp.update(g=gvec, A=A, b=b, C=mode.C, l=mode.l, u=mode.u, update_preconditioner=False)
+        else:
+            qp.update(g=gvec, A=A, b=b, l=mode.l, u=mode.u, update_preconditioner=False)
+        if not margins:  # nor its iterate
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        t_solve = time.perf_counter()
+        qp.solve()
+        t_done = time.perf_counter()
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        res = qp.results
+        if self.recorded is not None:
+            self.recorded.append(((k, held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
+                                  mode.l.copy(), mode.u.copy(), res.x.copy(), res.info.status == _SOLVED))
+        status = res.info.status
+        x = res.x
+        tau_m = x[nv:f0]
+        lim = self.bm.torque_limit
+        if status != _SOLVED or not np.all(np.isfinite(x)) or np.max(np.abs(tau_m), initial=0.0) > lim * (1 + 1e-6):
+            reason = status.name if status != _SOLVED else "non-finite or over-limit solution"
+            return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
+                                  (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
+        self._prev = (mode, tr.step, tau_m.copy(), x[f0:].copy())
+        self._predict_lift(mode, tr, x[f0:], drift)
+        tau = np.zeros(nv)
+        tau[mode.motor_idx] = np.clip(tau_m, -lim, lim)
+        out = tau[self.P] if odd else tau
+        self.last_tau = out
+        self.info = TickInfo(k, tr.step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
+                             int(res.info.iter), q_ref, x[f0:].copy())
+        return out
+
+    def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:
+        """The equality rows at the state (canonical): M qdd - S^T tau - J^T f = f_spring - h, J qdd = -Jdot v."""
+        model, data, nv = self.bm.model, self.data, self.bm.nv
         A, b = mode.A, mode.b
         A[:nv, :nv] = M
         f0 = nv + mode.nm
@@ -234,45 +346,89 @@ class WholeBodyController:
             acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
             b[r] = -acc[0]
             b[r + 1] = -acc[2]
-        gvec = mode.g
-        gvec[:nv] = -mode.wq * a_star
-        gvec[nv:f0] = -self.gains.w_tau * tau_ff[mode.motor_idx]
-        fr = ref[4 * nv:]
-        gvec[f0: f0 + len(fr)] = -self.gains.w_force * fr
-        if mode.free_knees:
-            al = self.gains.limit_rate
-            kn = mode.free_knees
-            qk, vk = q[kn], v[kn]
-            mode.l[mode.knee_rows:] = -2.0 * al * vk - al * al * (qk - self.bm.lower_limit[kn])
-            mode.u[mode.knee_rows:] = -2.0 * al * vk + al * al * (self.bm.upper_limit[kn] - qk)
-        qp = mode.qp
-        if not mode.initialized:
-            qp.init(mode.H, gvec, A, b, mode.C, mode.l, mode.u)
-            mode.initialized = True
-        else:
-            qp.update(g=gvec, A=A, b=b, l=mode.l, u=mode.u, update_preconditioner=False)
-        t_solve = time.perf_counter()
-        qp.solve()
-        t_done = time.perf_counter()
-        res = qp.results
-        if self.recorded is not None:
-            self.recorded.append(((k, held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
-                                  mode.l.copy(), mode.u.copy(), res.x.copy(), res.info.status == _SOLVED))
-        status = res.info.status
-        x = res.x
-        tau_m = x[nv:f0]
-        lim = self.bm.torque_limit
-        if status != _SOLVED or not np.all(np.isfinite(x)) or np.max(np.abs(tau_m), initial=0.0) > lim * (1 + 1e-6):
-            reason = status.name if status != _SOLVED else "non-finite or over-limit solution"
-            return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
-                                  (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
-        tau = np.zeros(nv)
-        tau[mode.motor_idx] = np.clip(tau_m, -lim, lim)
-        out = tau[self.P] if odd else tau
-        self.last_tau = out
-        self.info = TickInfo(k, tr.step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
-                             int(res.info.iter), q_ref, x[f0:].copy())
-        return out
+
+    def _knee_bounds(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, on: bool) -> None:
+        """Knee range barrier on the free knees' accelerations (rad/s^2): qdd >= -2 a v - a^2 (q - q_min), and above."""
+        if not mode.free_knees:
+            return
+        rows = slice(mode.knee_rows, mode.lift_rows)
+        if not on:
+            mode.l[rows], mode.u[rows] = -_INF, _INF
+            return
+        al = self.gains.limit_rate
+        kn = mode.free_knees
+        qk, vk = q[kn], v[kn]
+        mode.l[rows] = -2.0 * al * vk - al * al * (qk - self.bm.lower_limit[kn])
+        mode.u[rows] = -2.0 * al * vk + al * al * (self.bm.upper_limit[kn] - qk)
+
+    def _force_drift(self, mode: _ModeQP, step: int) -> np.ndarray:
+        """How the constraint forces drifted over the last tick under its held torque (N, N m).
+
+        The forces the current state gives with the previous tick's torque (the equality rows
+        solved with tau fixed) minus the previous QP's forces; zero after a mode switch. Over the
+        coming tick the forces drift about as much: the cone is kept at the tick's end too.
+        """
+        prev = self._prev
+        if prev is None or prev[0] is not mode or prev[1] != step:
+            return np.zeros(mode.nf)
+        nv, f0 = self.bm.nv, self.bm.nv + mode.nm
+        A = mode.A
+        sol = np.linalg.solve(A[:, mode.qf_cols], mode.b - A[:, nv:f0] @ prev[2])
+        return sol[nv:] - prev[3]
+
+    def _cone_bounds(self, mode: _ModeQP, drift: np.ndarray) -> None:
+        """Normal-force floor and friction cone on each held toe at the tick's start and at its predicted end."""
+        mu = self.bm.friction - self.gains.friction_margin
+        for c in range(mode.nc):
+            dx, dz = drift[2 * c], drift[2 * c + 1]
+            r = 3 * c
+            mode.l[r] = mode.f_floor[c] + max(0.0, -dz)
+            mode.u[r + 1] = min(0.0, mu * dz - dx)
+            mode.l[r + 2] = max(0.0, -dx - mu * dz)
+
+    def _predict_lift(self, mode: _ModeQP, tr: PhaseTracker, f: np.ndarray, drift: np.ndarray) -> None:
+        """Lift the unloading toe at the next tick if its normal force would reach zero during it.
+
+        The force at the end of the next tick is predicted as this tick's plus two ticks of drift
+        (N). A take-off by the controller happens at a tick's start, where the torque steps, so
+        the toe leaves with its force in the cone instead of sliding in its last instants.
+        """
+        end = self.phases[tr.k].end
+        if end.kind != "take_off" or mode.unloading is None:
+            return
+        iz = 2 * mode.unloading + 1
+        if f[iz] + 2.0 * drift[iz] <= self.gains.lift_force:
+            self._lift_at = (tr.step, tr.k)
+
+    def _set_lift_rows(self, mode: _ModeQP, lifting: list[int], M: np.ndarray, rhs: np.ndarray,
+                       contacts: frozenset[str], latched: frozenset[str]) -> None:
+        """Lift rows for the swing toes still on the ground (canonical sensor sets); the others off.
+
+        The plant still holds such a toe (with every sensed contact and latch). Its ground force
+        there is affine in the torque, f = F tau + f0, from the held KKT system
+        (M qdd = S^T tau + J^T f + rhs, J qdd = -Jdot v, rhs = f_spring - h, N m). The force row
+        asks f_z <= -lift_force (N): the held toe would pull, so it leaves at the tick's start;
+        the acceleration row keeps the free toe's vertical acceleration >= 0 (m/s^2), so it rises.
+        """
+        r0, nv = mode.lift_rows, self.bm.nv
+        mode.C[r0:] = 0.0
+        mode.l[r0:] = -_INF
+        mode.u[r0:] = _INF
+        mode.lifting = bool(lifting)
+        if not lifting:
+            return
+        bm, data = self.bm, self.data
+        held = ConstraintSet(tuple(t for t in bm.toe_frame if t in contacts), tuple(sorted(latched)))
+        F, f0 = held_force_map(M, constraint_jacobian(bm, data, held), constraint_drift(bm, data, held), rhs,
+                               mode.motor_idx)
+        for j in lifting:
+            iz = 2 * held.contacts.index(mode.swing_toes[j]) + 1
+            r = r0 + 2 * j
+            mode.C[r, nv: nv + mode.nm] = F[iz]
+            mode.u[r] = -self.gains.lift_force - f0[iz]
+            fid = mode.swing_fids[j]
+            mode.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
+            mode.l[r + 1] = -pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
 
     def __call__(self, meas) -> np.ndarray:
         """``compute`` on a :class:`biped.dynamics.plant.Measurement`."""

@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -27,7 +27,16 @@ N_STATES = 4
 
 
 def random_state(bm, k, rng):
-    """A consistent state of phase k: leg joints and rates drawn around the generic mid-stride state."""
+    """A consistent state of phase k inside the joint range: leg joints and rates drawn around the generic
+    mid-stride state (a double support's closed front leg may land on a bent-back knee: drawn again)."""
+    for _ in range(50):
+        q, v = _draw_state(bm, k, rng)
+        if np.all(q >= bm.lower_limit) and np.all(q <= bm.upper_limit):
+            return q, v
+    raise AssertionError(f"no state of {bm.name} phase {k} inside the joint range in 50 draws")
+
+
+def _draw_state(bm, k, rng):
     cset = bm.mechanism.phases[k].constraints
     rates = {j: float(rng.normal(0.0, 0.5)) for j in ("hip_left", "knee_left", "hip_right", "knee_right")}
     rates.update({j: float(rng.normal(0.0, 0.02)) for j in ("shin_left", "shin_right")})
@@ -38,7 +47,7 @@ def random_state(bm, k, rng):
     return double_support_state(bm, cset, joints=joints, rates=rates)
 
 
-@lru_cache(maxsize=None)
+@cache
 def constant_reference(name: str) -> GaitReference:
     """A reference that holds one consistent state per phase (the QP does not need a real gait)."""
     bm = model(name)
