@@ -5,8 +5,10 @@ Subcommands:
 - ``biped info --mechanism NAME``: the model (joints, masses) and its phase schedule with the
   degrees of freedom each phase leaves.
 - ``biped urdf [--out DIR]``: regenerate the four URDF files from a parameter file.
-- ``biped simulate --mechanism NAME``: simulate the mechanism's demonstration step(s) from its
-  documented initial state with the keyframe PD controller and write the trajectory (JSON).
+- ``biped simulate --mechanism NAME``: simulate step(s) of the mechanism and write the trajectory
+  (JSON): by default its committed optimal gait (``gaits/NAME.json``) replayed open loop from the
+  gait's first sample; ``--gait FILE`` replays another gait file; ``--demo [FILE]`` (and any robot
+  given by ``--params``, which has no committed gait) runs the keyframe PD demonstration step.
 - ``biped optimize --mechanism NAME``: the staged gait NLP (IPOPT), exported as a gait file
   with its re-simulation and path checks; resumes from its checkpoints when run again.
   ``--optimize-stiffness LO:HI`` (springy mechanisms) co-optimizes the spring stiffness (N/m).
@@ -69,6 +71,17 @@ def _cmd_urdf(args) -> int:
     return 0
 
 
+DEMO_DEFAULT = "default"  # ``--demo`` without a file: the mechanism's robots/demo_steps/<name>.toml
+
+
+def committed_gait(mechanism: str, params: str | None) -> str | None:
+    """``gaits/<mechanism>.json`` (relative to the working directory, the repository root) when it
+    exists and the robot is the default parameter set (a gait is optimal for its own robot only);
+    else None: the keyframe PD demonstration step runs instead."""
+    path = Path("gaits") / f"{mechanism}.json"
+    return str(path) if params is None and path.is_file() else None
+
+
 def _cmd_simulate(args) -> int:
     from biped.control.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.energy import cost_of_transport
@@ -76,14 +89,16 @@ def _cmd_simulate(args) -> int:
     from biped.dynamics.simulate import SimOptions, simulate
 
     bm = load_model(args.mechanism, load_params(args.params))
-    if args.gait:
+    gait = args.gait if args.gait or args.demo is not None else committed_gait(args.mechanism, args.params)
+    if gait:
         from biped.control.gait_replay import GaitReplay
         from biped.control.gaitfile import read_gait
 
-        controller = GaitReplay(bm, read_gait(args.gait))
-        source = f"the first sample of {args.gait}, replaying its torques open loop"
+        controller = GaitReplay(bm, read_gait(gait))
+        source = f"the first sample of {gait}, replaying its torques open loop"
     else:
-        controller = KeyframePD(bm, load_demo_step(bm, args.demo))
+        demo = None if args.demo in (None, DEMO_DEFAULT) else args.demo
+        controller = KeyframePD(bm, load_demo_step(bm, demo))
         source = "its documented initial state (demo step)"
     q0, v0 = controller.initial_state()
     opts = SimOptions(sample_dt=args.sample_dt)
@@ -226,13 +241,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=str(URDF_DIR), help="output folder (default: robots/urdf)")
     p.set_defaults(func=_cmd_urdf)
 
-    p = sub.add_parser("simulate", help="simulate the demonstration step of a mechanism")
+    p = sub.add_parser("simulate", help="simulate steps of a mechanism: its optimal gait, or the PD demo step")
     _add_common(p)
     p.add_argument("--steps", type=int, default=1, help="number of steps (default 1)")
     p.add_argument("--out", default=None, help="trajectory JSON (default runs/<mechanism>_step.json)")
-    p.add_argument("--demo", default=None, metavar="FILE", help="demo-step file (initial state + PD keyframes)")
-    p.add_argument("--gait", default=None, metavar="FILE",
-                   help="replay a gait file open loop instead (its first sample, its torques)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--gait", default=None, metavar="FILE",
+                     help="replay this gait file open loop (its first sample, its torques); default "
+                          "gaits/<mechanism>.json when it exists and --params is not given")
+    src.add_argument("--demo", nargs="?", const=DEMO_DEFAULT, default=None, metavar="FILE",
+                     help="run the keyframe PD demonstration step instead (initial state + PD keyframes; "
+                          "default file robots/demo_steps/<mechanism>.toml)")
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
 

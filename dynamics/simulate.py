@@ -51,6 +51,10 @@ class SimOptions:
     fall_height: float = 0.2  # m, hip height below which the robot has fallen
     max_phase_time: float = 3.0  # s, a phase longer than this is flagged as stalled
     baumgarte: tuple[float, float] | None = None  # (kp 1/s^2, kd 1/s) constraint stabilization
+    # N s: a held toe's touch-down impulse down to -impulse_tol counts as zero, not as a pull.
+    # Behind a springy leg it is zero by design (the impact stops only the new leg's lower shin),
+    # so its sign is the integration's; 1e-6 N s changes the 4 kg robot's velocity by 0.25 um/s.
+    impulse_tol: float = 1e-6
 
 
 @dataclass
@@ -286,7 +290,7 @@ def simulate(
                 result.flags.append(Flag(t, step, phase.name, hit.name, hit.message))
                 return _finish(result, work, q, v, t)
             try:
-                q, v, record, anchors = _apply_event(bm, data, k, step, t, q, v, anchors)
+                q, v, record, anchors = _apply_event(bm, data, k, step, t, q, v, anchors, opts.impulse_tol)
             except (ImpactError, SingularConstraintError) as exc:
                 result.flags.append(Flag(t, step, phase.name, f"impact:{phase.end.kind}", str(exc)))
                 return _finish(result, work, q, v, t)
@@ -457,14 +461,14 @@ def _segment(bm: BipedModel, ode: _PhaseODE, step: int, ts, xs) -> Segment:
     )
 
 
-def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchors):
+def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchors, impulse_tol: float):
     """The map of the event that ends phase k; returns (q, v+, record, anchors of the next set)."""
     mech = bm.mechanism
     phase = mech.phases[k]
     ev = phase.end
     nxt = mech.next_constraints(k)
     after = mech.phases[k + 1].name if k + 1 < len(mech.phases) else mech.phases[0].name
-    res = event_map(bm, data, k, q, v)
+    res = event_map(bm, data, k, q, v, impulse_tol=impulse_tol)
     if res is None:
         v_plus, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
     else:

@@ -14,4 +14,6 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
 # the current NLP's kneed optimum (see README: gaits/kneed.json was written by the line above at
 # an earlier version of the NLP), the seed of springy_shin
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4 --out gaits/seeds/kneed.json
-biped optimize --mechanism springy_shin --warm-start gaits/seeds/kneed.json
+# --error-tol 1e-10 doubles the refine's RK4 substeps to 32 (error 4e-9 at 8, 2.6e-10 at 16): the
+# gait is then accurate enough to replay its whole open-loop unstable step (README)
+biped optimize --mechanism springy_shin --warm-start gaits/seeds/kneed.json --error-tol 1e-10

@@ -40,7 +40,7 @@ COMPLETE = ["semi_compass"]
 @pytest.mark.parametrize("mech", COMPLETE)
 def test_simulate_walks_the_demo_step_and_writes_its_trajectory(mech, tmp_path, capsys):
     out = tmp_path / "run.json"
-    assert main(["simulate", "--mechanism", mech, "--out", str(out)]) == 0
+    assert main(["simulate", "--mechanism", mech, "--demo", "--out", str(out)]) == 0
     rec = json.loads(out.read_text())
     assert rec["schema"] == "biped-sim/1" and rec["mechanism"] == mech
     assert rec["steps_completed"] == 1 and not rec["fell"] and rec["flags"] == []
@@ -63,21 +63,34 @@ def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_
     assert "gait file is for kneed" in capsys.readouterr().err
 
 
-def test_the_committed_kneed_gait_replays_open_loop_through_a_whole_step(tmp_path):
-    """The gait file's trajectory is the dynamics' own: replayed open loop from its first sample
-    through the hybrid simulator (events detected, not taken from the file) it completes the step
-    with the file's phase durations and COT."""
+@pytest.mark.parametrize("mech", MECHANISMS)
+def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech, tmp_path, capsys):
+    """`biped simulate -m NAME` replays gaits/NAME.json. The gait file's trajectory is the
+    dynamics' own: replayed open loop from its first sample through the hybrid simulator (events
+    detected, not taken from the file) it completes the step with the file's phase durations,
+    stride and COT."""
     from biped.control.gaitfile import read_gait
 
     out = tmp_path / "replay.json"
-    assert main(["simulate", "--mechanism", "kneed", "--gait", "gaits/kneed.json", "--out", str(out)]) == 0
+    assert main(["simulate", "--mechanism", mech, "--out", str(out)]) == 0
+    assert f"the first sample of gaits/{mech}.json" in capsys.readouterr().out
     rec = json.loads(out.read_text())
-    gait = read_gait("gaits/kneed.json")
-    assert rec["steps_completed"] == 1 and not rec["fell"]
-    assert [e["kind"] for e in rec["events"]] == ["touch_down", "take_off"]
-    ends = [p.t[-1] for p in gait.phases]
-    assert [e["t"] for e in rec["events"]] == pytest.approx(ends, abs=1e-3)
+    gait = read_gait(f"gaits/{mech}.json")
+    assert rec["steps_completed"] == 1 and not rec["fell"] and rec["flags"] == []
+    # the events of the step, in the schedule's order, at the file's phase ends (an instant
+    # phase of the file ends where it starts)
+    ends = [p.end.kind for p in load_model(mech).mechanism.phases]
+    assert [e["kind"] for e in rec["events"] if not e["kind"].startswith("stop_")] == ends
+    assert [e["t"] for e in rec["events"] if not e["kind"].startswith("stop_")] == pytest.approx(
+        [p.t[-1] for p in gait.phases], abs=1e-3)
+    # the open-loop unstable gait drifts off its file over the step (README, "Simulating a step")
     stride = rec["segments"][-1]["q"][-1][0] - rec["segments"][0]["q"][0][0]
-    assert stride == pytest.approx(gait.stride, rel=1e-3)
+    assert stride == pytest.approx(gait.stride, rel=5e-3)
     cot = sum(rec["work"]) / (4.076 * 9.81 * stride)
     assert cot == pytest.approx(gait.cot, rel=1e-2)
+
+
+def test_simulate_takes_either_a_gait_or_the_demo(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--mechanism", "kneed", "--gait", "gaits/kneed.json", "--demo"])
+    assert "not allowed with argument" in capsys.readouterr().err

@@ -17,8 +17,8 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 from states import (
-    DS_JOINTS, DS_RATES, JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id,
-    single_support_state,
+    DS_JOINTS, JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id,
+    single_support_state, touch_down_state,
     zero_torque_budgeted,
 )
 
@@ -431,3 +431,26 @@ def test_committed_semi_telescopic_gait_replays_its_step_through_the_rigid_rear_
     kinds = [e.kind for e in res.events if not e.kind.startswith("stop_")]
     assert kinds == ["knee_lock", "touch_down", "joint_stop", "take_off"]
     assert abs(res.events[-1].t - gait.period) < 1e-3
+
+
+def test_held_toe_impulse_tolerance_of_the_simulator():
+    """A touch-down whose held toe would need a pulling impulse is a flagged failure, not a
+    silent state; the simulator counts a pull down to ``SimOptions.impulse_tol`` N s as zero (the
+    held toe behind a springy leg gets zero by design, its sign set by the integration), and only
+    that much: this kneed touch-down pulls about 0.1-1 N s, beyond the default 1e-6 N s."""
+    bm = model("kneed")
+    k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "touch_down")
+    q, v = touch_down_state(bm, k)
+    # start 2 ms before that touch-down: the same leg joints moved back along their rates
+    legs = [j for j in bm.joint_names if not j.startswith("base_")]
+    dt = 2e-3
+    q, v = single_support_state(bm, bm.mechanism.phases[k].constraints,
+                                {j: q[bm.idx(j)] - dt * v[bm.idx(j)] for j in legs}, {j: v[bm.idx(j)] for j in legs})
+    strict = simulate(bm, q, v, start_phase=k, steps=1)
+    assert strict.fell and strict.flags[0].name == "impact:touch_down" and "pulling" in strict.flags[0].message
+    assert strict.events == []
+    loose = simulate(bm, q, v, start_phase=k, steps=1, options=SimOptions(impulse_tol=1.0))
+    td = loose.events[0]
+    assert td.kind == "touch_down" and td.t == pytest.approx(dt, abs=5e-4)
+    lz = td.impulse[list(td.rows).index("toe_left.z")]
+    assert -1.0 < lz < -SimOptions().impulse_tol
