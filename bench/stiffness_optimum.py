@@ -1,17 +1,33 @@
 """The best spring stiffness of each springy mechanism: the stiffness co-optimized with the gait.
 
-For each springy mechanism this runs, from the committed gait (k = 2000 N/m, the robot's own)::
+For each springy mechanism M this runs three ``biped optimize`` commands, one after the other:
 
-    biped optimize --mechanism M --warm-start gaits/M.json --optimize-stiffness 500:8000 \
-        --out OUT/M.json --checkpoint-dir OUT/.checkpoints
+1. ``coopt``: from the committed gait (k = 2000 N/m, the robot's own), the staged solve with the
+   spring stiffness k (shared by both legs) one more NLP variable within the bounds::
 
-(the spring stiffness k, shared by both legs, one more NLP variable within the bounds), and writes
-``OUT/stiffness_optimum.{csv,md,json}``: per mechanism the optimal k (N/m), the exact COT of the
-exported gait's samples, its periodicity error, 20 ms re-simulation error, wall time and IPOPT
-iterations, beside the same figures of the committed fixed-k gait. Each run's output is kept in
-``OUT/M.log``. A run that fails is kept in the table with its status and the last stage line of
-its log (how far it got), never dropped. A mechanism whose gait file already exists in OUT is not
-recomputed; an interrupted run resumes from its checkpoints.
+       biped optimize --mechanism M --warm-start gaits/M.json --optimize-stiffness 500:8000 \\
+           --out OUT/M.json --checkpoint-dir OUT/.checkpoints
+
+2. ``refine16``: that gait projected onto a 16-substep RK4 transcription (k still free, anchored),
+   so that the path constraints also hold on the accurate 1 kHz samples, not only at the RK4
+   points (springy_shin's 8-substep gait leaks between them)::
+
+       biped optimize --mechanism M --warm-start OUT/M.json --optimize-stiffness 500:8000 \\
+           --stages refine --substeps 16 --out OUT/refine16/M.json --checkpoint-dir OUT/refine16/.checkpoints
+
+3. ``same_gait``: to tell the stiffness's share of the gain from the new gait's, the co-optimized
+   gait re-optimized at the model's own stiffness, starting at it (no feasibility stage)::
+
+       biped optimize --mechanism M --warm-start OUT/M.json --stages min_cot,refine \\
+           --out OUT/fixed2000_direct/M.json --checkpoint-dir OUT/fixed2000_direct/.checkpoints
+
+It writes ``OUT/stiffness_optimum.{csv,md,json}``: per mechanism and run the stiffness (N/m), the
+exact COT of the exported gait's samples, its periodicity error, 20 ms re-simulation error, the
+largest path-constraint violation on its samples, wall time and IPOPT iterations, beside the
+committed gait's. Each run's output is kept in its ``.log`` beside its gait file. A run that
+fails is kept in the table with its status and the last stage line of its log (how far it got),
+never dropped. A gait file that already exists in OUT is not recomputed; an interrupted run
+resumes from its checkpoints.
 
 Run (from the repository root):  python bench/stiffness_optimum.py [--out DIR] [--bounds 500:8000]
 """
@@ -27,30 +43,28 @@ import time
 from pathlib import Path
 
 SPRINGY = ("springy_shin", "semi_telescopic")
-FIELDS = ("mechanism", "status", "stiffness", "cot", "error", "resim_position", "resim_velocity", "stride",
-          "period", "wall_time", "iterations", "default_stiffness", "default_cot", "default_error",
-          "default_wall_time", "default_iterations", "note")
+FIELDS = ("mechanism", "run", "status", "stiffness", "cot", "error", "resim_position", "resim_velocity",
+          "worst_path", "stride", "period", "wall_time", "iterations", "command", "note")
 
 
-def command(mechanism: str, out: Path, bounds: str) -> list[str]:
-    """The ``biped optimize`` command line of one co-optimization."""
-    return [sys.executable, "-m", "biped.control.cli", "optimize", "--mechanism", mechanism,
-            "--warm-start", f"gaits/{mechanism}.json", "--optimize-stiffness", bounds,
-            "--out", str(out / f"{mechanism}.json"), "--checkpoint-dir", str(out / ".checkpoints")]
+def commands(mechanism: str, out: Path, bounds: str) -> list[tuple[str, Path, list[str]]]:
+    """(run name, gait file, ``biped optimize`` arguments) of the three runs, in order."""
+    coopt = out / f"{mechanism}.json"
 
+    def sub(name: str) -> tuple[Path, list[str]]:
+        gait = out / name / f"{mechanism}.json"
+        return gait, ["--out", str(gait), "--checkpoint-dir", str(out / name / ".checkpoints")]
 
-def figures(path: Path, prefix: str = "") -> dict:
-    """k (N/m), COT, error, re-simulation error, stride (m), period (s), wall time (s), iterations of a gait file."""
-    from biped.control.gaitfile import file_stiffness, read_gait
-
-    g = read_gait(path)
-    resim = g.extra.get("resimulation_error") or {}
-    row = {"stiffness": file_stiffness(g), "cot": g.cot, "error": g.error, "wall_time": g.extra.get("wall_time"),
-           "iterations": g.extra.get("iterations")}
-    if not prefix:
-        row.update(resim_position=resim.get("position"), resim_velocity=resim.get("velocity"), stride=g.stride,
-                   period=g.period)
-    return {prefix + k: v for k, v in row.items()}
+    r16, r16_io = sub("refine16")
+    same, same_io = sub("fixed2000_direct")
+    base = ["optimize", "--mechanism", mechanism]
+    return [
+        ("coopt", coopt, base + ["--warm-start", f"gaits/{mechanism}.json", "--optimize-stiffness", bounds,
+                                 "--out", str(coopt), "--checkpoint-dir", str(out / ".checkpoints")]),
+        ("refine16", r16, base + ["--warm-start", str(coopt), "--optimize-stiffness", bounds, "--stages", "refine",
+                                  "--substeps", "16"] + r16_io),
+        ("same_gait", same, base + ["--warm-start", str(coopt), "--stages", "min_cot,refine"] + same_io),
+    ]
 
 
 def last_stage_line(log: str) -> str:
@@ -59,22 +73,48 @@ def last_stage_line(log: str) -> str:
     return lines[-1] if lines else ""
 
 
-def run(mechanism: str, out: Path, bounds: str) -> dict:
-    gait = out / f"{mechanism}.json"
-    row: dict = {"mechanism": mechanism, **figures(Path(f"gaits/{mechanism}.json"), "default_")}
-    if not gait.is_file():
-        cmd = command(mechanism, out, bounds)
-        print(" ".join(cmd[2:]), flush=True)
-        t0 = time.perf_counter()
-        log = out / f"{mechanism}.log"
-        with open(log, "w") as fh:  # streamed: the log shows the iterations as they come
-            proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, check=False)
-        print(f"  exit {proc.returncode} after {time.perf_counter() - t0:.1f} s (log {log})", flush=True)
-        if proc.returncode != 0:
-            row.update(status=f"failed (exit {proc.returncode})", note=last_stage_line(log.read_text()))
-            return row
-    row.update(status="converged", **figures(gait))
-    return row
+def solve(args: list[str], gait: Path) -> tuple[int, str]:
+    """Run one optimization unless its gait file exists; (exit code, last stage line of a failed run's log)."""
+    if gait.is_file():
+        return 0, ""
+    gait.parent.mkdir(parents=True, exist_ok=True)
+    print("biped " + " ".join(args), flush=True)
+    t0 = time.perf_counter()
+    log = gait.with_suffix(".log")
+    with open(log, "w") as fh:  # streamed: the log shows the iterations as they come
+        proc = subprocess.run([sys.executable, "-m", "biped.control.cli", *args], stdout=fh,
+                              stderr=subprocess.STDOUT, check=False)
+    print(f"  exit {proc.returncode} after {time.perf_counter() - t0:.1f} s (log {log})", flush=True)
+    return proc.returncode, last_stage_line(log.read_text()) if proc.returncode else ""
+
+
+def figures(path: Path) -> dict:
+    """k (N/m), COT, error, re-simulation error (m, m/s), worst path violation, stride (m), period
+    (s), wall time (s) and iterations recorded in a gait file."""
+    from biped.control.gaitfile import file_stiffness, read_gait
+
+    g = read_gait(path)
+    resim = g.extra.get("resimulation_error") or {}
+    path_v = g.extra.get("path_violations") or {}
+    return {"stiffness": file_stiffness(g), "cot": g.cot, "error": g.error, "resim_position": resim.get("position"),
+            "resim_velocity": resim.get("velocity"), "worst_path": max(path_v.values(), default=None),
+            "stride": g.stride, "period": g.period, "wall_time": g.extra.get("wall_time"),
+            "iterations": g.extra.get("iterations")}
+
+
+def run(mechanism: str, out: Path, bounds: str) -> list[dict]:
+    rows = [{"mechanism": mechanism, "run": "committed", "status": "converged", "command": "scripts/make_gaits.sh",
+             **figures(Path(f"gaits/{mechanism}.json"))}]
+    for name, gait, args in commands(mechanism, out, bounds):
+        rc, note = solve(args, gait)
+        row = {"mechanism": mechanism, "run": name, "command": "biped " + " ".join(args)}
+        if rc != 0:
+            rows.append({**row, "status": f"failed (exit {rc})", "note": note})
+            if name == "coopt":  # the others start from its gait
+                break
+            continue
+        rows.append({**row, "status": "converged", **figures(gait)})
+    return rows
 
 
 def write_tables(rows: list[dict], out: Path) -> None:
@@ -88,14 +128,14 @@ def write_tables(rows: list[dict], out: Path) -> None:
     def num(x, fmt):
         return "-" if x is None else format(x, fmt)
 
-    head = "| mechanism | k N/m | exact COT | error | wall s | iterations | at 2000 N/m: COT | error | wall s | iterations |"
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| mechanism | run | status | k N/m | exact COT | error | re-sim m, m/s | worst path | wall s | iterations |",
+             "|" + "---|" * 10]
     for r in rows:
-        lines.append(f"| {r['mechanism']} ({r['status']}) | {num(r.get('stiffness'), '.1f')} | "
-                     f"{num(r.get('cot'), '.4f')} | {num(r.get('error'), '.1e')} | {num(r.get('wall_time'), '.0f')} | "
-                     f"{num(r.get('iterations'), 'd')} | {num(r['default_cot'], '.4f')} | "
-                     f"{num(r['default_error'], '.1e')} | {num(r['default_wall_time'], '.0f')} | "
-                     f"{num(r['default_iterations'], 'd')} |")
+        resim = f"{num(r.get('resim_position'), '.1e')}, {num(r.get('resim_velocity'), '.1e')}"
+        lines.append(f"| {r['mechanism']} | {r['run']} | {r['status']} | {num(r.get('stiffness'), '.1f')} | "
+                     f"{num(r.get('cot'), '.4f')} | {num(r.get('error'), '.1e')} | {resim} | "
+                     f"{num(r.get('worst_path'), '.1e')} | {num(r.get('wall_time'), '.0f')} | "
+                     f"{num(r.get('iterations'), 'd')} |")
     (out / "stiffness_optimum.md").write_text("\n".join(lines) + "\n")
 
 
@@ -107,7 +147,7 @@ def main() -> int:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [run(m, out, args.bounds) for m in args.mechanisms.split(",")]
+    rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds)]
     write_tables(rows, out)
     print((out / "stiffness_optimum.md").read_text())
     return 0 if all(r["status"] == "converged" for r in rows) else 1
