@@ -23,7 +23,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -75,7 +75,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     params = params if params is not None else load_params()
     bm = load_model(gait.mechanism, params)
     ref = GaitReference(bm, gait)
-    ctrl = WholeBodyController(bm, ref, opts.gains)
+    ctrl = WholeBodyController(bm, ref, opts.gains, control_dt=opts.control_dt)
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
     q0, v0 = ref.initial_state()
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
@@ -86,7 +86,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     sig_v = 10.0 * dist.noise if dist.noise_rate is None else dist.noise_rate
     dt = opts.control_dt
     max_time = opts.max_time if opts.max_time is not None else 1.5 * opts.steps * gait.period + 0.5
-    n_ticks = int(math.ceil(max_time / dt))
+    n_ticks = math.ceil(max_time / dt)
     motors = [bm.idx(m) for m in bm.motors]
     toes = list(bm.toe_frame)
     ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "qp_update_us", "qp_solve_us", "qp_iter", "qp_ok",
@@ -170,7 +170,7 @@ def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, ov
         "steps_asked": int(opts.steps),
         "fell": plant.failed is not None,
         "failure": asdict(plant.failed) if plant.failed is not None else None,
-        "ticks": int(len(tick_us)),
+        "ticks": len(tick_us),
         "tick_us_p50": pct(tick_us, 50),
         "tick_us_p99": pct(tick_us, 99),
         "tick_us_max": float(tick_us.max()) if len(tick_us) else None,

@@ -39,8 +39,10 @@ import proxsuite
 
 from biped.control.reference import GaitReference, PhaseTracker
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian
+from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
-from biped.robots.mechanisms import ConstraintSet, Phase
+from biped.dynamics.phase import SingularConstraintError
+from biped.robots.mechanisms import ConstraintSet, swap_name
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _INF = 1e20
@@ -65,8 +67,11 @@ class WBCGains:
     limit_rate: float = 200.0  # 1/s, knee range barrier (40/s would stop the gaits' fast swing-knee extensions)
     eps_abs: float = 1e-9  # ProxQP absolute tolerance (the dynamics equality holds to this)
     max_iter: int = 300
+    event_horizon: float = 1e-3  # s: a tick whose phase end is predicted this close also keeps the next mode's cone
     cone_lookahead: float = 1.0  # ticks: the cone also holds for the forces drifted this many ticks ahead
     lift_force: float = 0.5  # N, the pull a toe the controller lifts must get in the held dynamics (it leaves at once)
+    lift_below: float = 2.0  # N: an unloading toe this light is lifted when the cone cannot be kept through the tick
+    lift_acceleration: float = 2.0  # m/s^2, least upward acceleration of a toe the controller lifts
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
     fallback_kd: float = 1.0  # N m s/rad
     phase_variable: str = "hip"  # "hip": hip position over the stance toe; "time": time since the phase began
@@ -105,7 +110,8 @@ def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndar
 class _ModeQP:
     """The fixed-size QP of one mode, with its preallocated matrices."""
 
-    def __init__(self, bm: BipedModel, phase: Phase, held: tuple[str, ...], gains: WBCGains):
+    def __init__(self, bm: BipedModel, k: int, held: tuple[str, ...], gains: WBCGains):
+        phase = bm.mechanism.phases[k]
         self.phase, self.held = phase, held
         self.cset = ConstraintSet(phase.contacts, phase.locked + held)
         nv = bm.nv
@@ -122,7 +128,21 @@ class _ModeQP:
         # still closed (the controller ended the phase before the plant's take-off)
         self.swing_toes = tuple(t for t in bm.toe_frame if t not in phase.contacts)
         self.swing_fids = [bm.toe_frame[t] for t in self.swing_toes]
-        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes)
+        # the constraint set after the phase's ending event (not a take-off: the controller lifts the
+        # toe itself), and its motors among this phase's: three cone rows per toe on the torques,
+        # active in a tick that the event is predicted to fall in
+        mech = bm.mechanism
+        if end.kind != "take_off":
+            last = k + 1 == len(mech.phases)
+            nxt = mech.phases[(k + 1) % len(mech.phases)]
+            nxt_motors = {swap_name(m) for m in nxt.motors} if last else set(nxt.motors)
+            self.post_set: ConstraintSet | None = mech.next_constraints(k)
+            self.impact_set = mech.impact_constraints(k)
+            self.post_cols = np.array([j for j, m in enumerate(phase.motors) if m in nxt_motors], dtype=int)
+            n_post = 3 * len(self.post_set.contacts)
+        else:
+            self.post_set, n_post = None, 0
+        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes) + n_post
         self.n_in = n_in
         # equality A x = b; the -S^T block and the lock rows are constant
         self.A = np.zeros((self.neq, n))
@@ -161,6 +181,8 @@ class _ModeQP:
             self.C[self.knee_rows + r, i] = 1.0
         self.lift_rows = self.knee_rows + len(self.free_knees)
         self.lifting = False  # lift rows set at the last update
+        self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
+        self.event_on = False  # post-event rows set at the last update
         # cost: constant diagonal Hessian
         w = np.empty(nv)
         for i, jn in enumerate(bm.joint_names):
@@ -181,7 +203,8 @@ class _ModeQP:
 class WholeBodyController:
     """The QP tracking controller of one mechanism on a gait reference. Call :meth:`compute` each tick."""
 
-    def __init__(self, bm: BipedModel, reference: GaitReference, gains: WBCGains | None = None, t0: float = 0.0):
+    def __init__(self, bm: BipedModel, reference: GaitReference, gains: WBCGains | None = None, t0: float = 0.0,
+                 control_dt: float = 1e-3):
         self.bm, self.ref = bm, reference
         self.gains = gains or WBCGains()
         self.data = bm.create_data()
@@ -192,7 +215,7 @@ class WholeBodyController:
             free = [j for j in springs if j not in ph.locked and not (ph.end.kind == "joint_stop" and ph.end.target == j)]
             for r in range(len(free) + 1):
                 for held in itertools.combinations(free, r):
-                    self.modes[(k, held)] = _ModeQP(bm, ph, held, self.gains)
+                    self.modes[(k, held)] = _ModeQP(bm, k, held, self.gains)
         self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held} for k in range(len(bm.mechanism.phases))}
         g = self.gains
         self.kp = np.array([g.kp_base if j.startswith("base_") else g.kp for j in bm.joint_names])
@@ -210,8 +233,9 @@ class WholeBodyController:
         self.info: TickInfo | None = None
         self.recorded: list | None = None  # set to [] to keep every tick's QP (bench/bench_track.py)
         self.phases = bm.mechanism.phases
+        self.control_dt = float(control_dt)  # s, the tick: the torque is held that long
+        self.data2 = bm.create_data()  # for the post-event dynamics
         self._prev: tuple | None = None  # (mode, step, tau_m, f) of the last solved tick
-        self._lift_at: tuple[int, int] | None = None  # (step, phase) to leave at the next tick
 
     # ---- the tick -----------------------------------------------------------------------------
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
@@ -219,21 +243,37 @@ class WholeBodyController:
         """Motor torques (N m, full length, physical names) for the measured state at time t (s)."""
         t_in = time.perf_counter()
         tr = self.tracker
-        if self._lift_at is not None and self._lift_at == (tr.step, tr.k):
-            tr.advance(t, "unloaded")  # the last tick predicted the unloading toe's force reaches zero in this one
-        self._lift_at = None
         tr.update(t, contacts, latched)
-        out = self._tick(t_in, t, q, v, contacts, latched, margins=True)
-        if not self.info.ok and self.info.status != "non-finite measurement":
-            # the margins cannot all be kept: solve again without the cone's look-ahead and the knee barrier
-            self._uncount(self.info.status)
-            out = self._tick(t_in, t, q, v, contacts, latched, margins=False)
-            if not self.info.ok and self.phases[tr.k].end.kind == "take_off":
-                # the unloading toe cannot stay in the cone: lift it now
+        out = self._tick(t_in, t, q, v, contacts, latched, margins=2)
+        if self._nearly_unloaded(tr) and self.info.status != "non-finite measurement":
+            # the unloading toe is (nearly) unloaded, or cannot stay in the cone through the tick while
+            # it is light: the controller lifts it now, at the tick's start, where the torque steps
+            if not self.info.ok:
                 self._uncount(self.info.status)
-                tr.advance(t, "unloaded")
-                out = self._tick(t_in, t, q, v, contacts, latched, margins=True)
+            tr.advance(t, "unloaded")
+            out = self._tick(t_in, t, q, v, contacts, latched, margins=2)
+        for level in (1, 0):
+            # the margins cannot all be kept: solve again without the next mode's cone, then also
+            # without the cone's look-ahead and the knee barrier
+            if self.info.ok or self.info.status == "non-finite measurement":
+                break
+            self._uncount(self.info.status)
+            out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
         return out
+
+    def _nearly_unloaded(self, tr: PhaseTracker) -> bool:
+        """In a take-off phase, the unloading toe's normal force is at most ``lift_below`` N: in this
+        tick's solution, or, when this tick's QP failed, in the last solved tick of the phase."""
+        if self.phases[tr.k].end.kind != "take_off":
+            return False
+        if self.info.ok:
+            mode, f = self._prev[0], self.info.forces
+        else:
+            prev = self._prev
+            if prev is None or prev[1] != tr.step or prev[0].phase is not self.phases[tr.k]:
+                return False
+            mode, f = prev[0], prev[3]
+        return mode.unloading is not None and f[2 * mode.unloading + 1] <= self.gains.lift_below
 
     def _uncount(self, reason: str) -> None:
         """Forget a fallback that a second solve replaces."""
@@ -243,7 +283,7 @@ class WholeBodyController:
             del self.statuses[reason]
 
     def _tick(self, t_in: float, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
-              latched: frozenset[str], margins: bool) -> np.ndarray:
+              latched: frozenset[str], margins: int) -> np.ndarray:
         """One QP in the tracker's current phase (see :meth:`compute`)."""
         tr = self.tracker
         odd = tr.step % 2 == 1
@@ -283,23 +323,31 @@ class WholeBodyController:
         gvec[nv:f0] = -self.gains.w_tau * tau_ff[mode.motor_idx]
         fr = ref[4 * nv:]
         gvec[f0: f0 + len(fr)] = -self.gains.w_force * fr
-        self._knee_bounds(mode, q, v, margins)
+        self._knee_bounds(mode, q, v, margins >= 1)
         drift = self._force_drift(mode, tr.step)
-        self._cone_bounds(mode, drift * (self.gains.cone_lookahead if margins else 0.0))
+        t_event = self._event_time(mode, q, v) if mode.post_set is not None else _INF
+        # the cone holds through the coming tick, or up to the phase's end if that comes first
+        ahead = min(self.gains.cone_lookahead, t_event / self.control_dt) if margins >= 1 else 0.0
+        self._cone_bounds(mode, drift * ahead)
         lifting = [i for i, name in enumerate(mode.swing_toes) if name in c_sensed]
         c_changed = bool(lifting) or mode.lifting
         if c_changed:
             self._set_lift_rows(mode, lifting, M, mode.b[:nv], c_sensed, l_sensed)
+        if mode.post_set is not None:
+            on = margins == 2 and t_event <= self.gains.event_horizon
+            if on or mode.event_on:
+                self._set_event_rows(mode, q, v, M, on)
+                c_changed = True
         A, b = mode.A, mode.b
         qp = mode.qp
-        if not mode.initialized or not margins:  # a retry starts afresh: a failed solve leaves no warm start
+        if not mode.initialized or margins < 2:  # a retry starts afresh: a failed solve leaves no warm start
             qp.init(mode.H, gvec, A, b, mode.C, mode.l, mode.u)
             mode.initialized = True
         elif c_changed:
             qp.update(g=gvec, A=A, b=b, C=mode.C, l=mode.l, u=mode.u, update_preconditioner=False)
         else:
             qp.update(g=gvec, A=A, b=b, l=mode.l, u=mode.u, update_preconditioner=False)
-        if not margins:  # nor its iterate
+        if margins < 2:  # nor its iterate
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         t_solve = time.perf_counter()
         qp.solve()
@@ -318,7 +366,6 @@ class WholeBodyController:
             return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
         self._prev = (mode, tr.step, tau_m.copy(), x[f0:].copy())
-        self._predict_lift(mode, tr, x[f0:], drift)
         tau = np.zeros(nv)
         tau[mode.motor_idx] = np.clip(tau_m, -lim, lim)
         out = tau[self.P] if odd else tau
@@ -382,23 +429,9 @@ class WholeBodyController:
         for c in range(mode.nc):
             dx, dz = drift[2 * c], drift[2 * c + 1]
             r = 3 * c
-            mode.l[r] = mode.f_floor[c] + max(0.0, -dz)
+            mode.l[r] = mode.f_floor[c]  # at the start; the cone rows keep f_z >= 0 at the end
             mode.u[r + 1] = min(0.0, mu * dz - dx)
             mode.l[r + 2] = max(0.0, -dx - mu * dz)
-
-    def _predict_lift(self, mode: _ModeQP, tr: PhaseTracker, f: np.ndarray, drift: np.ndarray) -> None:
-        """Lift the unloading toe at the next tick if its normal force would reach zero during it.
-
-        The force at the end of the next tick is predicted as this tick's plus two ticks of drift
-        (N). A take-off by the controller happens at a tick's start, where the torque steps, so
-        the toe leaves with its force in the cone instead of sliding in its last instants.
-        """
-        end = self.phases[tr.k].end
-        if end.kind != "take_off" or mode.unloading is None:
-            return
-        iz = 2 * mode.unloading + 1
-        if f[iz] + 2.0 * drift[iz] <= self.gains.lift_force:
-            self._lift_at = (tr.step, tr.k)
 
     def _set_lift_rows(self, mode: _ModeQP, lifting: list[int], M: np.ndarray, rhs: np.ndarray,
                        contacts: frozenset[str], latched: frozenset[str]) -> None:
@@ -408,12 +441,14 @@ class WholeBodyController:
         there is affine in the torque, f = F tau + f0, from the held KKT system
         (M qdd = S^T tau + J^T f + rhs, J qdd = -Jdot v, rhs = f_spring - h, N m). The force row
         asks f_z <= -lift_force (N): the held toe would pull, so it leaves at the tick's start;
-        the acceleration row keeps the free toe's vertical acceleration >= 0 (m/s^2), so it rises.
+        the acceleration row keeps the free toe's vertical acceleration >= lift_acceleration (m/s^2),
+        so it rises.
         """
         r0, nv = mode.lift_rows, self.bm.nv
-        mode.C[r0:] = 0.0
-        mode.l[r0:] = -_INF
-        mode.u[r0:] = _INF
+        rows = slice(r0, mode.event_rows)
+        mode.C[rows] = 0.0
+        mode.l[rows] = -_INF
+        mode.u[rows] = _INF
         mode.lifting = bool(lifting)
         if not lifting:
             return
@@ -428,7 +463,59 @@ class WholeBodyController:
             mode.u[r] = -self.gains.lift_force - f0[iz]
             fid = mode.swing_fids[j]
             mode.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
-            mode.l[r + 1] = -pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+            mode.l[r + 1] = self.gains.lift_acceleration - pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+
+    def _event_time(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray) -> float:
+        """s until the phase's ending event at the current rates: the target joint reaching its stop,
+        or the swing toe reaching z = 0 (flat ground; the controller does not know the terrain)."""
+        end = mode.phase.end
+        if end.kind == "touch_down":
+            fid = self.bm.toe_frame[end.target]
+            gap = float(self.data.oMf[fid].translation[2])
+            rate = float(pin.getFrameVelocity(self.bm.model, self.data, fid, _LWA).linear[2])
+        else:
+            i = self.bm.idx(end.target)
+            gap, rate = float(q[i] - self.bm.lower_limit[i]), float(v[i])
+        return gap / -rate if rate < 0.0 else _INF
+
+    def _set_event_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, on: bool) -> None:
+        """Friction cone of the forces after the phase's ending event, under this tick's torque (or off).
+
+        The event may fall inside the tick, and the torque is held through it: the forces of the
+        next constraint set, at the post-impact velocity of the event's plastic map, are affine in
+        the torque (:func:`held_force_map`); each toe of that set gets f_z >= 0 and
+        |f_x| <= (mu - margin) f_z (N).
+        """
+        r0, r1 = mode.event_rows, mode.n_in
+        mode.C[r0:r1] = 0.0
+        mode.l[r0:r1] = -_INF
+        mode.u[r0:r1] = _INF
+        mode.event_on = on
+        if not on:
+            return
+        bm, d2, nv = self.bm, self.data2, self.bm.nv
+        try:
+            v_plus = impact_map(bm, d2, q, v, mode.impact_set).v_plus
+        except SingularConstraintError:
+            mode.event_on = False
+            return
+        pin.forwardKinematics(bm.model, d2, q, v_plus, self._zero)
+        pin.computeJointJacobians(bm.model, d2, q)
+        pin.updateFramePlacements(bm.model, d2)
+        rhs = bm.spring_force(q, v_plus) - pin.nonLinearEffects(bm.model, d2, q, v_plus)
+        post = mode.post_set
+        F, f0 = held_force_map(M, constraint_jacobian(bm, d2, post), constraint_drift(bm, d2, post), rhs,
+                               mode.motor_idx[mode.post_cols])
+        mu = bm.friction - self.gains.friction_margin
+        cols = nv + mode.post_cols
+        for c in range(len(post.contacts)):
+            ix, iz, r = 2 * c, 2 * c + 1, r0 + 3 * c
+            mode.C[r, cols] = F[iz]
+            mode.l[r] = -f0[iz]
+            mode.C[r + 1, cols] = F[ix] - mu * F[iz]
+            mode.u[r + 1] = -(f0[ix] - mu * f0[iz])
+            mode.C[r + 2, cols] = F[ix] + mu * F[iz]
+            mode.l[r + 2] = -(f0[ix] + mu * f0[iz])
 
     def __call__(self, meas) -> np.ndarray:
         """``compute`` on a :class:`biped.dynamics.plant.Measurement`."""
