@@ -90,6 +90,7 @@ class TickInfo:
     iterations: int
     q_ref: np.ndarray  # canonical reference with the stance-toe offset applied
     forces: np.ndarray  # QP constraint forces of the mode (N, N m); empty on a fallback
+    margins: int = 2  # margins the applied solution kept: 2 all, 1 without the next mode's cone, 0 none
 
 
 def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndarray,
@@ -371,7 +372,7 @@ class WholeBodyController:
         out = tau[self.P] if odd else tau
         self.last_tau = out
         self.info = TickInfo(k, tr.step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
-                             int(res.info.iter), q_ref, x[f0:].copy())
+                             int(res.info.iter), q_ref, x[f0:].copy(), margins)
         return out
 
     def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:

@@ -4,7 +4,7 @@ fault injection in the loop, the run record and the command's errors."""
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -21,7 +21,7 @@ SUMMARY_KEYS = {"steps_completed", "fell", "tick_us_p50", "tick_us_p99", "qp_sol
                 "max_friction_ratio", "cot", "deadline_misses"}
 
 
-@lru_cache(maxsize=None)
+@cache
 def nominal_run():
     return run_tracking(read_gait(GAIT), TrackOptions(steps=3))
 
@@ -73,3 +73,29 @@ def test_track_command_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert "mass scale" in err and "Traceback" not in err
     assert main(["track", "-m", "semi_compass", "--gait", str(GAIT), "--out", str(tmp_path / "x.json")]) == 2
     assert "kneed gait" in capsys.readouterr().err
+
+
+def _walks(mechanism: str, steps: int) -> dict:
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / f"{mechanism}.json")
+    s = run_tracking(gait, TrackOptions(steps=steps))["summary"]
+    assert s["steps_completed"] == steps and not s["fell"], s["failure"]
+    assert s["max_friction_ratio"] <= s["friction"]
+    return s
+
+
+def test_tracked_semi_telescopic_gait_takes_off_on_the_controllers_lift():
+    """Its rigid rear leg unloads at ~2500 N/s: the controller lifts the toe itself, at a tick's start
+    (where the torque steps), instead of letting it leave the cone in its last instants."""
+    rec = run_tracking(read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json"),
+                       TrackOptions(steps=2))
+    s = rec["summary"]
+    assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
+    take_offs = [e["t"] for e in rec["events"] if e["kind"] == "take_off"]
+    assert len(take_offs) == 2
+    dt = rec["options"]["control_dt"]
+    assert all(abs(t / dt - round(t / dt)) < 1e-6 for t in take_offs)
+
+
+@pytest.mark.slow
+def test_tracked_springy_shin_gait_walks_several_steps():
+    _walks("springy_shin", 4)

@@ -14,12 +14,14 @@ from functools import cache
 import numpy as np
 import pinocchio as pin
 import pytest
-from states import DS_JOINTS, JOINTS, all_phases, double_support_state, model, phase_id, single_support_state
+from states import (DS_JOINTS, JOINTS, all_phases, double_support_state, model, phase_id, single_support_state,
+                    touch_down_state)
 
 from biped.control.gaitfile import Gait, GaitPhase
-from biped.control.reference import GaitReference
+from biped.control.reference import GaitReference, PhaseTracker
 from biped.control.wbc import WBCGains, WholeBodyController
 from biped.dynamics.constraints import constraint_jacobian
+from biped.dynamics.impact import impact_map
 from biped.dynamics.phase import forward_dynamics
 
 PHASES = all_phases()
@@ -150,3 +152,103 @@ def test_non_finite_measurement_ends_in_the_fallback():
     tau = ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
     assert not ctrl.info.ok and ctrl.statuses == {"non-finite measurement": 1}
     assert np.all(tau == 0.0)
+
+
+# ---- the controller-driven take-off, the look-ahead cone and the next mode's cone ----------------
+LIFT_CASES = [("kneed", 0), ("springy_shin", 0)]  # semi_telescopic: two hip motors cannot pull a half-loaded toe
+
+
+@pytest.mark.parametrize("name,k", LIFT_CASES)
+def test_a_toe_the_controller_lifts_pulls_in_the_held_dynamics_and_rises_when_free(name, k):
+    """The tracker is in single support while both switches still show the toes down (the controller
+    ended the double support): under the QP's torque the plant's held dynamics (every sensed contact
+    and latch) pull the swing toe, so it leaves at once, and free it accelerates upwards."""
+    bm = model(name)
+    ds = next(p for p in bm.mechanism.phases if p.end.kind == "take_off")  # toe_left unloads
+    ctrl = controller_in_phase(name, k)
+    g = ctrl.gains
+    rng = np.random.default_rng(11)
+    data = bm.create_data()
+    # the next step's names: the unloading toe is its swing toe_right
+    held_set = ds.constraints.swapped()
+    for _ in range(3):
+        q, v = double_support_state(bm, ds.constraints, joints={j: x + rng.uniform(-0.02, 0.02) for j, x in DS_JOINTS.items()})
+        q, v = bm.swap_state(q, v)
+        if not (np.all(q >= bm.lower_limit) and np.all(q <= bm.upper_limit)):
+            continue
+        tau = ctrl.compute(0.0, q, v, frozenset(held_set.contacts), frozenset(held_set.locked))
+        assert ctrl.info.ok, ctrl.info.status
+        held = forward_dynamics(bm, data, q, v, tau, held_set)
+        i = 2 * held_set.contacts.index("toe_right") + 1
+        assert held.forces[i] <= -g.lift_force + 1e-6
+        mode = ctrl._prev[0]
+        qdd = mode.qp.results.x[: bm.nv]
+        pin.forwardKinematics(bm.model, data, q, v, np.zeros(bm.nv))
+        pin.computeJointJacobians(bm.model, data, q)
+        pin.updateFramePlacements(bm.model, data)
+        fid = bm.toe_frame["toe_right"]
+        az = pin.getFrameJacobian(bm.model, data, fid, pin.LOCAL_WORLD_ALIGNED)[2] @ qdd \
+            + pin.getFrameClassicalAcceleration(bm.model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear[2]
+        assert az >= g.lift_acceleration - 1e-6
+
+
+@pytest.mark.parametrize("name", ["kneed", "springy_shin"])
+def test_the_cone_holds_at_the_tick_end_for_the_drift_of_the_last_tick(name):
+    """Second tick in the same mode: its forces plus the drift the last tick's torque showed (forces
+    at the new state under the old torque, minus the old forces) stay in the cone."""
+    bm = model(name)
+    k = 0
+    cset = bm.mechanism.phases[k].constraints
+    ctrl = controller_in_phase(name, k)
+    mu = bm.friction - ctrl.gains.friction_margin
+    data = bm.create_data()
+    q, v = random_state(bm, k, np.random.default_rng(5))
+    sensed = frozenset(cset.contacts), frozenset(cset.locked)
+    tau1 = ctrl.compute(0.0, q, v, *sensed)
+    f1 = ctrl.info.forces
+    acc = forward_dynamics(bm, data, q, v, tau1, cset)
+    dt = ctrl.control_dt
+    q2, v2 = q + v * dt + 0.5 * acc.qdd * dt * dt, v + acc.qdd * dt
+    ctrl.compute(dt, q2, v2, *sensed)
+    assert ctrl.info.ok and ctrl.info.margins >= 1
+    drift = forward_dynamics(bm, data, q2, v2, tau1, cset).forces - f1
+    f = ctrl.info.forces + ctrl.gains.cone_lookahead * drift
+    for c in range(len(cset.contacts)):
+        assert abs(f[2 * c]) <= mu * f[2 * c + 1] + 1e-6
+
+
+def test_a_touch_down_within_the_tick_keeps_the_next_modes_cone():
+    """kneed at touch-down (swing toe at z = 0 moving down): the torque also keeps both toes' forces of
+    the double support, after the plastic impact, inside the cone."""
+    bm = model("kneed")
+    k = 0
+    ctrl = controller_in_phase("kneed", k)
+    q, v = touch_down_state(bm, k)
+    cset = bm.mechanism.phases[k].constraints
+    tau = ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
+    assert ctrl.info.ok and ctrl.info.margins == 2, ctrl.info
+    data = bm.create_data()
+    post = bm.mechanism.next_constraints(k)
+    v_plus = impact_map(bm, data, q, v, bm.mechanism.impact_constraints(k)).v_plus
+    f = forward_dynamics(bm, data, q, v_plus, tau, post).forces
+    mu = bm.friction - ctrl.gains.friction_margin
+    for c in range(len(post.contacts)):
+        assert f[2 * c + 1] >= -1e-6 and abs(f[2 * c]) <= mu * f[2 * c + 1] + 1e-6
+
+
+def test_phase_ends_need_their_target_seen_not_there_first():
+    """semi_telescopic: the controller ends the rear-stop double support on the clock; in the next
+    step's first phase the swing knee (the old rear knee) is still latched and the swing toe still
+    down, which end nothing; the knee's lock counts once the latch was seen open."""
+    bm = model("semi_telescopic")
+    tr = PhaseTracker(bm, constant_reference("semi_telescopic"), k=3)
+    down, locked = frozenset({"toe_left", "toe_right"}), frozenset({"knee_left", "knee_right", "shin_left"})
+    tr.update(1.0, down, locked)  # the reference's 0.01 s double support has run out
+    assert (tr.step, tr.k) == (1, 0) and tr.transitions[-1][3] == "reference"
+    tr.update(1.001, down, locked)
+    assert (tr.step, tr.k) == (1, 0)
+    # step 1 is relabelled: the swing knee is the physical knee_left
+    tr.update(1.002, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left"}))
+    assert (tr.step, tr.k) == (1, 0)
+    tr.update(1.1, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left", "knee_left"}))
+    assert (tr.step, tr.k) == (1, 1) and tr.transitions[-1][3] == "latch"
