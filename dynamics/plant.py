@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -112,6 +113,14 @@ class PlantFlag:
     phase: str
     name: str
     message: str
+
+
+_SIDE = re.compile(r"\b([a-z]+)_(left|right)\b")
+
+
+def swap_sides(text: str) -> str:
+    """The text with every ``name_left`` / ``name_right`` relabelled (guard names and messages are canonical)."""
+    return _SIDE.sub(lambda m: f"{m.group(1)}_{'right' if m.group(2) == 'left' else 'left'}", text)
 
 
 def scaled_params(params: RobotParams, mass_scale: float) -> RobotParams:
@@ -386,7 +395,7 @@ class Plant:
                 self._fail(f"stub:{self._name(end.target)}", f"{self._name(end.target)} hit the edge of the ground step")
                 return True
         if hit.kind == "flag":
-            self._fail(hit.name, hit.message)
+            self._fail_canonical(hit.name, hit.message)
         elif hit.kind == "end":
             self._end_phase()
         else:
@@ -419,6 +428,12 @@ class Plant:
     def _fail(self, name: str, message: str) -> None:
         self.failed = PlantFlag(self.t, self.step, self.phase.name, name, message)
 
+    def _fail_canonical(self, name: str, message: str) -> None:
+        """A failure whose name and message use the step's canonical names: recorded in physical ones."""
+        if self.step % 2:
+            name, message = swap_sides(name), swap_sides(message)
+        self._fail(name, message)
+
     def _record(self, kind, target, after, impulse, rows, loss) -> PlantEvent:
         def row(r):
             name, dot, axis = r.partition(".")
@@ -438,7 +453,7 @@ class Plant:
         except (ImpactError, SingularConstraintError) as exc:
             released = self._released_touch_down(q, v) if self.opts.release_pulling_toe else None
             if released is None:
-                self._fail(f"impact:{phase.end.kind}", str(exc))
+                self._fail_canonical(f"impact:{phase.end.kind}", str(exc))
             return
         after = mech.phases[(self.k + 1) % len(mech.phases)].name
         if res is None:
@@ -505,7 +520,7 @@ class Plant:
             try:
                 res = lock_map(self.bm, self.data, q, v, cset, joint)
             except (ImpactError, SingularConstraintError) as exc:
-                self._fail(f"impact:stop:{joint}", str(exc))
+                self._fail_canonical(f"impact:stop:{joint}", str(exc))
                 return
             self._x[n: 2 * n] = res.v_plus
             self.held = self.held + (joint,)

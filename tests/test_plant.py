@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,7 @@ GAIT = Path(__file__).resolve().parent / "data" / "kneed_gait_session1.json"
 DT = 1e-3  # s, control period of the zero-order hold
 
 
-@lru_cache(maxsize=None)
+@cache
 def zoh_ticks():
     """The kneed gait's torque sampled at each 1 ms tick (the zero-order hold a controller would apply)."""
     g = read_gait(GAIT)
@@ -40,7 +40,7 @@ def test_plant_matches_the_simulator_under_a_zero_order_hold_torque():
     g, ticks = zoh_ticks()
     bm = model("kneed")
     q0, v0 = g.phases[0].q[0], g.phases[0].v[0]
-    res = simulate(bm, q0, v0, lambda t, q, v, ph, st: ticks[min(int(math.floor(t / DT + 1e-9)), len(ticks) - 1)])
+    res = simulate(bm, q0, v0, lambda t, q, v, ph, st: ticks[min(math.floor(t / DT + 1e-9), len(ticks) - 1)])
     plant = Plant(bm, q0, v0, PlantOptions(release_pulling_toe=False))
     for k in range(len(ticks)):
         plant.advance(ticks[k], DT)
@@ -145,3 +145,12 @@ def test_a_passive_robot_falls_and_the_plant_reports_it():
     assert plant.failed is not None
     t = plant.t
     assert plant.advance(np.zeros(bm.nv), DT) == [] and plant.t == t
+
+
+def test_failure_texts_are_relabelled_to_physical_names():
+    from biped.dynamics.plant import swap_sides
+
+    assert swap_sides("slip:toe_left") == "slip:toe_right"
+    assert swap_sides("touch-down of toe_right needs a pulling impulse on toe_left, knee_left") == \
+        "touch-down of toe_left needs a pulling impulse on toe_right, knee_right"
+    assert swap_sides("hip fell below 0.2 m") == "hip fell below 0.2 m"
