@@ -8,7 +8,8 @@ For every mechanism and phase, at a generic state, prints the median time (us) o
 - ``forward_dynamics``: our constrained KKT dynamics with ground forces (biped.dynamics.phase);
 - ``impact_map``: our plastic impact map onto the phase's constraint set;
 
-and the wall time of the hybrid simulation of one demonstration step.
+and the wall time of the hybrid simulation of one step: the demonstration step and the
+open-loop replay of the committed gait (run from the repository root).
 
 Run:  python bench/bench_dynamics.py [--repeat N]
 """
@@ -19,6 +20,7 @@ import argparse
 import platform
 import time
 import timeit
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -75,15 +77,21 @@ def main() -> None:
     from biped.control.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.simulate import simulate
 
-    print(f"{'mechanism':<16} {'demo step sim (s wall)':>22} {'sim time (s)':>12} {'events':>7} {'completed':>9}")
+    from biped.control.gait_replay import GaitReplay
+    from biped.control.gaitfile import read_gait
+
+    print(f"{'mechanism':<16} {'step':<27} {'wall (s)':>9} {'sim time (s)':>12} {'events':>7} {'completed':>9}")
     for mech in MECHANISMS:
         bm = load_model(mech)
-        ctl = KeyframePD(bm, load_demo_step(bm))
-        q0, v0 = ctl.initial_state()
-        t0 = time.perf_counter()
-        res = simulate(bm, q0, v0, ctl, steps=1)
-        wall = time.perf_counter() - t0
-        print(f"{mech:<16} {wall:>22.3f} {res.t_end:>12.3f} {len(res.events):>7} {res.steps_completed:>9}")
+        runs = [("demo step (PD)", KeyframePD(bm, load_demo_step(bm)))]
+        if Path(f"gaits/{mech}.json").is_file():
+            runs.append((f"gaits/{mech}.json", GaitReplay(bm, read_gait(f"gaits/{mech}.json"))))
+        for label, ctl in runs:
+            q0, v0 = ctl.initial_state()
+            t0 = time.perf_counter()
+            res = simulate(bm, q0, v0, ctl, steps=1)
+            wall = time.perf_counter() - t0
+            print(f"{mech:<16} {label:<27} {wall:>9.3f} {res.t_end:>12.3f} {len(res.events):>7} {res.steps_completed:>9}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 #!/bin/sh
-# Regenerate the optimal gaits, gaits/<mechanism>.json: kneed and semi_compass from cold starts,
-# the springy mechanisms from seeds in gaits/seeds/. Each line is the command that wrote the
+# Regenerate the optimal gaits, gaits/<mechanism>.json: kneed, semi_compass and springy_shin from
+# cold starts, semi_telescopic from a seed in gaits/seeds/. Each line is the command that wrote the
 # committed file; its options are also recorded in the file ("options"). The kneed and
 # semi_compass files were written by their lines at commit e0d5b2d; the NLP has since gained
 # interior rate rows and lift-off toe rows, and the same lines now give kneed COT 0.0823 (the
@@ -12,8 +12,8 @@ biped optimize --mechanism semi_compass
 # seed: a semi_telescopic optimum of an earlier NLP version (README, "Gait optimization")
 biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic.json
 # the current NLP's kneed optimum (see README: gaits/kneed.json was written by the line above at
-# an earlier version of the NLP), the seed of springy_shin
+# an earlier version of the NLP)
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4 --out gaits/seeds/kneed.json
-# --error-tol 1e-10 doubles the refine's RK4 substeps to 32 (error 4e-9 at 8, 2.6e-10 at 16): the
-# gait is then accurate enough to replay its whole open-loop unstable step (README)
-biped optimize --mechanism springy_shin --warm-start gaits/seeds/kneed.json --error-tol 1e-10
+# cold start; --error-tol 1e-10 doubles the refine's RK4 substeps to 16 (error 3.8e-10 at 8,
+# 2.5e-11 at 16): accurate enough to replay the whole open-loop unstable step (README)
+biped optimize --mechanism springy_shin --error-tol 1e-10
