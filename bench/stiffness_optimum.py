@@ -2,8 +2,9 @@
 
 For each springy mechanism M this runs three ``biped optimize`` commands, one after the other:
 
-1. ``coopt``: from the committed gait (k = 2000 N/m, the robot's own), the staged solve with the
-   spring stiffness k (shared by both legs) one more NLP variable within the bounds::
+1. ``coopt``: from the committed gait (k = 2000 N/m, the robot's own; ``--start-dir`` for other
+   start gaits), the staged solve with the spring stiffness k (shared by both legs) one more NLP
+   variable within the bounds::
 
        biped optimize --mechanism M --warm-start gaits/M.json --optimize-stiffness 500:8000 \\
            --out OUT/M.json --checkpoint-dir OUT/.checkpoints
@@ -24,12 +25,16 @@ For each springy mechanism M this runs three ``biped optimize`` commands, one af
 It writes ``OUT/stiffness_optimum.{csv,md,json}``: per mechanism and run the stiffness (N/m), the
 exact COT of the exported gait's samples, its periodicity error, 20 ms re-simulation error, the
 largest path-constraint violation on its samples, wall time and IPOPT iterations, beside the
-committed gait's. Each run's output is kept in its ``.log`` beside its gait file. A run that
+start gait's. Each run's output is kept in its ``.log`` beside its gait file. A run that
 fails is kept in the table with its status and the last stage line of its log (how far it got),
 never dropped. A gait file that already exists in OUT is not recomputed; an interrupted run
 resumes from its checkpoints.
 
 Run (from the repository root):  python bench/stiffness_optimum.py [--out DIR] [--bounds 500:8000]
+[--start-dir DIR]. The optimum is local and depends on the start: from the springy_shin gait of
+commit b2da531 (``mkdir -p /tmp/b2 && git show b2da531:gaits/springy_shin.json >
+/tmp/b2/springy_shin.json``, then ``--start-dir /tmp/b2 --mechanisms springy_shin``) it is another
+one than from the current committed gait (README, "Co-optimizing the spring stiffness").
 """
 
 from __future__ import annotations
@@ -47,8 +52,9 @@ FIELDS = ("mechanism", "run", "status", "stiffness", "cot", "error", "resim_posi
           "worst_path", "stride", "period", "wall_time", "iterations", "command", "note")
 
 
-def commands(mechanism: str, out: Path, bounds: str) -> list[tuple[str, Path, list[str]]]:
-    """(run name, gait file, ``biped optimize`` arguments) of the three runs, in order."""
+def commands(mechanism: str, out: Path, bounds: str, start: Path) -> list[tuple[str, Path, list[str]]]:
+    """(run name, gait file, ``biped optimize`` arguments) of the three runs, in order; the first
+    starts from ``start`` (a gait file of the mechanism)."""
     coopt = out / f"{mechanism}.json"
 
     def sub(name: str) -> tuple[Path, list[str]]:
@@ -59,7 +65,7 @@ def commands(mechanism: str, out: Path, bounds: str) -> list[tuple[str, Path, li
     same, same_io = sub("fixed2000_direct")
     base = ["optimize", "--mechanism", mechanism]
     return [
-        ("coopt", coopt, base + ["--warm-start", f"gaits/{mechanism}.json", "--optimize-stiffness", bounds,
+        ("coopt", coopt, base + ["--warm-start", str(start), "--optimize-stiffness", bounds,
                                  "--out", str(coopt), "--checkpoint-dir", str(out / ".checkpoints")]),
         ("refine16", r16, base + ["--warm-start", str(coopt), "--optimize-stiffness", bounds, "--stages", "refine",
                                   "--substeps", "16"] + r16_io),
@@ -102,10 +108,10 @@ def figures(path: Path) -> dict:
             "iterations": g.extra.get("iterations")}
 
 
-def run(mechanism: str, out: Path, bounds: str) -> list[dict]:
-    rows = [{"mechanism": mechanism, "run": "committed", "status": "converged", "command": "scripts/make_gaits.sh",
-             **figures(Path(f"gaits/{mechanism}.json"))}]
-    for name, gait, args in commands(mechanism, out, bounds):
+def run(mechanism: str, out: Path, bounds: str, start_dir: Path) -> list[dict]:
+    start = start_dir / f"{mechanism}.json"
+    rows = [{"mechanism": mechanism, "run": "start", "status": "converged", "command": str(start), **figures(start)}]
+    for name, gait, args in commands(mechanism, out, bounds, start):
         rc, note = solve(args, gait)
         row = {"mechanism": mechanism, "run": name, "command": "biped " + " ".join(args)}
         if rc != 0:
@@ -144,10 +150,11 @@ def main() -> int:
     ap.add_argument("--out", default="bench/stiffness_optimum", help="output folder (default %(default)s)")
     ap.add_argument("--bounds", default="500:8000", help="stiffness bounds LO:HI, N/m (default %(default)s)")
     ap.add_argument("--mechanisms", default=",".join(SPRINGY), help="comma-separated (default %(default)s)")
+    ap.add_argument("--start-dir", default="gaits", help="folder of the start gaits <mechanism>.json (default %(default)s)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds)]
+    rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds, Path(args.start_dir))]
     write_tables(rows, out)
     print((out / "stiffness_optimum.md").read_text())
     return 0 if all(r["status"] == "converged" for r in rows) else 1

@@ -41,3 +41,27 @@ def test_a_checkpoint_is_resumed_only_by_the_nlp_of_its_stiffness(tmp_path):
     other = GaitNLP(model_with_stiffness(bm, 3000.0), opts)
     save_checkpoint(path, z[: fixed.n], fixed)
     assert load_checkpoint(path, fixed) is not None and load_checkpoint(path, other) is None
+
+
+@pytest.mark.slow
+def test_co_optimizing_the_stiffness_from_the_committed_gait_converges_and_exports_it(tmp_path):
+    """The staged solve with the stiffness free (semi_telescopic, ~3 min): it converges, k stays
+    within its bounds, and the exported file records k and is the dynamics of that k."""
+    from biped.control.export import export_gait
+    from biped.control.gait_check import resimulation_error
+    from biped.control.gaitfile import read_gait
+    from biped.control.initial_guess import guess_from_gait
+    from biped.control.optimize import DEFAULT_STAGES, optimize_gait
+
+    bm = load_model("semi_telescopic")
+    opts = TranscriptionOptions(segments=10, stiffness_bounds=(500.0, 8000.0))
+    first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=0.0, torque_weight=1e-2, substeps=3))
+    z0 = first.with_slacks(guess_from_gait(first, read_gait("gaits/semi_telescopic.json")))
+    nlp, z, res = optimize_gait(bm, opts, stages=DEFAULT_STAGES, z0=z0, checkpoint_dir=tmp_path, progress=None)
+    k = nlp.stiffness(z)
+    assert res[-1].success and res[-1].violation < 1e-8
+    assert 500.0 <= k <= 8000.0
+    g, _ = export_gait(nlp, z, "robots/urdf/semi_telescopic.urdf")
+    assert [s["stiffness"] for s in g.springs] == [k, k]
+    err = resimulation_error(bm, g, every=100)  # run on the file's k, not the model's 2000 N/m
+    assert err.position < 1e-4 and err.velocity < 1e-3
