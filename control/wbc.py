@@ -67,6 +67,8 @@ class WBCGains:
     limit_rate: float = 200.0  # 1/s, knee range barrier (40/s would stop the gaits' fast swing-knee extensions)
     eps_abs: float = 1e-9  # ProxQP absolute tolerance (the dynamics equality holds to this)
     max_iter: int = 300
+    impulse_margin: float = 0.02  # the touch-down impulse keeps |L_x| <= (mu - this) L_z (the gaits touch down near mu)
+    impulse_horizon: float = 0.0  # s: this close to a predicted touch-down its impulse is kept in the cone (0: off)
     event_horizon: float = 1e-3  # s: a tick whose phase end is predicted this close also keeps the next mode's cone
     cone_lookahead: float = 1.0  # ticks: the cone also holds for the forces drifted this many ticks ahead
     lift_force: float = 0.5  # N, the pull a toe the controller lifts must get in the held dynamics (it leaves at once)
@@ -90,7 +92,7 @@ class TickInfo:
     iterations: int
     q_ref: np.ndarray  # canonical reference with the stance-toe offset applied
     forces: np.ndarray  # QP constraint forces of the mode (N, N m); empty on a fallback
-    margins: int = 2  # margins the applied solution kept: 2 all, 1 without the next mode's cone, 0 none
+    margins: int = 3  # margins the solution kept: 3 all, 2 not the impulse cone, 1 nor the next mode's cone, 0 none
 
 
 def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndarray,
@@ -143,7 +145,14 @@ class _ModeQP:
             n_post = 3 * len(self.post_set.contacts)
         else:
             self.post_set, n_post = None, 0
-        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes) + n_post
+        # a touch-down's plastic impulse, predicted from the toe velocity at the contact: three cone
+        # rows for the new toe, a no-pull row for each toe the impact holds
+        if end.kind == "touch_down":
+            self.new_toe = self.impact_set.contacts.index(end.target)
+            n_imp = 3 + len(self.impact_set.contacts) - 1
+        else:
+            self.new_toe, n_imp = None, 0
+        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes) + n_post + n_imp
         self.n_in = n_in
         # equality A x = b; the -S^T block and the lock rows are constant
         self.A = np.zeros((self.neq, n))
@@ -184,6 +193,10 @@ class _ModeQP:
         self.lifting = False  # lift rows set at the last update
         self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
         self.event_on = False  # post-event rows set at the last update
+        self.impulse_rows = self.event_rows + n_post
+        self.impulse_on = False  # touch-down impulse rows set at the last update
+        self.rows_off(self.lift_rows, n_in)
+
         # cost: constant diagonal Hessian
         w = np.empty(nv)
         for i, jn in enumerate(bm.joint_names):
@@ -199,6 +212,13 @@ class _ModeQP:
         s.verbose = False
         s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.initialized = False
+
+    def rows_off(self, r0: int, r1: int) -> None:
+        """Inactive optional rows: unbounded, on a unit row (an all-zero row upsets the solver's scaling)."""
+        self.C[r0:r1] = 0.0
+        self.C[r0:r1, 0] = 1.0
+        self.l[r0:r1] = -_INF
+        self.u[r0:r1] = _INF
 
 
 class WholeBodyController:
@@ -245,17 +265,17 @@ class WholeBodyController:
         t_in = time.perf_counter()
         tr = self.tracker
         tr.update(t, contacts, latched)
-        out = self._tick(t_in, t, q, v, contacts, latched, margins=2)
+        out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
         if self._nearly_unloaded(tr) and self.info.status != "non-finite measurement":
             # the unloading toe is (nearly) unloaded, or cannot stay in the cone through the tick while
             # it is light: the controller lifts it now, at the tick's start, where the torque steps
             if not self.info.ok:
                 self._uncount(self.info.status)
             tr.advance(t, "unloaded")
-            out = self._tick(t_in, t, q, v, contacts, latched, margins=2)
-        for level in (1, 0):
-            # the margins cannot all be kept: solve again without the next mode's cone, then also
-            # without the cone's look-ahead and the knee barrier
+            out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
+        for level in (2, 1, 0):
+            # the margins cannot all be kept: solve again without the touch-down impulse's cone, then
+            # also without the next mode's cone, then also without the look-ahead and the knee barrier
             if self.info.ok or self.info.status == "non-finite measurement":
                 break
             self._uncount(self.info.status)
@@ -335,21 +355,27 @@ class WholeBodyController:
         if c_changed:
             self._set_lift_rows(mode, lifting, M, mode.b[:nv], c_sensed, l_sensed)
         if mode.post_set is not None:
-            on = margins == 2 and t_event <= self.gains.event_horizon
+            on = margins >= 2 and t_event <= self.gains.event_horizon
             if on or mode.event_on:
                 self._set_event_rows(mode, q, v, M, on)
                 c_changed = True
+        if mode.new_toe is not None:
+            on = margins == 3 and t_event <= self.gains.impulse_horizon
+            if on or mode.impulse_on:
+                self._set_impulse_rows(mode, v, M, t_event, on)
+                c_changed = True
         A, b = mode.A, mode.b
         qp = mode.qp
-        if not mode.initialized or margins < 2:  # a retry starts afresh: a failed solve leaves no warm start
+        if not mode.initialized or margins < 3:
+            # the first solve, or a retry (a failed solve leaves no warm start): afresh, from the
+            # equality-constrained guess (the guess is chosen at init)
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             qp.init(mode.H, gvec, A, b, mode.C, mode.l, mode.u)
             mode.initialized = True
         elif c_changed:
             qp.update(g=gvec, A=A, b=b, C=mode.C, l=mode.l, u=mode.u, update_preconditioner=False)
         else:
             qp.update(g=gvec, A=A, b=b, l=mode.l, u=mode.u, update_preconditioner=False)
-        if margins < 2:  # nor its iterate
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         t_solve = time.perf_counter()
         qp.solve()
         t_done = time.perf_counter()
@@ -446,10 +472,7 @@ class WholeBodyController:
         so it rises.
         """
         r0, nv = mode.lift_rows, self.bm.nv
-        rows = slice(r0, mode.event_rows)
-        mode.C[rows] = 0.0
-        mode.l[rows] = -_INF
-        mode.u[rows] = _INF
+        mode.rows_off(r0, mode.event_rows)
         mode.lifting = bool(lifting)
         if not lifting:
             return
@@ -460,6 +483,7 @@ class WholeBodyController:
         for j in lifting:
             iz = 2 * held.contacts.index(mode.swing_toes[j]) + 1
             r = r0 + 2 * j
+            mode.C[r: r + 2] = 0.0
             mode.C[r, nv: nv + mode.nm] = F[iz]
             mode.u[r] = -self.gains.lift_force - f0[iz]
             fid = mode.swing_fids[j]
@@ -487,13 +511,12 @@ class WholeBodyController:
         the torque (:func:`held_force_map`); each toe of that set gets f_z >= 0 and
         |f_x| <= (mu - margin) f_z (N).
         """
-        r0, r1 = mode.event_rows, mode.n_in
-        mode.C[r0:r1] = 0.0
-        mode.l[r0:r1] = -_INF
-        mode.u[r0:r1] = _INF
+        r0, r1 = mode.event_rows, mode.impulse_rows
+        mode.rows_off(r0, r1)
         mode.event_on = on
         if not on:
             return
+        mode.C[r0:r1] = 0.0
         bm, d2, nv = self.bm, self.data2, self.bm.nv
         try:
             v_plus = impact_map(bm, d2, q, v, mode.impact_set).v_plus
@@ -517,6 +540,41 @@ class WholeBodyController:
             mode.u[r + 1] = -(f0[ix] - mu * f0[iz])
             mode.C[r + 2, cols] = F[ix] + mu * F[iz]
             mode.l[r + 2] = -(f0[ix] + mu * f0[iz])
+
+    def _set_impulse_rows(self, mode: _ModeQP, v: np.ndarray, M: np.ndarray, t_event: float, on: bool) -> None:
+        """The touch-down's impulse at the predicted contact velocity inside the cone (or the rows off).
+
+        The plastic impact onto the impact set (J, at the current configuration) gives
+        Lambda = -(J M^-1 J^T)^-1 J v- (N s). With v- = v + T qdd, T the predicted time to the contact
+        (at least one tick), Lambda is affine in this tick's accelerations: the new toe's impulse is
+        kept in the cone with the friction margin, and no toe the impact holds is pulled.
+        """
+        r0, r1 = mode.impulse_rows, mode.n_in
+        mode.rows_off(r0, r1)
+        mode.impulse_on = on
+        if not on:
+            return
+        mode.C[r0:r1] = 0.0
+        bm, nv = self.bm, self.bm.nv
+        J = constraint_jacobian(bm, self.data, mode.impact_set)
+        KJ = np.linalg.solve(J @ np.linalg.solve(M, J.T), J)
+        T = max(t_event, self.control_dt)
+        lam0, dlam = -KJ @ v, -T * KJ  # Lambda = lam0 + dlam @ qdd
+        mu = bm.friction - self.gains.impulse_margin
+        n = mode.new_toe
+        ix, iz = 2 * n, 2 * n + 1
+        mode.C[r0, :nv] = dlam[iz]
+        mode.l[r0] = -lam0[iz]
+        mode.C[r0 + 1, :nv] = dlam[ix] - mu * dlam[iz]
+        mode.u[r0 + 1] = -(lam0[ix] - mu * lam0[iz])
+        mode.C[r0 + 2, :nv] = dlam[ix] + mu * dlam[iz]
+        mode.l[r0 + 2] = -(lam0[ix] + mu * lam0[iz])
+        r = r0 + 3
+        for c in range(len(mode.impact_set.contacts)):
+            if c != n:
+                mode.C[r, :nv] = dlam[2 * c + 1]
+                mode.l[r] = -lam0[2 * c + 1]
+                r += 1
 
     def __call__(self, meas) -> np.ndarray:
         """``compute`` on a :class:`biped.dynamics.plant.Measurement`."""

@@ -250,7 +250,8 @@ class Plant:
 
         The velocity jumps as a plastic impact with the generalized impulse ``impulse`` on base_x:
         M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0. A push whose ground impulse would pull a toe
-        or leave the friction cone is a failure (the toe would lift or slide).
+        or leave the friction cone (by more than ``PlantOptions.impulse_tol``) is a failure (the toe
+        would lift or slide).
         """
         if self.failed is not None:
             return None
@@ -265,12 +266,13 @@ class Plant:
         except SingularConstraintError as exc:
             self._fail("push", str(exc))
             return None
+        tol = self.opts.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
         for toe in self._mode.contacts:
             lx, lz = res.toe_impulse(toe)
-            if lz < -1e-12:
+            if lz < -tol:
                 self._fail("push_lift", f"the push needs a pulling ground impulse {lz:.3g} N s on {self._name(toe)}")
                 return None
-            if abs(lx) > bm.friction * lz + 1e-12:
+            if abs(lx) > bm.friction * max(lz, 0.0) + tol:
                 self._fail("push_slip", f"the push needs a ground impulse outside the friction cone on {self._name(toe)} "
                                         f"(|{lx:.3g}| > {bm.friction} x {lz:.3g} N s): the toe would slide")
                 return None

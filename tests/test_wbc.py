@@ -226,7 +226,7 @@ def test_a_touch_down_within_the_tick_keeps_the_next_modes_cone():
     q, v = touch_down_state(bm, k)
     cset = bm.mechanism.phases[k].constraints
     tau = ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
-    assert ctrl.info.ok and ctrl.info.margins == 2, ctrl.info
+    assert ctrl.info.ok and ctrl.info.margins >= 2, ctrl.info
     data = bm.create_data()
     post = bm.mechanism.next_constraints(k)
     v_plus = impact_map(bm, data, q, v, bm.mechanism.impact_constraints(k)).v_plus
