@@ -35,9 +35,31 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--realtime", action="store_true", help="pace the loop at 1 kHz on the wall clock, count deadline misses")
     p.add_argument("--plant-dt", type=float, default=1e-4, help="plant RK4 step, s (default 1e-4)")
+    p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
     p.add_argument("--strict-impacts", action="store_true",
                    help="a touch-down that would pull a held toe is a failure (the simulator's rule) instead of releasing it")
     p.set_defaults(func=cmd_track)
+
+
+def parse_gains(items: list[str]):
+    """``WBCGains`` from ``NAME=VALUE`` strings (each value converted to the field's type)."""
+    import dataclasses
+
+    from biped.control.wbc import WBCGains
+
+    fields = {f.name: f for f in dataclasses.fields(WBCGains)}
+    values = {}
+    for item in items:
+        name, eq, raw = item.partition("=")
+        if not eq or name not in fields:
+            raise ValueError(f"--gain {item!r}: expected NAME=VALUE with NAME one of {', '.join(fields)}")
+        kind = type(getattr(WBCGains(), name))
+        try:
+            values[name] = kind(raw)
+        except ValueError as exc:
+            raise ValueError(f"--gain {item!r}: {name} takes a {kind.__name__}") from exc
+    return WBCGains(**values)
 
 
 def cmd_track(args) -> int:
@@ -54,7 +76,7 @@ def cmd_track(args) -> int:
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
-                        release_pulling_toe=not args.strict_impacts)
+                        release_pulling_toe=not args.strict_impacts, gains=parse_gains(args.gain))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))

@@ -99,3 +99,12 @@ def test_tracked_semi_telescopic_gait_takes_off_on_the_controllers_lift():
 @pytest.mark.slow
 def test_tracked_springy_shin_gait_walks_several_steps():
     _walks("springy_shin", 4)
+
+
+def test_track_command_takes_controller_gains(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--steps", "1", "--gain", "kp=900", "--gain", "kd=60",
+                 "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["options"]["gains"]["kp"] == 900.0
+    assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--gain", "no_such_gain=1", "--out", str(out)]) == 2
+    assert "no_such_gain" in capsys.readouterr().err
