@@ -27,6 +27,8 @@ def register(subparsers) -> None:
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="plant link masses x S (controller unaware)")
     p.add_argument("--push-time", type=float, default=None, metavar="T", help="time of a hip push, s")
     p.add_argument("--push-impulse", type=float, default=0.0, metavar="P", help="horizontal hip impulse, N s (+ forward)")
+    p.add_argument("--push-duration", type=float, default=0.0, metavar="D",
+                   help="s: 0 = an impulse (velocity jump, default); else the force P / D held on the hip for D")
     p.add_argument("--ground-step-x", type=float, default=math.inf, metavar="X", help="the ground changes height beyond x = X, m")
     p.add_argument("--ground-step-height", type=float, default=0.0, metavar="H", help="... by H, m (+ up)")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="std of q measurement noise, m and rad")
@@ -73,6 +75,7 @@ def cmd_track(args) -> int:
     if args.push_time is None and args.push_impulse != 0.0:
         raise ValueError("--push-impulse needs --push-time")
     dist = Disturbances(mass_scale=args.mass_scale, push_time=args.push_time, push_impulse=args.push_impulse,
+                        push_duration=args.push_duration,
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,

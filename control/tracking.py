@@ -43,6 +43,7 @@ class Disturbances:
     mass_scale: float = 1.0  # plant link masses (and inertias) x this; the controller keeps the nominal model
     push_time: float | None = None  # s
     push_impulse: float = 0.0  # N s on the hip, + forward
+    push_duration: float = 0.0  # s: 0 = an impulse (velocity jump); else a force P / duration on the ticks in it
     ground_step_x: float = math.inf  # m
     ground_step_height: float = 0.0  # m, + up
     noise: float = 0.0  # std of the q measurement noise (m, rad)
@@ -61,6 +62,13 @@ class TrackOptions:
     gains: WBCGains = field(default_factory=WBCGains)
 
 
+def push_force(dist: Disturbances, t: float, dt: float) -> float:
+    """N on the hip during the tick starting at t (s): P / duration on the ticks that start inside
+    [push_time, push_time + duration), so a duration of whole ticks delivers exactly P (N s)."""
+    inside = dist.push_time - 1e-12 <= t < dist.push_time + dist.push_duration - 1e-12
+    return dist.push_impulse / (round(dist.push_duration / dt) * dt) if inside else 0.0
+
+
 def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: Disturbances | None = None,
                  params: RobotParams | None = None, progress: Callable[[str], None] | None = None) -> dict:
     """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
@@ -70,6 +78,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         raise ValueError(f"steps must be >= 1, got {opts.steps}")
     if not opts.control_dt > 0 or not opts.plant_dt > 0 or opts.plant_dt > opts.control_dt:
         raise ValueError(f"need 0 < plant dt ({opts.plant_dt}) <= control dt ({opts.control_dt})")
+    if dist.push_duration < 0 or (dist.push_duration > 0 and round(dist.push_duration / opts.control_dt) < 1):
+        raise ValueError(f"push duration must be 0 (an impulse) or at least one tick, got {dist.push_duration} s")
     if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
         raise ValueError("noise must be >= 0")
     params = params if params is not None else load_params()
@@ -99,8 +109,12 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         if plant.failed is not None or plant.step >= opts.steps:
             break
         if not pushed and plant.t >= dist.push_time - 1e-12:
-            plant.push(dist.push_impulse)
-            pushed = True
+            if dist.push_duration > 0.0:
+                plant.set_hip_force(push_force(dist, plant.t, dt))
+                pushed = plant.t >= dist.push_time + dist.push_duration - 1e-12
+            else:
+                plant.push(dist.push_impulse)
+                pushed = True
             if plant.failed is not None:
                 break
         meas = plant.measure()

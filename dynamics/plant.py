@@ -21,7 +21,8 @@ or returns (torques, :class:`Measurement`, events) is in *physical* names.
 
 Disturbances: a plant model with scaled link masses (:func:`plant_model`, the controller keeps
 the nominal one), a horizontal hip push (:meth:`Plant.push`: a velocity jump that keeps the held
-contacts, M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0), and a ground step (:class:`Ground`: toe
+contacts, M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0; or a force held on the hip for a while,
+:meth:`Plant.set_hip_force`), and a ground step (:class:`Ground`: toe
 heights are measured from the ground under the toe). A failure (fall, slip, a pulling toe, a toe
 through the ground, a stubbed step edge, an impossible impact) stops the plant with a
 :class:`PlantFlag`; it never raises.
@@ -183,6 +184,7 @@ class Plant:
         self.events: list[PlantEvent] = []
         self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
         self.max_friction_ratio = 0.0  # largest |f_x| / f_z of a held toe seen so far
+        self.hip_force = 0.0  # N, horizontal force on the hip (+ forward): a push of finite duration
         self._tau_physical = np.zeros(n)  # the held torque, physical names (N m)
         self._tau = np.zeros(n)  # the same in canonical names (before the mode's motor mask)
         self._motor_swap = np.array([bm.motors.index(swap_name(m)) for m in bm.motors], dtype=int)
@@ -244,6 +246,14 @@ class Plant:
             if self.failed is None:
                 self._track_friction()
         return self.events[n_before:]
+
+    def set_hip_force(self, force: float) -> None:
+        """Hold a horizontal force on the hip (N, + forward) from now on, until set again (0 ends it)."""
+        if not math.isfinite(force):
+            raise ValueError(f"hip force must be finite, got {force}")
+        self.hip_force = float(force)
+        if self.failed is None:
+            self._ev_refresh()
 
     def push(self, impulse: float) -> PlantEvent | None:
         """A horizontal impulse on the hip (N s, + forward), keeping the held contacts and locks.
@@ -309,6 +319,8 @@ class Plant:
         bm, n = self.bm, self._n
         q, v = x[:n], x[n: 2 * n]
         tau = self._tau * self._mask
+        if self.hip_force:
+            tau[self._ix] += self.hip_force  # a generalized force on base_x, not motor work
         acc = forward_dynamics(bm, self.data, q, v, tau, self._mode)
         ground = self.opts.ground
         toe_z = {}

@@ -154,3 +154,27 @@ def test_failure_texts_are_relabelled_to_physical_names():
     assert swap_sides("touch-down of toe_right needs a pulling impulse on toe_left, knee_left") == \
         "touch-down of toe_left needs a pulling impulse on toe_right, knee_right"
     assert swap_sides("hip fell below 0.2 m") == "hip fell below 0.2 m"
+
+
+def test_a_hip_force_is_a_generalized_force_on_base_x():
+    from biped.dynamics.phase import forward_dynamics
+
+    g = read_gait(GAIT)
+    bm = model("kneed")
+    q0, v0 = g.phases[0].q[0], g.phases[0].v[0]
+    plant = Plant(bm, q0, v0)
+    plant.set_hip_force(7.5)
+    tau = np.zeros(bm.nv)
+    tau[bm.idx("base_x")] = 7.5
+    acc = forward_dynamics(bm, bm.create_data(), q0, v0, tau, bm.mechanism.phases[0].constraints)
+    assert plant._f0[bm.nv: 2 * bm.nv] == pytest.approx(acc.qdd, abs=1e-9)
+    assert plant.toe_forces()["toe_left"] == pytest.approx(acc.forces[:2], abs=1e-9)
+
+
+def test_a_push_of_whole_ticks_delivers_its_impulse():
+    from biped.control.tracking import Disturbances, push_force
+
+    dist = Disturbances(push_time=0.5, push_impulse=-0.4, push_duration=0.02)
+    ticks = [0.5 + 1e-3 * i for i in range(-5, 40)]
+    assert sum(push_force(dist, t, 1e-3) * 1e-3 for t in ticks) == pytest.approx(-0.4, rel=1e-12)
+    assert push_force(dist, 0.499, 1e-3) == 0.0 and push_force(dist, 0.52, 1e-3) == 0.0
