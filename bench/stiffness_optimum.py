@@ -79,19 +79,27 @@ def last_stage_line(log: str) -> str:
     return lines[-1] if lines else ""
 
 
+def unconverged_stages(log: str) -> str:
+    """The log's lines of intermediate stages that stopped unconverged (the run went on from their
+    iterate, so it exits 0): the figures of such a run are a projection of an unfinished search."""
+    return "; ".join(ln.strip() for ln in log.splitlines() if "stopped unconverged" in ln)
+
+
 def solve(args: list[str], gait: Path) -> tuple[int, str]:
-    """Run one optimization unless its gait file exists; (exit code, last stage line of a failed run's log)."""
-    if gait.is_file():
-        return 0, ""
-    gait.parent.mkdir(parents=True, exist_ok=True)
-    print("biped " + " ".join(args), flush=True)
-    t0 = time.perf_counter()
+    """Run one optimization unless its gait file exists; (exit code, a note: the last stage line of
+    a failed run's log, or the stages that stopped unconverged)."""
     log = gait.with_suffix(".log")
-    with open(log, "w") as fh:  # streamed: the log shows the iterations as they come
-        proc = subprocess.run([sys.executable, "-m", "biped.control.cli", *args], stdout=fh,
-                              stderr=subprocess.STDOUT, check=False)
-    print(f"  exit {proc.returncode} after {time.perf_counter() - t0:.1f} s (log {log})", flush=True)
-    return proc.returncode, last_stage_line(log.read_text()) if proc.returncode else ""
+    if not gait.is_file():
+        gait.parent.mkdir(parents=True, exist_ok=True)
+        print("biped " + " ".join(args), flush=True)
+        t0 = time.perf_counter()
+        with open(log, "w") as fh:  # streamed: the log shows the iterations as they come
+            proc = subprocess.run([sys.executable, "-m", "biped.control.cli", *args], stdout=fh,
+                                  stderr=subprocess.STDOUT, check=False)
+        print(f"  exit {proc.returncode} after {time.perf_counter() - t0:.1f} s (log {log})", flush=True)
+        if proc.returncode:
+            return proc.returncode, last_stage_line(log.read_text())
+    return 0, unconverged_stages(log.read_text()) if log.is_file() else ""
 
 
 def figures(path: Path) -> dict:
@@ -119,7 +127,8 @@ def run(mechanism: str, out: Path, bounds: str, start_dir: Path) -> list[dict]:
             if name == "coopt":  # the others start from its gait
                 break
             continue
-        rows.append({**row, "status": "converged", **figures(gait)})
+        status = "converged" if not note else "converged after an unconverged stage (see note)"
+        rows.append({**row, "status": status, "note": note, **figures(gait)})
     return rows
 
 
@@ -136,13 +145,16 @@ def write_tables(rows: list[dict], out: Path) -> None:
 
     lines = ["| mechanism | run | status | k N/m | exact COT | error | re-sim m, m/s | worst path | wall s | iterations |",
              "|" + "---|" * 10]
+    notes = []
     for r in rows:
         resim = f"{num(r.get('resim_position'), '.1e')}, {num(r.get('resim_velocity'), '.1e')}"
         lines.append(f"| {r['mechanism']} | {r['run']} | {r['status']} | {num(r.get('stiffness'), '.1f')} | "
                      f"{num(r.get('cot'), '.4f')} | {num(r.get('error'), '.1e')} | {resim} | "
                      f"{num(r.get('worst_path'), '.1e')} | {num(r.get('wall_time'), '.0f')} | "
                      f"{num(r.get('iterations'), 'd')} |")
-    (out / "stiffness_optimum.md").write_text("\n".join(lines) + "\n")
+        if r.get("note"):
+            notes.append(f"- {r['mechanism']} {r['run']}: {r['note']}")
+    (out / "stiffness_optimum.md").write_text("\n".join(lines + [""] + notes) + "\n")
 
 
 def main() -> int:
