@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import proxsuite
+from scipy.linalg.lapack import dgesv as _dgesv  # LAPACK directly: numpy's solve costs ~10 us more per call
 
 from biped.control.reference import GaitReference, PhaseTracker
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian
@@ -447,7 +448,9 @@ class WholeBodyController:
             return np.zeros(mode.nf)
         nv, f0 = self.bm.nv, self.bm.nv + mode.nm
         A = mode.A
-        sol = np.linalg.solve(A[:, mode.qf_cols], mode.b - A[:, nv:f0] @ prev[2])
+        _lu, _piv, sol, info = _dgesv(A[:, mode.qf_cols], mode.b - A[:, nv:f0] @ prev[2])
+        if info != 0:
+            return np.zeros(mode.nf)
         return sol[nv:] - prev[3]
 
     def _cone_bounds(self, mode: _ModeQP, drift: np.ndarray) -> None:
