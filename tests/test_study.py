@@ -296,3 +296,14 @@ def test_a_tiny_real_study_on_two_dask_workers_converges_and_resumes(tmp_path):
 def test_solve_point_reports_a_bad_warm_start_as_a_failed_point():
     res = solve_point("semi_compass", PARAMS.as_dict(), 0.6, {"schema": "nonsense"}, {"segments": 2})
     assert res["status"] == "failed" and "GaitFileError" in res["reason"] and res["gait"] is None
+
+
+def test_a_study_seeded_with_a_co_optimized_gait_keeps_its_stiffness_axis():
+    """A seed whose options co-optimized the stiffness does not make every grid point optimize it
+    (the stiffness is the study's axis), and --nlp-option cannot turn it on either."""
+    from biped.control.study_cli import _nlp_options, seed_options
+
+    seed = {"options": {"stiffness_bounds": [500.0, 8000.0], "friction_margin": 0.1}}
+    assert seed_options(seed) == {"friction_margin": 0.1}
+    with pytest.raises(ValueError, match="--nlp-option: expected NAME=VALUE"):
+        _nlp_options(["stiffness_bounds=500"])
