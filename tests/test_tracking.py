@@ -75,9 +75,8 @@ def test_track_command_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert "kneed gait" in capsys.readouterr().err
 
 
-def _walks(mechanism: str, steps: int) -> dict:
-    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / f"{mechanism}.json")
-    s = run_tracking(gait, TrackOptions(steps=steps))["summary"]
+def _walks(path: Path, steps: int) -> dict:
+    s = run_tracking(read_gait(path), TrackOptions(steps=steps))["summary"]
     assert s["steps_completed"] == steps and not s["fell"], s["failure"]
     assert s["max_friction_ratio"] <= s["friction"]
     return s
@@ -97,8 +96,11 @@ def test_tracked_semi_telescopic_gait_takes_off_on_the_controllers_lift():
 
 
 @pytest.mark.slow
-def test_tracked_springy_shin_gait_walks_several_steps():
-    _walks("springy_shin", 4)
+def test_the_seed_kneed_gait_walks_twenty_tracked_steps():
+    """gaits/seeds/kneed.json (the current NLP's kneed optimum) slipped at its first take-off before
+    the controller lifted its toes itself."""
+    s = _walks(Path(__file__).resolve().parents[1] / "gaits" / "seeds" / "kneed.json", 20)
+    assert s["power_ratio"] < 1.2
 
 
 def test_track_command_takes_controller_gains(tmp_path, capsys):
