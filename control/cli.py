@@ -92,9 +92,15 @@ def _cmd_simulate(args) -> int:
     gait = args.gait if args.gait or args.demo is not None else committed_gait(args.mechanism, args.params)
     if gait:
         from biped.control.gait_replay import GaitReplay
-        from biped.control.gaitfile import read_gait
+        from biped.control.gaitfile import model_for_gait, read_gait
 
-        controller = GaitReplay(bm, read_gait(gait))
+        g = read_gait(gait)
+        robot = model_for_gait(bm, g)  # a co-optimized spring stiffness: the robot with the file's k
+        if robot is not bm:
+            print(f"  the file's springs: k = {robot.springs[0].stiffness:.10g} N/m "
+                  f"(the {bm.name} model's: {bm.springs[0].stiffness:.10g} N/m)")
+        bm = robot
+        controller = GaitReplay(bm, g)
         source = f"the first sample of {gait}, replaying its torques open loop"
     else:
         demo = None if args.demo in (None, DEMO_DEFAULT) else args.demo

@@ -94,3 +94,21 @@ def test_simulate_takes_either_a_gait_or_the_demo(capsys):
     with pytest.raises(SystemExit):
         main(["simulate", "--mechanism", "kneed", "--gait", "gaits/kneed.json", "--demo"])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_simulate_replays_a_gait_of_another_stiffness_on_the_files_springs(tmp_path, capsys):
+    """A co-optimized gait records its spring stiffness; `biped simulate --gait` replays it on the
+    robot with the file's k (here the committed gait with k moved by 1e-6 N/m, which still
+    completes the step), and refuses springs that differ in anything else, naming the field."""
+    raw = json.loads(open("gaits/semi_telescopic.json").read())
+    for s in raw["springs"]:
+        s["stiffness"] += 1e-6
+    moved = tmp_path / "k.json"
+    moved.write_text(json.dumps(raw))
+    assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert "the file's springs: k = 2000.000001 N/m" in out and "1 step(s) completed" in out
+    raw["springs"][0]["damping"] += 1.0
+    moved.write_text(json.dumps(raw))
+    assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == 2
+    assert "springs[0].damping" in capsys.readouterr().err
