@@ -5,7 +5,8 @@ Used by ``python bench/table1.py`` (which writes ``bench/table1.md`` and ``.csv`
 Table 1, all at 0.6 m/s), the baseline's figures from ``<baseline_dir>/<mechanism>_progress.json``
 (its best point re-simulated at full accuracy) and ours from ``<gaits>/<mechanism>.json``
 (fields ``cot``, ``error``, ``velocity`` m/s, ``stride`` m, ``period`` s and the phase durations,
-s). A missing file gives :data:`NOT_YET` cells. Nothing here is typed in except the paper's
+s) with its open-loop replay through the hybrid simulator (``biped simulate``: "step completes",
+or the flag that ends it, e.g. an impact whose held toe would be pulled). A missing file gives :data:`NOT_YET` cells. Nothing here is typed in except the paper's
 column and its references.
 """
 
@@ -23,7 +24,7 @@ PAPER = {  # Table 1 of Dadashzadeh et al.: (COT, error), all at 0.6 m/s
 REFERENCES = {"human": 0.3, "ASIMO": 3.2, "Delft": 5.3, "MIT": 10.5}  # COT, the paper's Table 1
 COLUMNS = ("mechanism", "paper COT", "paper error", "baseline COT", "baseline error", "baseline speed m/s",
            "baseline runs", "baseline wall s", "ours COT", "ours error", "ours speed m/s", "ours stride m",
-           "ours period s", "ours phases s")
+           "ours period s", "ours phases s", "ours open-loop replay")
 NOT_YET = "not yet"
 
 
@@ -60,7 +61,25 @@ def ours_row(mech: str, directory: Path) -> dict:
     g = json.loads(path.read_text())
     phases = "; ".join(f"{p['name']} {p['t'][-1] - p['t'][0]:.4f}" for p in g["phases"])
     return {"ours COT": _g(g["cot"]), "ours error": _g(g["error"], ".2e"), "ours speed m/s": _g(g["velocity"], ".3f"),
-            "ours stride m": _g(g["stride"]), "ours period s": _g(g["period"]), "ours phases s": phases}
+            "ours stride m": _g(g["stride"]), "ours period s": _g(g["period"]), "ours phases s": phases,
+            "ours open-loop replay": replay_cell(mech, path)}
+
+
+def replay_cell(mech: str, path: Path) -> str:
+    """The gait file replayed open loop for one step: "step completes" or its first flag."""
+    from biped.control.gait_replay import GaitReplay
+    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.dynamics.model import load_model
+    from biped.dynamics.simulate import simulate
+
+    gait = read_gait(path)
+    bm = model_for_gait(load_model(mech), gait)
+    ctl = GaitReplay(bm, gait)
+    res = simulate(bm, *ctl.initial_state(), ctl, steps=1)
+    if res.steps_completed == 1 and not res.flags:
+        return "step completes"
+    f = res.flags[0]
+    return f"flagged at {f.t:.4f} s: {f.name}"
 
 
 def table(baseline_dir: Path, gaits: Path, run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:

@@ -114,6 +114,10 @@ class TranscriptionOptions:
     release_acceleration: float = 1.0  # rad/s^2, a knee leaving its lock flexes at least this fast
     friction_margin: float = 0.05  # the NLP's cone is mu (1 - margin): room for a replay's drift
     lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above (4 s (1 - s))^2 x this
+    # m, a free spring of a grounded leg stays this far from its hard stop inside a phase (see
+    # GaitNLP.spring_floor): its strike there would jerk the lower shin off the ground. Off (0)
+    # by default: no springy solve with it on converged yet (README, "Gait optimization")
+    spring_margin: float = 0.0
     swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
@@ -245,6 +249,11 @@ class GaitNLP:
                 j = bm.idx(ph.end.target)
                 s = np.arange(1, self.opts.segments) / self.opts.segments
                 lo[X[1:-1, j]] = np.maximum(lo[X[1:-1, j]], self.lock_floor(s))
+            for name in bm.joint_names:  # grounded springs off their stop (0 at pinned ends)
+                if name.startswith("shin_") and name not in ph.locked:
+                    j = bm.idx(name)
+                    floor = self.spring_floor(p, name, np.arange(self.opts.segments + 1) / self.opts.segments)
+                    lo[X[:, j]] = np.where(np.isfinite(lo[X[:, j]]), np.maximum(lo[X[:, j]], floor), lo[X[:, j]])
             for j in prev_locked:
                 jj = j if prev is not None else _swap(j)
                 if jj in bm.index:
@@ -279,6 +288,37 @@ class GaitNLP:
         over a kneed swing (one toe on the ground, swing knee free, not the short shin return)."""
         swing = len(ph.contacts) == 1 and not ph.may_be_empty and "knee_right" not in ph.locked
         return self.opts.swing_clearance * _bump(s) * float(swing)
+
+    def spring_floor(self, p: int, joint: str, s):
+        """m, the least compression of the free spring ``joint`` in phase p at phase fraction s.
+
+        A springy shin whose toe is on the ground must not reach its hard stop inside a phase:
+        the stop strike would jerk the lower shin up, which the ground cannot do (an inadmissible
+        impact: the toe would need a pulling impulse). So its compression stays spring_margin
+        away from the stop, except that the floor rises from 0 where the spring starts at its stop
+        (held there before the phase, e.g. the new leg's at a touch-down) and falls to 0 where the
+        phase ends at that stop (``joint_stop``), quadratically over half the phase either way.
+        0 for a spring whose toe is off the ground (a swing shin may strike its stop freely)."""
+        ph = self.phases[p]
+        s = np.asarray(s, dtype=float)
+        if "toe_" + joint.split("_", 1)[1] not in ph.contacts or joint in ph.locked:
+            return np.zeros_like(s)
+        w = np.ones_like(s)
+        q_prev = self.previous(p)
+        if q_prev >= 0:
+            held_before = self.phases[q_prev].locked + self.bm.mechanism.impact_constraints(q_prev).locked
+        else:
+            last = len(self.phases) - 1
+            held_before = tuple(_swap(j) for j in self.phases[last].locked + self.bm.mechanism.impact_constraints(last).locked)
+        if joint in held_before:
+            w = np.minimum(w, (2.0 * s) ** 2)
+        P = len(self.phases)
+        nxt = self.phases[(p + 1) % P]  # an instant next whose stop event pins this spring
+        pinned_next = self.instant[(p + 1) % P] and nxt.end.kind == "joint_stop" and joint == (
+            nxt.end.target if p + 1 < P else _swap(nxt.end.target))
+        if (ph.end.kind == "joint_stop" and ph.end.target == joint) or pinned_next:
+            w = np.minimum(w, (2.0 * (1.0 - s)) ** 2)
+        return self.opts.spring_margin * np.minimum(w, 1.0)
 
     def lock_floor(self, s):
         """rad, the lowest a knee that locks at its phase's end may be at phase fraction s."""
@@ -620,9 +660,12 @@ class GaitNLP:
                     names += [f"power[{ph.name},{i},{k}].{bm.joint_names[mo]}" for k in range(self.opts.substeps + 1)
                               for mo in self.motor_idx[p]]
                 npow = len(names) - nx
-                lo_inner = np.array([float(self.clearance_floor(ph, (i + (int(nme.split(",")[2].split("]")[0]) + 1)
-                                                                        / self.opts.substeps) / S))
-                                     if nme.endswith("_z") else 0.0 for nme in inner_names])
+                def inner_s(nme, i=i):  # phase fraction of an interior point's row name
+                    return (i + (int(nme.split(",")[2].split("]")[0]) + 1) / self.opts.substeps) / S
+
+                lo_inner = np.array([float(self.clearance_floor(ph, inner_s(nme))) if nme.endswith("_z")
+                                     else float(self.spring_floor(p, nme.split("].")[1][:-len("_stop")], inner_s(nme)))
+                                     if nme.endswith("_stop") else 0.0 for nme in inner_names])
                 lo_rk = np.concatenate([np.zeros(nx + npow), lo_inner])
                 hi_rk = np.concatenate([np.zeros(nx + npow), np.full(len(inner_names), np.inf)])
                 add(names + inner_names, cols, rk, lo_rk, hi_rk)
@@ -718,7 +761,10 @@ class GaitNLP:
                 cset = bm.mechanism.impact_constraints(p)
                 released = [c for c in ph.contacts if c not in cset.contacts] if ev.kind == "touch_down" else []
                 names = []
-                held = cset.contacts if ev.kind == "touch_down" else ()
+                # every toe held through the impact is pushed, not pulled (at a touch-down and at a
+                # knee or spring stop strike alike: a springy shin that reaches its stop extending,
+                # its toe on the ground, would need the ground to pull its lower shin down)
+                held = cset.contacts
                 for toe in held:
                     names.append(f"impulse_z[{ph.name}].{toe}")
                     if ev.kind == "touch_down" and toe == ev.target:
@@ -742,7 +788,9 @@ class GaitNLP:
                     return np.asarray(out)
 
                 lo_adm = np.zeros(len(names))
-                lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.impulse_margin
+                # the margin of a touch-down's held toes (a strike's held toes need only >= 0)
+                if ev.kind == "touch_down":
+                    lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.impulse_margin
                 add(names, xe, adm, lo_adm, np.inf)
             # the next phase starts from the event map of this end state
             if p + 1 < P:

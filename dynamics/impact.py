@@ -128,19 +128,22 @@ def touch_down_map(
 
 def lock_map(
     bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet, joint: str,
-    tol: float = 1e-9,
+    tol: float = 1e-9, impulse_tol: float = 1e-9,
 ) -> ImpactResult:
     """Knee strike or shin stop strike: the joint reaches its lower limit and is held there.
 
     The lock impulse must push the joint back into its range (>= 0); otherwise the joint was not
-    moving into its stop and the event is an :class:`ImpactError`. The stance toe's impulse is not
-    checked here: it is tiny (a light shin or a knee strikes) beside the finite ground force that
-    acts through any real impact's duration, which the rigid impact model leaves out.
+    moving into its stop and the event is an :class:`ImpactError`. Every toe held through the
+    strike must get a non-negative normal impulse (N s, down to ``-impulse_tol``), as at a
+    touch-down: a springy shin that reaches its stop while its toe is on the ground and the leg
+    still extends jerks the lower shin up, and the ground would have to pull it down (an
+    :class:`ImpactError`; the toe would leave the ground at the strike instead).
     """
     res = impact_map(bm, data, q, v_minus, cset)
     lam = res.lock_impulse(joint)
     if lam < -tol:
         raise ImpactError(f"{bm.name}: lock of {joint} needs an impulse out of its stop ({lam:.4g})")
+    _check_contact_impulses(bm, res, cset.contacts, f"lock of {joint}", impulse_tol)
     return res
 
 
@@ -178,4 +181,4 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
                 f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
             )
         return res
-    return lock_map(bm, data, q, v_minus, cset, ev.target)
+    return lock_map(bm, data, q, v_minus, cset, ev.target, impulse_tol=impulse_tol)

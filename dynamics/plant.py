@@ -532,7 +532,7 @@ class Plant:
         if hit.kind == "stop":
             cset = ConstraintSet(self._mode.contacts, self._mode.locked + (joint,))
             try:
-                res = lock_map(self.bm, self.data, q, v, cset, joint)
+                res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol)
             except (ImpactError, SingularConstraintError) as exc:
                 self._fail_canonical(f"impact:stop:{joint}", str(exc))
                 return

@@ -356,7 +356,12 @@ def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, 
         joint = hit.name.split(":", 1)[1]
         if hit.kind == "stop":
             cset = ConstraintSet(phase.contacts, phase.locked + held + (joint,))
-            res = lock_map(bm, data, q, v, cset, joint)
+            try:
+                res = lock_map(bm, data, q, v, cset, joint, impulse_tol=opts.impulse_tol)
+            except ImpactError as exc:  # e.g. a grounded shin's strike that would need a pull
+                msg = str(exc)
+                flag = Guard(f"impact:stop:{_physical(bm, step, joint)}", "flag", lambda e: 0.0, message=msg)
+                return segments, inner, t, q, v, work, flag
             v_new, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
             held = held + (joint,)
         else:

@@ -63,7 +63,13 @@ def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_
     assert "gait file is for kneed" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("mech", MECHANISMS)
+# The committed springy gaits predate the held-toe check at stop strikes: at their rear spring's
+# stop the rear toe's impulse pulls (README, "Gait optimization"); strict, so a fixed gait shows.
+_PULLING_STOP = pytest.mark.xfail(strict=True, reason="the committed gait's rear-stop strike pulls its toe")
+
+
+@pytest.mark.parametrize("mech", [pytest.param(m, marks=_PULLING_STOP) if m in ("springy_shin", "semi_telescopic")
+                                  else m for m in MECHANISMS])
 def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech, tmp_path, capsys):
     """`biped simulate -m NAME` replays gaits/NAME.json. The gait file's trajectory is the
     dynamics' own: replayed open loop from its first sample through the hybrid simulator (events
@@ -98,16 +104,23 @@ def test_simulate_takes_either_a_gait_or_the_demo(capsys):
 
 def test_simulate_replays_a_gait_of_another_stiffness_on_the_files_springs(tmp_path, capsys):
     """A co-optimized gait records its spring stiffness; `biped simulate --gait` replays it on the
-    robot with the file's k (here the committed gait with k moved by 1e-6 N/m, which still
-    completes the step), and refuses springs that differ in anything else, naming the field."""
+    robot with the file's k (here the committed gait with k moved by 1e-6 N/m, which replays as
+    the original does, event for event), and refuses springs that differ in anything else,
+    naming the field."""
     raw = json.loads(open("gaits/semi_telescopic.json").read())
     for s in raw["springs"]:
         s["stiffness"] += 1e-6
     moved = tmp_path / "k.json"
     moved.write_text(json.dumps(raw))
-    assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == 0
-    out = capsys.readouterr().out
-    assert "the file's springs: k = 2000.000001 N/m" in out and "1 step(s) completed" in out
+    rc0 = main(["simulate", "-m", "semi_telescopic", "--out", str(tmp_path / "r0.json")])
+    assert "the file's springs" not in capsys.readouterr().out
+    assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == rc0
+    assert "the file's springs: k = 2000.000001 N/m" in capsys.readouterr().out
+    r0, r1 = (json.loads((tmp_path / f).read_text()) for f in ("r0.json", "r.json"))
+    assert [e["kind"] for e in r1["events"]] == [e["kind"] for e in r0["events"]]
+    assert [f["name"] for f in r1["flags"]] == [f["name"] for f in r0["flags"]]
+    t0, t1 = (r["segments"][-1]["t"][-1] for r in (r0, r1))
+    assert t0 > 0.1 and t1 == pytest.approx(t0, abs=1e-6)
     raw["springs"][0]["damping"] += 1.0
     moved.write_text(json.dumps(raw))
     assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == 2

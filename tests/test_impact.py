@@ -51,7 +51,9 @@ def apply_map(bm, k, q, v):
     data = bm.create_data()
     if phase.end.kind == "touch_down":
         return touch_down_map(bm, data, q, v, cset, phase.end.target, released, stops)
-    return lock_map(bm, data, q, v, cset, phase.end.target), cset
+    # the plastic map's invariants hold whether or not the held toes are pushed (their sign is
+    # the subject of its own tests below), so no impulse check here
+    return lock_map(bm, data, q, v, cset, phase.end.target, impulse_tol=np.inf), cset
 
 
 def check_plastic_impact(bm, q, v_minus, res, held):
@@ -204,3 +206,24 @@ def test_held_toe_impulse_tolerance_is_the_callers():
     res = event_map(bm, data, k, q, v, impulse_tol=1.0)
     lz = res.toe_impulse("toe_left")[1]
     assert -1.0 < lz < 0.0
+
+
+@pytest.mark.parametrize("mech", ["springy_shin", "semi_telescopic"])
+def test_a_grounded_springy_shin_striking_its_stop_would_pull_its_toe(mech):
+    """The rear spring reaching its stop in double support while the leg still extends: the stop
+    jerks the grounded lower shin up, so the held toe's normal impulse is negative (the ground
+    would have to pull), an ImpactError; the impulse is linear in the velocity, so only an arrival
+    that needs no pull is admissible, which the gait NLP's impulse row enforces."""
+    bm = model(mech)
+    k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "joint_stop")
+    phase = bm.mechanism.phases[k]
+    toe = "toe_" + phase.end.target.split("_", 1)[1]
+    assert toe in phase.contacts
+    cset = bm.mechanism.impact_constraints(k)
+    data = bm.create_data()
+    q, v = lock_state(bm, k, rate=-1.0)
+    with pytest.raises(ImpactError, match=f"lock of {phase.end.target} needs a pulling ground impulse"):
+        lock_map(bm, data, q, v, cset, phase.end.target)
+    fast = lock_map(bm, data, q, v, cset, phase.end.target, impulse_tol=np.inf).toe_impulse(toe)[1]
+    slow = lock_map(bm, data, q, 1e-3 * v, cset, phase.end.target, impulse_tol=np.inf).toe_impulse(toe)[1]
+    assert fast < -0.1 and slow == pytest.approx(1e-3 * fast, rel=1e-6)

@@ -329,7 +329,14 @@ def test_stop_strike_event_record():
                                   guess={"hip_right": 0.2, "knee_right": 0.2, "shin_right": 0.002})
     j = bm.idx("shin_left")
     assert q0[j] > 0 and v0[j] < 0  # compressed and extending: it reaches its stop
-    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k)
+    # reached at 0.3 m/s, the strike jerks the grounded lower shin up: the ground would have to
+    # pull the rear toe, a flagged failure (the toe would leave the ground at the strike) ...
+    strict = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k)
+    assert strict.fell and strict.flags[0].name == "impact:joint_stop"
+    assert "lock of shin_left needs a pulling ground impulse" in strict.flags[0].message
+    # ... the strike's own mechanics, with that check off:
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k,
+                   options=SimOptions(impulse_tol=np.inf))
     ev = res.events[0]
     assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_left", "double_support_rear_stop")
     seg0, seg1 = res.segments[0], res.segments[1]
@@ -385,7 +392,14 @@ def test_stance_shin_reaching_its_stop_strikes_then_releases_under_load():
     joints = dict(JOINTS, shin_left=0.0005)
     rates = dict(RATES, shin_left=-0.5)
     q0, v0 = single_support_state(bm, cset, joints, rates)
-    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k, options=SimOptions(sample_dt=1e-4))
+    # the strike jerks the grounded lower shin up, which the ground cannot do: a flagged failure
+    # (the stance toe would hop) at the strike, its trajectory kept up to it ...
+    strict = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k, options=SimOptions(sample_dt=1e-4))
+    assert strict.fell and strict.flags[0].name == "impact:stop:shin_left" and strict.events == []
+    assert "pulling ground impulse" in strict.flags[0].message and strict.segments[-1].t[-1] == strict.t_end > 0
+    # ... the strike and release mechanics, with that check off:
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k,
+                   options=SimOptions(sample_dt=1e-4, impulse_tol=np.inf))
     kinds = [(e.kind, e.target) for e in res.events]
     assert kinds[:2] == [("stop_strike", "shin_left"), ("stop_release", "shin_left")]
     strike, release = res.events[0], res.events[1]
@@ -416,7 +430,9 @@ def test_take_off_wins_a_tie_with_the_slip_guard():
 def test_committed_semi_telescopic_gait_replays_its_step_through_the_rigid_rear_leg_take_off():
     """Open loop from the gait file's first sample: the rear toe unloads steeply (~2500 N/s) on its
     rigid leg, and a cone exit in its last millisecond is the take-off, not a slip; the step
-    completes with the file's events and COT."""
+    completes with the file's events and COT. (The committed gait predates the held-toe check at
+    stop strikes, which its stance and rear springs' strikes fail, README "Gait optimization": the
+    take-off mechanics are tested with that check off.)"""
     from pathlib import Path
 
     from biped.control.gait_replay import GaitReplay
@@ -426,7 +442,9 @@ def test_committed_semi_telescopic_gait_replays_its_step_through_the_rigid_rear_
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json")
     ctl = GaitReplay(bm, gait)
     q0, v0 = ctl.initial_state()
-    res = simulate(bm, q0, v0, ctl, steps=1)
+    strict = simulate(bm, q0, v0, ctl, steps=1)
+    assert strict.fell and "pulling ground impulse" in strict.flags[0].message
+    res = simulate(bm, q0, v0, ctl, steps=1, options=SimOptions(impulse_tol=np.inf))
     assert res.steps_completed == 1 and not res.flags
     kinds = [e.kind for e in res.events if not e.kind.startswith("stop_")]
     assert kinds == ["knee_lock", "touch_down", "joint_stop", "take_off"]

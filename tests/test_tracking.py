@@ -82,6 +82,8 @@ def _walks(path: Path, steps: int) -> dict:
     return s
 
 
+@pytest.mark.xfail(strict=True, reason="the committed semi_telescopic gait's spring stop strikes pull their toes "
+                   "(README, 'Gait optimization'); the plant now flags that")
 def test_tracked_semi_telescopic_gait_takes_off_on_the_controllers_lift():
     """Its rigid rear leg unloads at ~2500 N/s: the controller lifts the toe itself, at a tick's start
     (where the torque steps), instead of letting it leave the cone in its last instants."""

@@ -180,6 +180,9 @@ def test_a_swing_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop
     ib = nlp.bm.idx("shin_left")
     assert np.all(np.isinf(nlp.lower[nlp.X_idx[0]]))
     assert np.isinf(nlp.lower[nlp.X_idx[-1][-1][ib]]) and nlp.lower[nlp.X_idx[-1][-2][ib]] == 0.0
+    # with a floor off the stop (spring_margin), it falls to 0 towards that end: 4 (1 - s)^2 of it
+    floored = GaitNLP(_with_return(tmp_path), dataclasses.replace(OPTS, spring_margin=1e-3))
+    assert floored.lower[floored.X_idx[-1][-2][ib]] == pytest.approx(4 * (1 / OPTS.segments) ** 2 * 1e-3)
     # the instant's nodes are joined by the identity: a guess whose nodes are equal has no defect there
     z = kinematic_guess(nlp)
     assert z[nlp.T_idx[0]] == 0.0
@@ -290,9 +293,13 @@ def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, mar
     touch-down); rigid legs keep the 0.01 N s floor. An explicit option overrides either."""
     bm = load_model(mechanism)
     nlp = GaitNLP(bm, OPTS)
+    ends = {p.name: p.end.kind for p in bm.mechanism.phases}
     rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("impulse_z[")]
-    assert rows and nlp.impulse_margin == margin
-    assert all(nlp.cl[i] == margin for i in rows)
+    td = [i for i in rows if ends[nlp.row_names[i][len("impulse_z["):].split("]")[0]] == "touch_down"]
+    assert td and nlp.impulse_margin == margin
+    assert all(nlp.cl[i] == margin for i in td)
+    # a knee or spring stop strike's held toes: pushed (>= 0), without the touch-down's margin
+    assert all(nlp.cl[i] == 0.0 for i in rows if i not in td)
     assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3
 
 
@@ -399,3 +406,28 @@ def test_the_exported_gait_records_and_runs_the_optimized_stiffness():
     for a, b in zip(g.phases, go.phases):
         np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-8)
     assert g.error == pytest.approx(go.error, rel=1e-6, abs=1e-9)
+
+
+def test_grounded_springs_keep_off_their_stop_inside_a_phase():
+    """springy_shin: a springy shin whose toe is on the ground must not strike its stop inside a
+    phase (the ground would have to pull its lower shin down), so its compression floor is
+    spring_margin, falling to 0 only where the spring is at its stop by the schedule: the new
+    leg's at the touch-down (double support's start), the rear leg's at its joint_stop (double
+    support's end); none for a locked or airborne shin. The floor is a bound at the nodes and the
+    lower bound of the interior rows."""
+    bm = load_model("springy_shin")
+    m = 1e-3
+    nlp = GaitNLP(bm, dataclasses.replace(OPTS, spring_margin=m))
+    names = [ph.name for ph in nlp.phases]
+    ss, ds, rear = (names.index(n) for n in ("single_support", "double_support", "double_support_rear_stop"))
+    s = np.array([0.0, 0.5, 1.0])
+    np.testing.assert_allclose(nlp.spring_floor(ss, "shin_left", s), [m, m, m])
+    np.testing.assert_allclose(nlp.spring_floor(ss, "shin_right", s), 0.0)  # swing shin, locked
+    np.testing.assert_allclose(nlp.spring_floor(ds, "shin_right", s), [0.0, m, m])  # just touched down
+    np.testing.assert_allclose(nlp.spring_floor(ds, "shin_left", s), [m, m, 0.0])  # ends at its stop
+    np.testing.assert_allclose(nlp.spring_floor(rear, "shin_right", s), [m, m, m])
+    np.testing.assert_allclose(nlp.spring_floor(rear, "shin_left", s), 0.0)  # held at its stop
+    j = bm.idx("shin_left")
+    assert nlp.lower[nlp.X_idx[ss][OPTS.segments // 2][j]] == m
+    rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("inner[single_support,") and n.endswith("shin_left_stop")]
+    assert rows and all(nlp.cl[i] == m for i in rows)
