@@ -231,10 +231,6 @@ class GaitNLP:
             # position bound there: an equality-pinned variable sitting on its bound is degenerate
             # for an interior-point method. Between the nodes the bounds hold as usual.
             ph = self.phases[p]
-            q_prev = self.previous(p)
-            prev = self.phases[q_prev] if q_prev >= 0 else None
-            prev_locked = tuple(prev.locked) if prev is not None else tuple(
-                j for j in self.phases[-1].locked) + tuple(bm.mechanism.impact_constraints(len(self.phases) - 1).locked)
             if self.instant[(p + 1) % len(self.phases)]:
                 # the next phase is an instant whose stop event pins a spring (here: its take-off
                 # leg's, relabelled at the step end) at its limit at this phase's end
@@ -254,10 +250,9 @@ class GaitNLP:
                     j = bm.idx(name)
                     floor = self.spring_floor(p, name, np.arange(self.opts.segments + 1) / self.opts.segments)
                     lo[X[:, j]] = np.where(np.isfinite(lo[X[:, j]]), np.maximum(lo[X[:, j]], floor), lo[X[:, j]])
-            for j in prev_locked:
-                jj = j if prev is not None else _swap(j)
-                if jj in bm.index:
-                    lo[X[0, bm.idx(jj)]] = -np.inf
+            for j in self.held_before(p):
+                if j in bm.index:
+                    lo[X[0, bm.idx(j)]] = -np.inf
             lo[self.U_idx[p]] = -bm.torque_limit
             hi[self.U_idx[p]] = bm.torque_limit
             if self.has_power:
@@ -273,6 +268,14 @@ class GaitNLP:
         while q >= 0 and self.instant[q]:
             q -= 1
         return q if q >= 0 else -1
+
+    def held_before(self, p: int) -> tuple[str, ...]:
+        """Joints locked just before phase p starts: the previous phase's locks and those of its
+        ending event (relabelled across the step boundary)."""
+        q = self.previous(p)
+        k = q if q >= 0 else len(self.phases) - 1
+        held = tuple(self.phases[k].locked) + tuple(self.bm.mechanism.impact_constraints(k).locked)
+        return held if q >= 0 else tuple(_swap(j) for j in held)
 
     def previous_contacts(self, p: int) -> tuple[str, ...]:
         """Toes on the ground just before phase p starts (relabelled across the step boundary)."""
@@ -304,13 +307,7 @@ class GaitNLP:
         if "toe_" + joint.split("_", 1)[1] not in ph.contacts or joint in ph.locked:
             return np.zeros_like(s)
         w = np.ones_like(s)
-        q_prev = self.previous(p)
-        if q_prev >= 0:
-            held_before = self.phases[q_prev].locked + self.bm.mechanism.impact_constraints(q_prev).locked
-        else:
-            last = len(self.phases) - 1
-            held_before = tuple(_swap(j) for j in self.phases[last].locked + self.bm.mechanism.impact_constraints(last).locked)
-        if joint in held_before:
+        if joint in self.held_before(p):
             w = np.minimum(w, (2.0 * s) ** 2)
         P = len(self.phases)
         nxt = self.phases[(p + 1) % P]  # an instant next whose stop event pins this spring
