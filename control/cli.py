@@ -160,7 +160,8 @@ def _cmd_optimize(args) -> int:
     bm = load_model(args.mechanism, load_params(args.params))
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
                                 swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
-                                spring_margin=args.spring_margin,
+                                spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
+                                knee_margin=args.knee_margin,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     by_name = {st.name: st for st in DEFAULT_STAGES}
     names = args.stages.split(",") if args.stages else list(by_name)
@@ -285,6 +286,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spring-margin", type=float, default=TranscriptionOptions.spring_margin,
                    help="m, a grounded leg's spring stays this far from its stop inside a phase "
                         "(default %(default)s: off)")
+    p.add_argument("--knee-margin", type=float, default=TranscriptionOptions.knee_margin,
+                   help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
+    p.add_argument("--strike-pull-tol", type=float, default=TranscriptionOptions.strike_pull_tol,
+                   help="N s, a toe held through a knee or spring stop strike may be pulled down to -this "
+                        "(default %(default)s)")
     p.add_argument("--warm-start", default=None, metavar="GAIT",
                    help="start from this gait file: this mechanism, or its rigid-shin relative for a springy one "
                         "(kneed for springy_shin, semi_compass for semi_telescopic); its clock is rescaled to --speed")

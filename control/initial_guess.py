@@ -2,7 +2,7 @@
 
 Stance hip from +a to -a and swing hip from -a to +a over the step (rad), the stance knee
 slightly bent where it is free, the stance springs compressed by the robot's weight (shared in
-double support), a 5 ms swing-shin return where the schedule has one, the swing knee folding (a half sine) in the first
+double support; a spring whose stop ends the phase extends linearly to it), a 5 ms swing-shin return where the schedule has one, the swing knee folding (a half sine) in the first
 single-support phase and straight where it is locked; the base is solved from the stance toe
 at the origin, velocities are finite differences of the node positions, torques zero and
 slacks zero. It only has to be a starting point: the NLP makes it dynamic, periodic and exact.
@@ -59,6 +59,8 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
             for side, j in (("left", "shin_left"), ("right", "shin_right")):
                 if j in bm.index and j not in ph.locked and (side == "left" or is_ds[p]):
                     joints[j] = min(sag / (2.0 if is_ds[p] else 1.0), stroke)
+                    if ph.end.kind == "joint_stop" and ph.end.target == j:  # extends to its stop
+                        joints[j] *= 1.0 - i / S
             q, _ = stance_state(bm, joints, {}, toe="toe_left")
             qs.append(q)
         qs = np.asarray(qs)
@@ -121,10 +123,9 @@ def related_gait(nlp: GaitNLP, gait):
     related model's phase dynamics at each sample) over the stiffness, within the stroke; a free
     shin sits at its stop (0). The base is shifted so that the first stance toe stays where the
     rigid gait had it, and the spring and base rates are the finite differences of those
-    positions. A phase the file lacks is either a continuation of the previous one with the
-    same contacts (double support with the rear spring at its stop: the file's phase is split
-    60 % / 40 %), a phase the schedule allows to be empty (the first 5 ms of the next phase) or
-    a double support (the previous phase's last sample held for 0.02 s). Every phase of the
+    positions. A phase the file lacks is either a phase the schedule allows to be empty (the
+    first 5 ms of the next phase) or a double support (the previous phase's last sample held
+    for 0.02 s). Every phase of the
     file must be in the schedule.
     """
     import dataclasses
@@ -193,17 +194,8 @@ def related_gait(nlp: GaitNLP, gait):
 
     out = []
     for i, ph in enumerate(nlp.phases):
-        prev = nlp.phases[i - 1] if i > 0 else None
         if ph.name in have:
             out.append(mapped(have[ph.name], ph))
-        elif prev is not None and prev.name in have and prev.contacts == ph.contacts:
-            # a phase that splits the file's previous one (double support, then double support
-            # with the rear spring at its stop): the file's phase is shared, 60 % / 40 %
-            gp = have[prev.name]
-            t_split = gp.t[0] + 0.6 * (gp.t[-1] - gp.t[0])
-            t_split = float(gp.t[np.argmin(np.abs(gp.t - t_split))])
-            out[-1] = mapped(gp, prev, gp.t[0], t_split)
-            out.append(mapped(gp, ph, t_split, gp.t[-1]))
         elif ph.may_be_empty:
             nxt = next(have[p.name] for p in nlp.phases[i + 1:] if p.name in have)
             out.append(mapped(nxt, ph, nxt.t[0], nxt.t[0] + 0.005))

@@ -140,12 +140,13 @@ def optimize(
     progress: Callable[[str], None] | None = print,
     warm: bool = False,
     lbfgs_memory: int = 20,
+    objective_scale: float = 1.0,
 ) -> OptimizationResult:
     """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed.
 
     ``warm``: z0 is a converged point of a neighbouring problem (the previous stage), so IPOPT
     starts from it nearly as is (small bound push, small initial barrier) instead of moving it
-    well inside its bounds."""
+    well inside its bounds. ``objective_scale``: IPOPT's obj_scaling_factor (see :class:`Stage`)."""
     import cyipopt
 
     ck = Path(checkpoint) if checkpoint is not None else None
@@ -176,6 +177,7 @@ def optimize(
         "print_level": 0,
         "mu_strategy": "adaptive",
         "nlp_scaling_method": "gradient-based",
+        "obj_scaling_factor": float(objective_scale),
     }.items():
         prob.add_option(key, val)
     if warm:
@@ -209,11 +211,17 @@ class Stage:
     max_iter: int  # per IPOPT run
     restarts: int = 2  # runs that hit max_iter are restarted from their last iterate this often
     project: bool = False  # objective: distance to the previous stage's gait (a projection), not COT
+    # IPOPT's obj_scaling_factor. The COT's gradient on a power slack is h w / (m g stride), about
+    # 6e-4 per W: unscaled, IPOPT's adaptive barrier inflates every slack pair to ~17 W and then
+    # creeps back at 1e-4 of COT per iteration (springy_shin from its feasible gait: 1500
+    # iterations, nodes' COT 0.06 -> 6.2 -> 5.8); scaled by 100, the same start converges in
+    # 350 iterations, 34 s (README, "Gait optimization").
+    objective_scale: float = 1.0
 
 
 DEFAULT_STAGES = (
     Stage("feasible", cot_weight=0.0, torque_weight=1e-2, substeps=3, max_iter=400),
-    Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=300, restarts=3),
+    Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=1000, restarts=1, objective_scale=100.0),
     Stage("refine", cot_weight=0.0, torque_weight=0.0, substeps=8, max_iter=300, project=True),
 )
 
@@ -255,7 +263,7 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
         for attempt in range(st.restarts + 1):
             try:
                 res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress,
-                               warm=k > 0 or z0 is not None or attempt > 0)
+                               warm=k > 0 or z0 is not None or attempt > 0, objective_scale=st.objective_scale)
                 break
             except OptimizationFailed as exc:
                 res = exc.result

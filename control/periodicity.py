@@ -4,13 +4,17 @@ The end state is taken after the step's closing event map (an impact where the s
 with one, e.g. semi_compass's touch-down), the legs are swapped by name and base_x is shifted
 back by the stride; the error is the 2-norm of the difference of the stacked (q, v) vectors
 (units mixed as the state is: m, rad, m/s, rad/s), as issue and paper define it.
+
+The closing map is the plain plastic impact onto the schedule's impact set, the one the gait NLP
+uses: the error is a distance, not a verdict on the impact (whether its impulses are admissible,
+a released toe lifts, ... is the gait check's and the simulator's job).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from biped.dynamics.impact import event_map
+from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
 
 
@@ -18,8 +22,11 @@ def relabelled_end_state(bm: BipedModel, q_end: np.ndarray, v_end: np.ndarray, s
     """(q, v) after the closing event map, legs swapped, base_x shifted back by ``stride`` (m)."""
     data = bm.create_data()
     k = len(bm.mechanism.phases) - 1
-    res = event_map(bm, data, k, np.asarray(q_end, float), np.asarray(v_end, float))
-    v_plus = np.asarray(v_end, float) if res is None else res.v_plus
+    q_end, v_end = np.asarray(q_end, float), np.asarray(v_end, float)
+    if bm.mechanism.phases[k].end.kind == "take_off":
+        v_plus = v_end
+    else:
+        v_plus = impact_map(bm, data, q_end, v_end, bm.mechanism.impact_constraints(k)).v_plus
     return bm.swap_state(q_end, v_plus, shift_x=stride)
 
 

@@ -118,6 +118,17 @@ class TranscriptionOptions:
     # GaitNLP.spring_floor): its strike there would jerk the lower shin off the ground. Off (0)
     # by default: no springy solve with it on converged yet (README, "Gait optimization")
     spring_margin: float = 0.0
+    # N s, a toe held through a knee or spring stop strike may be pulled down to -this. Behind a
+    # free spring only its own 0.1 kg lower shin's transverse jerk loads it (~1e-4 N s per m/s of
+    # strike rate, of either sign with the geometry), and a pull that small is a hop of that lower
+    # shin the rigid-contact model neglects (SimOptions.impulse_tol, 1e-4 N s: the replay's limit).
+    # Held strictly >= 0 (0 here) the row vanishes with the strike rate where the optimizer
+    # prefers the other sign, a degenerate pair on which IPOPT stalls (README, "Gait optimization").
+    strike_pull_tol: float = 5e-5
+    # rad, a free knee of a grounded leg stays this far above its limit (straight, 0) inside a
+    # phase: a stance knee that rests on its limit in the NLP grazes it, and a replay's drift then
+    # hyperextends it (the simulator has no knee-stop mode). 0: the limit itself
+    knee_margin: float = 0.0
     swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
@@ -137,6 +148,7 @@ class _SegmentSpec:
     segment: int = 0  # index of the segment in its phase
     locking: int = -1  # index of the knee the phase's end locks (-1: none)
     rates: tuple[int, ...] = ()  # free motor joints: |rate| within the motor limit at the interior points
+    knee_margin: tuple[float, ...] = ()  # rad above the limit, per entry of ``knees`` (empty: 0)
 
 
 @dataclass
@@ -245,6 +257,12 @@ class GaitNLP:
                 j = bm.idx(ph.end.target)
                 s = np.arange(1, self.opts.segments) / self.opts.segments
                 lo[X[1:-1, j]] = np.maximum(lo[X[1:-1, j]], self.lock_floor(s))
+            for name in bm.joint_names:  # grounded knees off their limit (pinned ends excepted)
+                if name.startswith("knee_") and self.knee_margin(p, name) > 0:
+                    j = bm.idx(name)
+                    lo[X[:, j]] = np.where(np.isfinite(lo[X[:, j]]),
+                                           np.maximum(lo[X[:, j]], bm.lower_limit[j] + self.knee_margin(p, name)),
+                                           lo[X[:, j]])
             for name in bm.joint_names:  # grounded springs off their stop (0 at pinned ends)
                 if name.startswith("shin_") and name not in ph.locked:
                     j = bm.idx(name)
@@ -285,6 +303,14 @@ class GaitNLP:
     def unpack(self, z: np.ndarray):
         """Per phase: (T, X (S+1, nx), U (S+1, nm))."""
         return [(float(z[self.T_idx[p]]), z[self.X_idx[p]], z[self.U_idx[p]]) for p in range(len(self.phases))]
+
+    def knee_margin(self, p: int, joint: str) -> float:
+        """rad, how far above its limit the free knee ``joint`` stays in phase p: ``knee_margin``
+        for the knee of a leg on the ground (not one the phase's end locks), else 0."""
+        ph = self.phases[p]
+        grounded = "toe_" + joint.split("_", 1)[1] in ph.contacts
+        locking = ph.end.kind == "knee_lock" and ph.end.target == joint
+        return self.opts.knee_margin if grounded and not locking and joint not in ph.locked else 0.0
 
     def clearance_floor(self, ph: Phase, s):
         """m, the lowest the swing toe may be at phase fraction s: a bump of height swing_clearance
@@ -525,8 +551,8 @@ class GaitNLP:
                 if jacobian:
                     jacs.append(uk[:, None] * dpoints[k][nv + mi] + xk[nv:][mi][:, None] * udz(alpha))
         for k, xi in enumerate(inner):
-            for j in spec.knees:
-                floor = bm.lower_limit[j]
+            for r, j in enumerate(spec.knees):
+                floor = bm.lower_limit[j] + (spec.knee_margin[r] if spec.knee_margin else 0.0)
                 if j == spec.locking:
                     floor = max(floor, float(self.lock_floor((spec.segment + (k + 1) / m) / S)))
                 vals.append([xi[j] - floor])
@@ -644,7 +670,8 @@ class GaitNLP:
 
                 power = self.has_power
                 locking = bm.idx(ph.end.target) if ph.end.kind == "knee_lock" else -1
-                spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking, rates)
+                margins = tuple(self.knee_margin(p, bm.joint_names[j]) for j in knees)
+                spec = _SegmentSpec(knees, shins, toes_in, contacts, power, i, locking, rates, margins)
 
                 def rk(zz, p=p, spec=spec):
                     return self.segment_rows(p, zz, spec)
@@ -756,7 +783,7 @@ class GaitNLP:
             # impact admissibility
             if ev.kind != "take_off":
                 cset = bm.mechanism.impact_constraints(p)
-                released = [c for c in ph.contacts if c not in cset.contacts] if ev.kind == "touch_down" else []
+                released = [c for c in ph.contacts if c not in cset.contacts]
                 names = []
                 # every toe held through the impact is pushed, not pulled (at a touch-down and at a
                 # knee or spring stop strike alike: a springy shin that reaches its stop extending,
@@ -767,8 +794,9 @@ class GaitNLP:
                     if ev.kind == "touch_down" and toe == ev.target:
                         names += [f"impulse_cone+[{ph.name}].{toe}", f"impulse_cone-[{ph.name}].{toe}"]
                 names += [f"released_vz[{ph.name}].{t}" for t in released]
-                if ev.kind != "touch_down":
-                    names.append(f"lock_impulse[{ph.name}].{ev.target}")
+                # (a strike's lock impulse needs no row: with the held rows still, J v- is the
+                # strike rate alone, so the impulse is -[(J M^-1 J^T)^-1]_jj x rate >= 0 by the
+                # event's rate row; a second row would vanish with it, a degenerate pair)
 
                 def adm(zz, p=p, ev=ev, held=held, released=released):
                     v_plus, res = self.event_velocity(p, zz)
@@ -780,14 +808,12 @@ class GaitNLP:
                             out += [self.mu * lz - lx, self.mu * lz + lx]
                     for t in released:
                         out.append(self.toe_state(np.concatenate([zz[:nv], v_plus]), t)[1][1])
-                    if ev.kind != "touch_down":
-                        out.append(res.lock_impulse(ev.target))
                     return np.asarray(out)
 
                 lo_adm = np.zeros(len(names))
-                # the margin of a touch-down's held toes (a strike's held toes need only >= 0)
-                if ev.kind == "touch_down":
-                    lo_adm[[k for k, nme in enumerate(names) if nme.startswith("impulse_z")]] = self.impulse_margin
+                # the margin of a touch-down's held toes; a strike's held toes: >= -strike_pull_tol
+                held_rows = [k for k, nme in enumerate(names) if nme.startswith("impulse_z")]
+                lo_adm[held_rows] = self.impulse_margin if ev.kind == "touch_down" else -self.opts.strike_pull_tol
                 add(names, xe, adm, lo_adm, np.inf)
             # the next phase starts from the event map of this end state
             if p + 1 < P:

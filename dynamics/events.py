@@ -16,15 +16,18 @@ Flags (each ends the simulation, marked as a failure):
 - ``toe_lift``: a toe in contact other than the take-off target gets f_z < 0 (the ground would pull).
 - ``slip``: a contact leaves the friction cone, mu f_z - |f_x| < 0.
 - ``scuff``: a toe not in contact, and not the touch-down target, goes below the ground.
-- ``joint_limit``: a free joint leaves its range (knee hyperextension or over-flexion, a spring
-  bottoming out, hip range) unless that crossing is the phase's ending event.
+- ``joint_limit``: a free joint leaves its range (knee over-flexion, a spring bottoming out, hip
+  range) unless that crossing is the phase's ending event.
 
-Mode switches inside a phase (the springy shin's hard stop is unilateral):
+Mode switches inside a phase (a springy shin's hard stop and a knee's straight stop are
+unilateral):
 
-- ``stop:<shin>``: a free springy shin reaches its stop (compression 0) while extending; the
-  simulator applies a plastic stop strike and holds the shin at the stop.
-- ``release:<shin>``: the force of a held stop reaches zero (the stop would have to pull); the
-  simulator frees the shin again, without an impulse.
+- ``stop:<joint>``: a free springy shin reaches its stop (compression 0) or a free knee its
+  straight stop (0 rad) while extending, and it is not the phase's ending event; the simulator
+  applies a plastic stop strike and holds the joint at the stop (e.g. a stance knee that rests
+  straight, which an optimal gait may graze and its replay then reach).
+- ``release:<joint>``: the force of a held stop reaches zero (the stop would have to pull); the
+  simulator frees the joint again, without an impulse.
 """
 
 from __future__ import annotations
@@ -90,12 +93,12 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: t
     for name in held_stops:
         guards.append(Guard(f"release:{name}", "release", lambda e, n=name: e.locks[n],
                             message=f"the stop of {name} would have to pull"))
-    springy = {s.joint for s in bm.springs}
+    stops = {s.joint for s in bm.springs} | {n for n in bm.joint_names if n.startswith("knee_")}
     for j, name in enumerate(bm.joint_names):
         if name.startswith("base_") or name in phase.locked:
             continue
         lo, hi = float(bm.lower_limit[j]), float(bm.upper_limit[j])
-        if name in springy and not (end.kind == "joint_stop" and end.target == name):
+        if name in stops and not (end.kind in ("knee_lock", "joint_stop") and end.target == name):
             guards.append(Guard(f"stop:{name}", "stop", lambda e, j=j, lo=lo: e.q[j] - lo,
                                 message=f"{name} reached its stop"))
         elif not (end.kind in ("knee_lock", "joint_stop") and end.target == name):

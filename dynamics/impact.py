@@ -112,23 +112,30 @@ def touch_down_map(
             break
         held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
     _check_contact_impulses(bm, res, held.contacts, f"touch-down of {new_toe}", impulse_tol)
-    if released_toes:
-        pin.computeJointJacobians(bm.model, data, q)
-        pin.updateFramePlacements(bm.model, data)
-        for toe in released_toes:
-            Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
-            vz = float(Jz @ res.v_plus)
-            if vz < -tol:
-                raise ImpactError(
-                    f"{bm.name}: touch-down of {new_toe} would drive {toe} into the ground (vz = {vz:.4g} m/s); "
-                    "the instantaneous support transfer does not hold at this state"
-                )
+    _check_released_toes(bm, data, q, res, released_toes, f"touch-down of {new_toe}", tol)
     return res, held
+
+
+def _check_released_toes(bm: BipedModel, data: pin.Data, q: np.ndarray, res: ImpactResult,
+                         released_toes: tuple[str, ...], what: str, tol: float) -> None:
+    """A toe released by an impact must leave the ground: post-impact vz >= -tol (m/s)."""
+    if not released_toes:
+        return
+    pin.computeJointJacobians(bm.model, data, q)
+    pin.updateFramePlacements(bm.model, data)
+    for toe in released_toes:
+        Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+        vz = float(Jz @ res.v_plus)
+        if vz < -tol:
+            raise ImpactError(
+                f"{bm.name}: {what} would drive {toe} into the ground (vz = {vz:.4g} m/s); "
+                "the instantaneous release of that toe does not hold at this state"
+            )
 
 
 def lock_map(
     bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet, joint: str,
-    tol: float = 1e-9, impulse_tol: float = 1e-9,
+    tol: float = 1e-9, impulse_tol: float = 1e-9, released_toes: tuple[str, ...] = (),
 ) -> ImpactResult:
     """Knee strike or shin stop strike: the joint reaches its lower limit and is held there.
 
@@ -138,12 +145,17 @@ def lock_map(
     touch-down: a springy shin that reaches its stop while its toe is on the ground and the leg
     still extends jerks the lower shin up, and the ground would have to pull it down (an
     :class:`ImpactError`; the toe would leave the ground at the strike instead).
+
+    That is what a schedule models with ``released_toes``: toes on the ground before the strike
+    and not held by ``cset`` (a springy leg whose stop strike is its take-off). Each must leave the
+    ground, post-impact vz >= -tol (m/s), else :class:`ImpactError`.
     """
     res = impact_map(bm, data, q, v_minus, cset)
     lam = res.lock_impulse(joint)
     if lam < -tol:
         raise ImpactError(f"{bm.name}: lock of {joint} needs an impulse out of its stop ({lam:.4g})")
     _check_contact_impulses(bm, res, cset.contacts, f"lock of {joint}", impulse_tol)
+    _check_released_toes(bm, data, q, res, released_toes, f"lock of {joint}", tol)
     return res
 
 
@@ -161,7 +173,8 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
 
     ``None`` for a take-off (no impulse: the velocity is unchanged). A touch-down is checked as in
     :func:`touch_down_map` and its new toe's impulse must also lie in the friction cone; a lock
-    as in :func:`lock_map`. Raises :class:`ImpactError` where the event cannot happen as modelled.
+    as in :func:`lock_map`. Toes in contact before the event that its impact set does not hold
+    are released by it (they must lift). Raises :class:`ImpactError` where the event cannot happen as modelled.
     """
     mech = bm.mechanism
     phase = mech.phases[k]
@@ -169,8 +182,8 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
     if ev.kind == "take_off":
         return None
     cset = mech.impact_constraints(k)
+    released = tuple(c for c in phase.contacts if c not in cset.contacts)
     if ev.kind == "touch_down":
-        released = tuple(c for c in phase.contacts if c not in cset.contacts)
         stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
         res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops,
                                     impulse_tol=impulse_tol)
@@ -181,4 +194,4 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
                 f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
             )
         return res
-    return lock_map(bm, data, q, v_minus, cset, ev.target, impulse_tol=impulse_tol)
+    return lock_map(bm, data, q, v_minus, cset, ev.target, impulse_tol=impulse_tol, released_toes=released)

@@ -51,10 +51,15 @@ class SimOptions:
     fall_height: float = 0.2  # m, hip height below which the robot has fallen
     max_phase_time: float = 3.0  # s, a phase longer than this is flagged as stalled
     baumgarte: tuple[float, float] | None = None  # (kp 1/s^2, kd 1/s) constraint stabilization
-    # N s: a held toe's touch-down impulse down to -impulse_tol counts as zero, not as a pull.
-    # Behind a springy leg it is zero by design (the impact stops only the new leg's lower shin),
-    # so its sign is the integration's; 1e-6 N s changes the 4 kg robot's velocity by 0.25 um/s.
-    impulse_tol: float = 1e-6
+    # N s: a held toe's impulse (touch-down or knee / spring stop strike) down to -impulse_tol
+    # counts as zero, not as a pull. Behind a free spring a held toe carries only its own 0.1 kg
+    # lower shin's share: zero by design at a touch-down (its sign is the integration's), the
+    # lower shin's transverse jerk at the other leg's stop strike (~1e-4 N s per m/s of strike
+    # rate, of either sign with the geometry). A 1e-4 N s pull lifts that lower shin at 1 mm/s,
+    # which gravity alone returns in 0.2 ms from 0.05 um up (its loaded spring, far sooner): a
+    # hop the rigid-contact model may neglect. The gait NLP keeps its strikes' held toes at
+    # >= -5e-5 N s (TranscriptionOptions.strike_pull_tol), inside this; the plant uses the same.
+    impulse_tol: float = 1e-4
 
 
 @dataclass

@@ -13,6 +13,13 @@ Events (``end.event``):
   knee-strike impact, the knee is held straight afterwards.
 - ``joint_stop`` (target: a free springy shin): the shin reaches its hard stop (0 m) while
   extending; plastic stop impact, held at the stop afterwards.
+
+An event may name the constraint set its impact holds (``impact_contacts``, ``impact_locked``);
+by default it is the next phase's. A toe in contact before the event and not held by its impact
+is released by it (it must leave the ground, vz >= 0 after the impact): semi_compass's touch-down
+transfers support at once, and a springy leg's stop strike is its take-off (the rear spring
+reaches its stop in double support, the strike jerks the light lower shin up, and the toe leaves
+the ground; holding the toe would need the ground to pull it).
 """
 
 from __future__ import annotations
@@ -192,6 +199,15 @@ def schedule_from_dict(raw: dict, joint_names: tuple[str, ...], toes: tuple[str,
             raise ScheduleError(f"{where}: the impact set must hold the new contact {ev.target}")
         if ev.kind in ("knee_lock", "joint_stop") and ev.target not in nxt.locked:
             raise ScheduleError(f"{where}: the next phase must lock {ev.target}")
+        if ev.kind in ("knee_lock", "joint_stop") and ev.target not in m.impact_constraints(k).locked:
+            raise ScheduleError(f"{where}: the impact set must lock {ev.target}")
+        if ev.impact is not None:
+            for toe in ev.impact.contacts:
+                if toe not in ph.contacts and toe != ev.target:
+                    raise ScheduleError(f"{where}.impact_contacts: {toe} is not on the ground at this event")
+            if not set(ev.impact.contacts) <= set(nxt.contacts):
+                extra = sorted(set(ev.impact.contacts) - set(nxt.contacts))
+                raise ScheduleError(f"{where}.impact_contacts: the next phase does not hold {extra[0]}")
         if ev.kind == "take_off" and (ev.target in nxt.contacts and k + 1 < len(m.phases)):
             raise ScheduleError(f"{where}: the next phase still holds {ev.target}")
     return m

@@ -183,6 +183,26 @@ def lock_state(bm: BipedModel, k: int, rate: float):
     return single_support_state(bm, phase.constraints, j, r)
 
 
+def stop_strike_state(bm: BipedModel, k: int, rate: float):
+    """Pre-impact (q, v-) of phase k, a double support that ends when its rear spring (shin_left)
+    reaches its stop: both toes on the ground and still, shin_left at 0 extending at ``rate``
+    (m/s, negative), the other rates the generic double-support ones made consistent."""
+    phase = bm.mechanism.phases[k]
+    assert phase.end.kind == "joint_stop" and len(phase.contacts) == 2
+    at_stop = ConstraintSet(phase.contacts, phase.locked + (phase.end.target,))
+    q, _ = double_support_state(bm, at_stop)
+    v = np.zeros(bm.nv)
+    for name, val in _own(bm, {**DS_RATES, phase.end.target: rate}).items():
+        v[bm.idx(name)] = val
+    # the nearest velocity (Euclidean) that keeps both toes and the locks still and moves the rear
+    # spring at exactly ``rate``
+    e = np.eye(bm.nv)[bm.idx(phase.end.target)]
+    A = np.vstack([jacobian_at(bm, bm.create_data(), q, phase.constraints), e])
+    b = np.zeros(len(A))
+    b[-1] = rate
+    return q, v - np.linalg.pinv(A) @ (A @ v - b)
+
+
 def impact_events():
     """(mechanism, phase index) of every phase that ends in an impact (touch-down, knee lock, stop)."""
     return [(m, k) for m, k in all_phases() if model(m).mechanism.phases[k].end.kind != "take_off"]

@@ -155,7 +155,8 @@ def test_velocity_residual_is_second_order_after_explicit_step(item):
 def test_jacobian_row_order_and_lock_rows():
     bm = model("semi_telescopic")
     cset = ConstraintSet(("toe_right", "toe_left"), ("knee_left", "shin_right"))
-    q, _ = double_support_state(bm, bm.mechanism.phases[3].constraints)
+    ds = next(p for p in bm.mechanism.phases if len(p.contacts) == 2).constraints
+    q, _ = double_support_state(bm, ConstraintSet(ds.contacts, ds.locked + ("shin_left",)))
     data = bm.create_data()
     J = jacobian_at(bm, data, q, cset)
     pin.computeJointJacobians(bm.model, data, q)

@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from states import (
-    TD_JOINTS, impact_events, lock_state, model, phase_id, project_velocity, toe_velocity, touch_down_state,
+    TD_JOINTS, impact_events, lock_state, model, phase_id, project_velocity, stop_strike_state, toe_velocity,
+    touch_down_state,
 )
 
 from biped.dynamics.constraints import jacobian_at
@@ -42,6 +43,8 @@ def pre_impact(bm, k):
     phase = bm.mechanism.phases[k]
     if phase.end.kind == "touch_down":
         return touch_down_state(bm, k, **GOOD_TOUCH_DOWN[bm.name])
+    if len(phase.contacts) == 2:  # a double support that ends at the rear spring's stop
+        return stop_strike_state(bm, k, rate=-1.0)
     return lock_state(bm, k, rate=-1.0)
 
 
@@ -96,6 +99,10 @@ def test_impact_invariants(item):
         j = bm.idx(phase.end.target)
         assert res.lock_impulse(phase.end.target) > 0
         assert abs(res.v_plus[j]) < 1e-12
+        _, _, released, _ = event_args(bm, k)
+        for toe in released:  # a stop strike that is a take-off: the toe leaves the ground
+            assert toe_velocity(bm, q, v, toe)[1] == pytest.approx(0.0, abs=1e-12)
+            assert toe_velocity(bm, q, res.v_plus, toe)[1] > 0.0
 
 
 @pytest.mark.parametrize("item", EVENTS, ids=phase_id)
@@ -211,19 +218,59 @@ def test_held_toe_impulse_tolerance_is_the_callers():
 @pytest.mark.parametrize("mech", ["springy_shin", "semi_telescopic"])
 def test_a_grounded_springy_shin_striking_its_stop_would_pull_its_toe(mech):
     """The rear spring reaching its stop in double support while the leg still extends: the stop
-    jerks the grounded lower shin up, so the held toe's normal impulse is negative (the ground
-    would have to pull), an ImpactError; the impulse is linear in the velocity, so only an arrival
-    that needs no pull is admissible, which the gait NLP's impulse row enforces."""
+    jerks the grounded lower shin up, so holding the rear toe would need a negative normal
+    impulse (the ground would have to pull), an ImpactError, linear in the velocity. The
+    schedule's event releases that toe instead (the strike is the rear leg's take-off): the map
+    on the front toe and the lock is admissible and the released toe leaves the ground."""
+    from biped.dynamics.impact import event_map
+    from biped.robots.mechanisms import ConstraintSet
+
     bm = model(mech)
     k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "joint_stop")
     phase = bm.mechanism.phases[k]
-    toe = "toe_" + phase.end.target.split("_", 1)[1]
-    assert toe in phase.contacts
+    rear = "toe_" + phase.end.target.split("_", 1)[1]
+    cset = bm.mechanism.impact_constraints(k)
+    assert rear in phase.contacts and rear not in cset.contacts  # the schedule releases it
+    held = ConstraintSet(cset.contacts + (rear,), cset.locked)
+    data = bm.create_data()
+    q, v = stop_strike_state(bm, k, rate=-0.3)
+    assert np.max(np.abs(jacobian_at(bm, data, q, phase.constraints) @ v)) < 1e-12  # a real double support
+    with pytest.raises(ImpactError, match=f"lock of {phase.end.target} needs a pulling ground impulse"):
+        lock_map(bm, data, q, v, held, phase.end.target)
+    fast = lock_map(bm, data, q, v, held, phase.end.target, impulse_tol=np.inf).toe_impulse(rear)[1]
+    slow = lock_map(bm, data, q, 1e-3 * v, held, phase.end.target, impulse_tol=np.inf).toe_impulse(rear)[1]
+    assert fast < -0.1 and slow == pytest.approx(1e-3 * fast, rel=1e-6)
+    # the schedule's map: the rear toe released, lifting; the lock pushes; energy is lost
+    res = event_map(bm, data, k, q, v, impulse_tol=np.inf)
+    check_plastic_impact(bm, q, v, res, cset)
+    assert res.lock_impulse(phase.end.target) > 0 and res.energy_loss > 0
+    vx, vz = toe_velocity(bm, q, res.v_plus, rear)
+    assert vz > 0.1 * 0.3  # the lower shin moves up with the leg
+    # the front toe sits behind its own free spring: only its lower shin's swing loads it
+    front = cset.contacts[0]
+    assert np.linalg.norm(res.toe_impulse(front)) < 1e-2 * abs(fast)
+    # a robot moving down into the ground as the spring strikes: the released toe would not lift
+    falling = v.copy()
+    falling[bm.idx("base_z")] -= 1.0
+    with pytest.raises(ImpactError, match=f"would drive {rear} into the ground"):
+        event_map(bm, data, k, q, falling, impulse_tol=np.inf)
+
+
+@pytest.mark.parametrize("item", [e for e in EVENTS if model(e[0]).mechanism.phases[e[1]].end.kind != "touch_down"],
+                         ids=phase_id)
+def test_a_strikes_lock_impulse_has_the_sign_of_its_rate_into_the_stop(item):
+    """Knee lock and stop strike: with the other held rows still before the impact, J v- is the
+    strike rate alone, so the lock impulse is -[(J M^-1 J^T)^-1]_jj x rate, positive exactly when
+    the joint moves into its stop (the gait NLP's rate row stands for it, no second row)."""
+    m, k = item
+    bm = model(m)
+    phase = bm.mechanism.phases[k]
     cset = bm.mechanism.impact_constraints(k)
     data = bm.create_data()
-    q, v = lock_state(bm, k, rate=-1.0)
-    with pytest.raises(ImpactError, match=f"lock of {phase.end.target} needs a pulling ground impulse"):
-        lock_map(bm, data, q, v, cset, phase.end.target)
-    fast = lock_map(bm, data, q, v, cset, phase.end.target, impulse_tol=np.inf).toe_impulse(toe)[1]
-    slow = lock_map(bm, data, q, 1e-3 * v, cset, phase.end.target, impulse_tol=np.inf).toe_impulse(toe)[1]
-    assert fast < -0.1 and slow == pytest.approx(1e-3 * fast, rel=1e-6)
+    for rate in (-0.7, -0.05, 0.05, 0.7):
+        if len(phase.contacts) == 2:
+            q, v = stop_strike_state(bm, k, rate)
+        else:
+            q, v = lock_state(bm, k, rate)
+        lam = impact_map(bm, data, q, v, cset).lock_impulse(phase.end.target)
+        assert np.sign(lam) == -np.sign(rate) and abs(lam) > 1e-4 * abs(rate)

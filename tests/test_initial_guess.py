@@ -56,10 +56,9 @@ def test_related_gait_springs_carry_the_rigid_gaits_axial_ground_force(mechanism
             assert bm.toe_position(d, q, toe0) == pytest.approx(rigid.toe_position(rd, sp.q[r], toe0), abs=1e-9)
     assert checked >= 10
     if "double_support" in src:
-        # the rigid double support is split: the rear spring unloads with its ground force over
-        # the first part, and is held at its stop over the second
-        ds, stop = g.phases[-2], g.phases[-1]
-        assert (ds.name, stop.name) == ("double_support", "double_support_rear_stop")
-        assert ds.t[-1] == stop.t[0] and ds.t[0] == src["double_support"].t[0]
-        assert ds.q[-1, bm.idx("shin_left")] < ds.q[0, bm.idx("shin_left")]
-        assert np.all(stop.q[:, bm.idx("shin_left")] == 0.0)
+        # the rigid rear leg unloads to its take-off, so the rear spring extends to its stop over
+        # the double support, where the springy schedule's joint_stop ends it
+        ds = g.phases[-1]
+        assert ds.name == "double_support" and nlp.phases[-1].end.kind == "joint_stop"
+        c = ds.q[:, bm.idx("shin_left")]
+        assert c[0] > 1e-3 and c[-1] < 0.05 * c[0]

@@ -243,10 +243,8 @@ def test_swap_state(bm):
 # ---- degrees of freedom of each phase -------------------------------------------------------
 EXPECTED_DOF = {
     "kneed": {"single_support": 4, "double_support": 2},
-    "springy_shin": {"single_support": 5, "double_support": 4, "double_support_rear_stop": 3},
-    "semi_telescopic": {
-        "single_support_kneed": 4, "single_support_straight": 3, "double_support": 2, "double_support_rear_stop": 1,
-    },
+    "springy_shin": {"single_support": 5, "double_support": 4},
+    "semi_telescopic": {"single_support_kneed": 4, "single_support_straight": 3, "double_support": 2},
     "semi_compass": {"single_support_kneed": 3, "single_support_straight": 2},
 }
 
@@ -351,7 +349,14 @@ _DELETE = object()
          ["'single_support_kneed'.end", "must lock knee_right"]),
         ("semi_telescopic", _set(["phase", 1, "locked"], ["knee_left", "shin_right"]),
          ["'single_support_kneed'.end", "must lock knee_right"]),
-        ("springy_shin", _set(["phase", 2, "locked"], []), ["'double_support'.end", "must lock shin_left"]),
+        ("springy_shin", _set(["phase", 1, "end", "impact_locked"], []),
+         ["'double_support'.end", "impact set must lock shin_left"]),
+        ("springy_shin", _set(["phase", 1, "end", "impact_contacts"], ["toe_right", "toe_left"]),
+         ["'double_support'.end.impact_contacts", "next phase does not hold toe_left"]),
+        ("semi_compass", _set(["phase", 0, "end"], {"event": "knee_lock", "target": "knee_right",
+                                                     "impact_contacts": ["toe_right"],
+                                                     "impact_locked": ["knee_left", "knee_right"]}),
+         ["'single_support_kneed'.end.impact_contacts", "toe_right is not on the ground"]),
         ("kneed", _set(["mechanism"], "wheeled"), ["mechanism", "wheeled"]),
         ("kneed", _set(["phase", 0, "contacts"], []), ["'single_support'.contacts"]),
     ],

@@ -88,7 +88,7 @@ def test_foh_torque_runs_on_each_phase_clock_and_only_on_its_motors():
     bm = model("semi_telescopic")
     lay = pm.layout_for(bm)
     x = random_x(bm, lay, 1)
-    spans = [0.0, 0.12, 0.09, 0.03]  # the swing-shin return is empty
+    spans = [0.0, 0.12, 0.09]  # a zero span gets its knots over the 5 ms minimum
     ctl = pm.FohTorque(bm, lay, x, spans)
     _, _, torques = lay.unpack(x)
     for k, ph in enumerate(bm.mechanism.phases):

@@ -18,7 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from states import (
     DS_JOINTS, JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id,
-    single_support_state, touch_down_state,
+    single_support_state, toe_velocity, touch_down_state,
     zero_torque_budgeted,
 )
 
@@ -320,36 +320,34 @@ def test_passive_single_support_run_is_flagged_not_raised(item):
 
 def test_stop_strike_event_record():
     """springy_shin: in double support the unloading rear spring extends to its stop (joint_stop),
-    a plastic stop strike; the next phase holds it there."""
+    a plastic stop strike that is the rear leg's take-off: the rear toe is released and lifts, the
+    front toe and the stop are pushed, and the next step's single support holds the (relabelled)
+    shin at its stop on the new stance leg alone."""
     bm = model("springy_shin")
     k = [p.name for p in bm.mechanism.phases].index("double_support")
     cset = bm.mechanism.phases[k].constraints
-    q0, v0 = double_support_state(bm, cset, x_right=0.25, joints=dict(DS_JOINTS, shin_left=2e-4),
+    q0, v0 = double_support_state(bm, cset, x_right=0.3, joints=dict(DS_JOINTS, hip_left=-0.2, shin_left=2e-4),
                                   rates={"shin_left": -0.3, "hip_left": -0.3},
                                   guess={"hip_right": 0.2, "knee_right": 0.2, "shin_right": 0.002})
     j = bm.idx("shin_left")
     assert q0[j] > 0 and v0[j] < 0  # compressed and extending: it reaches its stop
-    # reached at 0.3 m/s, the strike jerks the grounded lower shin up: the ground would have to
-    # pull the rear toe, a flagged failure (the toe would leave the ground at the strike) ...
-    strict = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k)
-    assert strict.fell and strict.flags[0].name == "impact:joint_stop"
-    assert "lock of shin_left needs a pulling ground impulse" in strict.flags[0].message
-    # ... the strike's own mechanics, with that check off:
-    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k,
-                   options=SimOptions(impulse_tol=np.inf))
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=2, start_phase=k)
     ev = res.events[0]
-    assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_left", "double_support_rear_stop")
-    seg0, seg1 = res.segments[0], res.segments[1]
+    assert (ev.kind, ev.target, ev.phase_after) == ("joint_stop", "shin_left", "single_support")
+    assert res.steps_completed >= 1
+    seg0 = res.segments[0]
     assert abs(seg0.q[-1, j]) < 1e-10 and ev.v_minus[j] < 0  # at the stop, moving into it
+    assert ev.rows == ("toe_right.x", "toe_right.z", "shin_left")  # the rear toe is not held
     assert ev.v_plus[j] == pytest.approx(0.0, abs=1e-12) and ev.impulse[ev.rows.index("shin_left")] > 0
+    assert ev.impulse[ev.rows.index("toe_right.z")] >= 0
+    assert toe_velocity(bm, seg0.q[-1], ev.v_plus, "toe_left")[1] > 0  # the released toe lifts
     assert ev.energy_loss > 0
-    assert seg1.locked == ("shin_left",)
+    # step 1 starts in single support on the right (physical) leg, the left shin held at its stop
+    seg1 = res.segments[1]
+    assert (seg1.step, seg1.phase, seg1.contacts, seg1.locked) == (1, "single_support", ("toe_right",), ("shin_left",))
     np.testing.assert_allclose(seg1.v[0], ev.v_plus, atol=1e-12)
-    cset1 = bm.mechanism.phases[k + 1].constraints
-    anchors = anchors_of(bm, bm.create_data(), seg1.q[0], cset1)
-    assert abs(anchors["shin_left"]) < 1e-10
-    for qq in seg1.q:  # the lock holds through the next phase
-        assert np.max(np.abs(constraint_residual(bm, bm.create_data(), qq, cset1, anchors))) < 1e-9
+    for qq in seg1.q:  # the stop holds while the leg swings
+        assert abs(qq[j]) < 1e-9
 
 
 def test_work_matches_trapezoid_of_recorded_power():
@@ -419,6 +417,28 @@ def test_stance_shin_reaching_its_stop_strikes_then_releases_under_load():
     assert after.q[-1, i] > 0.0
 
 
+def test_a_stance_knee_reaching_straight_strikes_its_stop_and_is_held():
+    """kneed single support, the stance knee nearly straight and extending: it reaches its stop
+    (0 rad), a plastic stop strike that pushes the stance toe, and is held there (a lock row),
+    not a hyperextension flag; while held, its stop force pushes."""
+    bm = model("kneed")
+    cset = bm.mechanism.phases[0].constraints
+    q0, v0 = single_support_state(bm, cset, dict(JOINTS, knee_left=0.003), dict(RATES, knee_left=-0.5, hip_left=-0.8))
+    res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=0,
+                   options=SimOptions(sample_dt=1e-4, max_phase_time=0.2))
+    strike = res.events[0]
+    assert (strike.kind, strike.target) == ("stop_strike", "knee_left") and strike.t == pytest.approx(0.006, abs=1e-3)
+    i = bm.idx("knee_left")
+    assert strike.v_minus[i] < 0 and abs(strike.v_plus[i]) < 1e-12
+    assert strike.impulse[list(strike.rows).index("knee_left")] > 0
+    assert strike.impulse[list(strike.rows).index("toe_left.z")] > 0 and strike.energy_loss > 0
+    assert not any(f.name.startswith("joint_limit:knee_left") for f in res.flags)
+    held = res.segments[1]
+    assert "knee_left" in held.locked and np.all(np.abs(held.q[:, i]) < 1e-9)
+    col = list(held.rows).index("knee_left")
+    assert np.all(held.forces[:, col] >= -1e-9)
+
+
 def test_take_off_wins_a_tie_with_the_slip_guard():
     """When the rear toe unloads inside the cone, mu f_z - |f_x| and f_z reach zero together; the
     event must be the take-off (the unloaded toe needs no friction), not a slip."""
@@ -427,35 +447,36 @@ def test_take_off_wins_a_tie_with_the_slip_guard():
     assert not any(f.name.startswith("slip:toe_left") for f in res.flags)
 
 
-def test_committed_semi_telescopic_gait_replays_its_step_through_the_rigid_rear_leg_take_off():
-    """Open loop from the gait file's first sample: the rear toe unloads steeply (~2500 N/s) on its
-    rigid leg, and a cone exit in its last millisecond is the take-off, not a slip; the step
-    completes with the file's events and COT. (The committed gait predates the held-toe check at
-    stop strikes, which its stance and rear springs' strikes fail, README "Gait optimization": the
-    take-off mechanics are tested with that check off.)"""
+def test_committed_springy_gaits_replay_their_step_through_the_rear_stop_strike_take_off():
+    """The committed springy gaits, replayed open loop with the file's torques: the rear spring
+    reaches its stop in double support, and that strike (the held front toe pushed, within the
+    simulator's tolerance) releases the rear toe, which lifts: the step completes at the file's
+    period, and the next step's single support starts on the front leg alone."""
     from pathlib import Path
 
     from biped.control.gait_replay import GaitReplay
-    from biped.control.gaitfile import read_gait
+    from biped.control.gaitfile import model_for_gait, read_gait
 
-    bm = model("semi_telescopic")
-    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json")
-    ctl = GaitReplay(bm, gait)
-    q0, v0 = ctl.initial_state()
-    strict = simulate(bm, q0, v0, ctl, steps=1)
-    assert strict.fell and "pulling ground impulse" in strict.flags[0].message
-    res = simulate(bm, q0, v0, ctl, steps=1, options=SimOptions(impulse_tol=np.inf))
-    assert res.steps_completed == 1 and not res.flags
-    kinds = [e.kind for e in res.events if not e.kind.startswith("stop_")]
-    assert kinds == ["knee_lock", "touch_down", "joint_stop", "take_off"]
-    assert abs(res.events[-1].t - gait.period) < 1e-3
+    for mech in ("springy_shin", "semi_telescopic"):
+        gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / f"{mech}.json")
+        bm = model_for_gait(model(mech), gait)
+        ctl = GaitReplay(bm, gait)
+        q0, v0 = ctl.initial_state()
+        res = simulate(bm, q0, v0, ctl, steps=1)
+        assert res.steps_completed == 1 and not res.flags, (mech, res.flags)
+        ev = [e for e in res.events if not e.kind.startswith("stop_")]
+        assert [e.kind for e in ev] == [p.end.kind for p in bm.mechanism.phases]
+        strike = ev[-1]
+        assert (strike.kind, strike.target) == ("joint_stop", "shin_left") and "toe_left.z" not in strike.rows
+        assert strike.impulse[strike.rows.index("toe_right.z")] >= -SimOptions().impulse_tol
+        assert abs(strike.t - gait.period) < 3e-3  # springy_shin drifts most (tests/test_cli.py)
 
 
 def test_held_toe_impulse_tolerance_of_the_simulator():
     """A touch-down whose held toe would need a pulling impulse is a flagged failure, not a
     silent state; the simulator counts a pull down to ``SimOptions.impulse_tol`` N s as zero (the
     held toe behind a springy leg gets zero by design, its sign set by the integration), and only
-    that much: this kneed touch-down pulls about 0.1-1 N s, beyond the default 1e-6 N s."""
+    that much: this kneed touch-down pulls about 0.1-1 N s, beyond the default 1e-4 N s."""
     bm = model("kneed")
     k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "touch_down")
     q, v = touch_down_state(bm, k)

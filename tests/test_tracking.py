@@ -82,21 +82,6 @@ def _walks(path: Path, steps: int) -> dict:
     return s
 
 
-@pytest.mark.xfail(strict=True, reason="the committed semi_telescopic gait's spring stop strikes pull their toes "
-                   "(README, 'Gait optimization'); the plant now flags that")
-def test_tracked_semi_telescopic_gait_takes_off_on_the_controllers_lift():
-    """Its rigid rear leg unloads at ~2500 N/s: the controller lifts the toe itself, at a tick's start
-    (where the torque steps), instead of letting it leave the cone in its last instants."""
-    rec = run_tracking(read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json"),
-                       TrackOptions(steps=2))
-    s = rec["summary"]
-    assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
-    take_offs = [e["t"] for e in rec["events"] if e["kind"] == "take_off"]
-    assert len(take_offs) == 2
-    dt = rec["options"]["control_dt"]
-    assert all(abs(t / dt - round(t / dt)) < 1e-6 for t in take_offs)
-
-
 @pytest.mark.slow
 def test_the_seed_kneed_gait_walks_twenty_tracked_steps():
     """gaits/seeds/kneed.json (the current NLP's kneed optimum) slipped at its first take-off before

@@ -8,6 +8,7 @@ import pytest
 from biped.control.initial_guess import kinematic_guess
 from biped.control.transcription import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
+from biped.dynamics.simulate import SimOptions
 
 OPTS = TranscriptionOptions(segments=4, substeps=2, torque_weight=1e-2)
 
@@ -160,7 +161,7 @@ def test_a_swing_shin_return_is_a_short_phase_ending_on_its_stop(tmp_path):
     assert nlp.upper[nlp.T_idx[0]] == opts.max_short_duration < opts.max_duration
     assert all(nlp.lower[nlp.T_idx[p]] == opts.min_duration for p in range(1, len(nlp.phases)))
     assert "event[swing_shin_return].shin_right" in nlp.row_names
-    assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
+    assert "event[swing_shin_return].shin_right_rate" in nlp.row_names  # the lock impulse's sign
     z = kinematic_guess(nlp)
     assert z[nlp.T_idx[0]] == pytest.approx(0.005)
 
@@ -175,7 +176,7 @@ def test_a_swing_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop
     assert not [n for n in nlp.row_names if n.startswith(("inner[swing_shin_return", "fz[swing_shin_return",
                                                            "toe_z[swing_shin_return", "release[swing_shin_return"))]
     assert "event[swing_shin_return].shin_right" in nlp.row_names
-    assert "lock_impulse[swing_shin_return].shin_right" in nlp.row_names
+    assert "event[swing_shin_return].shin_right_rate" in nlp.row_names
     # no bound pins the spring that the stop event pins: not in the instant, not at the take-off
     ib = nlp.bm.idx("shin_left")
     assert np.all(np.isinf(nlp.lower[nlp.X_idx[0]]))
@@ -193,12 +194,18 @@ def test_a_swing_shin_return_as_an_instant_holds_the_take_off_spring_at_its_stop
 
 
 def test_shipped_springy_schedules_stop_the_rear_spring_in_double_support():
+    """The step ends at the rear spring's stop strike, which releases the rear toe: the NLP holds
+    the rate into the stop (which signs the lock's impulse, tests/test_impact.py), the front toe's
+    impulse >= -strike_pull_tol and the released toe's vz >= 0."""
     for mech in ("springy_shin", "semi_telescopic"):
         nlp = GaitNLP(load_model(mech), OPTS)
         assert not any(nlp.instant)
-        ds, stop = nlp.phases[-2], nlp.phases[-1]
-        assert (ds.end.kind, ds.end.target) == ("joint_stop", "shin_left") and "shin_left" in stop.locked
-        assert "lock_impulse[double_support].shin_left" in nlp.row_names
+        ds = nlp.phases[-1]
+        assert (ds.end.kind, ds.end.target) == ("joint_stop", "shin_left") and len(ds.contacts) == 2
+        for row in ("event[double_support].shin_left_rate", "impulse_z[double_support].toe_right",
+                    "released_vz[double_support].toe_left"):
+            assert row in nlp.row_names
+        assert "impulse_z[double_support].toe_left" not in nlp.row_names
 
 
 @pytest.mark.slow
@@ -298,8 +305,13 @@ def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, mar
     td = [i for i in rows if ends[nlp.row_names[i][len("impulse_z["):].split("]")[0]] == "touch_down"]
     assert td and nlp.impulse_margin == margin
     assert all(nlp.cl[i] == margin for i in td)
-    # a knee or spring stop strike's held toes: pushed (>= 0), without the touch-down's margin
-    assert all(nlp.cl[i] == 0.0 for i in rows if i not in td)
+    # a knee or spring stop strike's held toes: pulled by at most strike_pull_tol (N s), without
+    # the touch-down's margin; inside the simulator's tolerance, so a replay accepts them
+    strikes = [i for i in rows if i not in td]
+    assert all(nlp.cl[i] == -OPTS.strike_pull_tol for i in strikes)
+    assert 0 < OPTS.strike_pull_tol < SimOptions().impulse_tol
+    strict = GaitNLP(bm, dataclasses.replace(OPTS, strike_pull_tol=0.0))
+    assert all(strict.cl[i] == 0.0 for i in strikes)
     assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3
 
 
@@ -413,21 +425,48 @@ def test_grounded_springs_keep_off_their_stop_inside_a_phase():
     phase (the ground would have to pull its lower shin down), so its compression floor is
     spring_margin, falling to 0 only where the spring is at its stop by the schedule: the new
     leg's at the touch-down (double support's start), the rear leg's at its joint_stop (double
-    support's end); none for a locked or airborne shin. The floor is a bound at the nodes and the
+    support's end, the rear leg's take-off); none for a locked or airborne shin. The floor is a bound at the nodes and the
     lower bound of the interior rows."""
     bm = load_model("springy_shin")
     m = 1e-3
     nlp = GaitNLP(bm, dataclasses.replace(OPTS, spring_margin=m))
     names = [ph.name for ph in nlp.phases]
-    ss, ds, rear = (names.index(n) for n in ("single_support", "double_support", "double_support_rear_stop"))
+    ss, ds = (names.index(n) for n in ("single_support", "double_support"))
     s = np.array([0.0, 0.5, 1.0])
     np.testing.assert_allclose(nlp.spring_floor(ss, "shin_left", s), [m, m, m])
     np.testing.assert_allclose(nlp.spring_floor(ss, "shin_right", s), 0.0)  # swing shin, locked
     np.testing.assert_allclose(nlp.spring_floor(ds, "shin_right", s), [0.0, m, m])  # just touched down
     np.testing.assert_allclose(nlp.spring_floor(ds, "shin_left", s), [m, m, 0.0])  # ends at its stop
-    np.testing.assert_allclose(nlp.spring_floor(rear, "shin_right", s), [m, m, m])
-    np.testing.assert_allclose(nlp.spring_floor(rear, "shin_left", s), 0.0)  # held at its stop
     j = bm.idx("shin_left")
     assert nlp.lower[nlp.X_idx[ss][OPTS.segments // 2][j]] == m
     rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("inner[single_support,") and n.endswith("shin_left_stop")]
     assert rows and all(nlp.cl[i] == m for i in rows)
+
+
+def test_grounded_knees_keep_their_margin_above_straight():
+    """knee_margin (rad) holds a free knee of a grounded leg above straight inside a phase (node
+    bounds and interior rows), so a stance knee does not graze its limit; the swing knee and a
+    knee that locks at its phase's end keep the plain limit."""
+    m = 0.02
+    for mech in ("kneed", "springy_shin"):
+        bm = load_model(mech)
+        nlp = GaitNLP(bm, dataclasses.replace(OPTS, knee_margin=m))
+        ss, ds = (next(p for p, ph in enumerate(nlp.phases) if len(ph.contacts) == n) for n in (1, 2))
+        assert nlp.knee_margin(ss, "knee_left") == m and nlp.knee_margin(ss, "knee_right") == 0.0
+        assert nlp.knee_margin(ds, "knee_left") == m == nlp.knee_margin(ds, "knee_right")
+        j = bm.idx("knee_left")
+        assert np.all(nlp.lower[nlp.X_idx[ss][:, j]] == m)
+        assert np.all(nlp.lower[nlp.X_idx[ss][:, bm.idx("knee_right")]] == 0.0)
+        rows = [i for i, n in enumerate(nlp.row_names) if n.startswith(f"inner[{nlp.phases[ss].name},") and n.endswith("knee_left")]
+        assert rows
+        z = kinematic_guess(nlp)
+        g = nlp.constraints(z)
+        # the rows read the knee minus the margin, against a lower bound of 0
+        assert all(nlp.cl[i] == 0.0 for i in rows)
+        plain = GaitNLP(bm, OPTS)
+        gp = plain.constraints(plain.with_slacks(z, nlp) if plain.has_power else z)
+        names = {n: i for i, n in enumerate(plain.row_names)}
+        for i in rows[:3]:
+            assert g[i] == pytest.approx(gp[names[nlp.row_names[i]]] - m, abs=1e-12)
+    semi = GaitNLP(load_model("semi_compass"), dataclasses.replace(OPTS, knee_margin=m))
+    assert semi.knee_margin(0, "knee_right") == 0.0  # the swing knee that locks

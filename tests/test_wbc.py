@@ -155,7 +155,7 @@ def test_non_finite_measurement_ends_in_the_fallback():
 
 
 # ---- the controller-driven take-off, the look-ahead cone and the next mode's cone ----------------
-LIFT_CASES = [("kneed", 0), ("springy_shin", 0)]  # semi_telescopic: two hip motors cannot pull a half-loaded toe
+LIFT_CASES = [("kneed", 0)]  # the only take-off by unloading: the springy legs leave at their stop strike
 
 
 @pytest.mark.parametrize("name,k", LIFT_CASES)
@@ -237,18 +237,27 @@ def test_a_touch_down_within_the_tick_keeps_the_next_modes_cone():
 
 
 def test_phase_ends_need_their_target_seen_not_there_first():
-    """semi_telescopic: the controller ends the rear-stop double support on the clock; in the next
-    step's first phase the swing knee (the old rear knee) is still latched and the swing toe still
-    down, which end nothing; the knee's lock counts once the latch was seen open."""
-    bm = model("semi_telescopic")
-    tr = PhaseTracker(bm, constant_reference("semi_telescopic"), k=3)
-    down, locked = frozenset({"toe_left", "toe_right"}), frozenset({"knee_left", "knee_right", "shin_left"})
-    tr.update(1.0, down, locked)  # the reference's 0.01 s double support has run out
+    """kneed: the controller ends the take-off double support on the clock once the reference's
+    duration has run out. semi_telescopic: the double support ends when the rear spring's stop
+    latches (the strike is the rear leg's take-off); in the next step's first phase the swing knee
+    (the old rear knee) is still latched and the swing toe still down, which end nothing; the
+    knee's lock counts once the latch was seen open."""
+    both = frozenset({"toe_left", "toe_right"})
+    tr = PhaseTracker(model("kneed"), constant_reference("kneed"), k=1)
+    tr.update(0.005, both, frozenset())  # the reference's 0.01 s double support is still running
+    assert (tr.step, tr.k) == (0, 1)
+    tr.update(1.0, both, frozenset())
     assert (tr.step, tr.k) == (1, 0) and tr.transitions[-1][3] == "reference"
-    tr.update(1.001, down, locked)
+    tr = PhaseTracker(model("semi_telescopic"), constant_reference("semi_telescopic"), k=2)
+    knees = frozenset({"knee_left", "knee_right"})
+    tr.update(1.0, both, knees)  # no clock end: the rear spring is still off its stop
+    assert (tr.step, tr.k) == (0, 2)
+    tr.update(1.1, both, knees | {"shin_left"})
+    assert (tr.step, tr.k) == (1, 0) and tr.transitions[-1][3] == "latch"
+    tr.update(1.101, both, knees | {"shin_left"})
     assert (tr.step, tr.k) == (1, 0)
     # step 1 is relabelled: the swing knee is the physical knee_left
-    tr.update(1.002, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left"}))
+    tr.update(1.102, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left"}))
     assert (tr.step, tr.k) == (1, 0)
-    tr.update(1.1, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left", "knee_left"}))
+    tr.update(1.2, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left", "knee_left"}))
     assert (tr.step, tr.k) == (1, 1) and tr.transitions[-1][3] == "latch"
