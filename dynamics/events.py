@@ -64,12 +64,15 @@ class Guard:
 def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: tuple[str, ...] = ()) -> list[Guard]:
     """The ending guard, the failure flags and the stop switches of ``phase``.
 
-    ``held_stops`` are springy shins held at their stop in the current mode (they are also in
-    ``phase.locked``); they get a release guard instead of limit guards.
+    ``held_stops`` are shins or knees held at their stop in the current mode (they are also in
+    ``phase.locked``); they get a release guard instead of limit guards, and a held joint whose
+    stop is the phase's ending event gets no ending guard while held (see :func:`resting_at_stop`).
     """
     guards: list[Guard] = []
     end = phase.end
-    if end.kind == "touch_down":
+    if end.kind in ("knee_lock", "joint_stop") and end.target in held_stops:
+        pass  # the joint rests on its stop (held): it can only leave it, by its release guard
+    elif end.kind == "touch_down":
         guards.append(Guard(f"touch_down:{end.target}", "end", lambda e, t=end.target: e.toe_z[t]))
     elif end.kind == "take_off":
         guards.append(Guard(f"take_off:{end.target}", "end", lambda e, t=end.target: e.forces[t][1]))
@@ -111,3 +114,18 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: t
 
 def guard_values(guards: list[Guard], ev: Evaluation) -> np.ndarray:
     return np.array([g.fn(ev) for g in guards])
+
+
+def resting_at_stop(bm: BipedModel, phase: Phase, q: np.ndarray, v: np.ndarray, tol: float = 1e-9) -> tuple[str, ...]:
+    """The joint whose stop ends ``phase`` (knee lock, shin stop) if it starts the phase resting
+    on that stop: at its limit (within ``tol``) and not moving off it. E.g. semi_telescopic's new
+    swing knee right after the rear stop strike, straight and still: it is held at its stop from
+    the phase start until its stop force would pull (its release), instead of "locking" at once.
+    Empty otherwise."""
+    end = phase.end
+    if end.kind not in ("knee_lock", "joint_stop"):
+        return ()
+    j = bm.idx(end.target)
+    if abs(q[j] - bm.lower_limit[j]) <= tol and v[j] <= tol:
+        return (end.target,)
+    return ()

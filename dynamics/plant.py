@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards
+from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
 from biped.dynamics.impact import ImpactError, ImpactResult, event_map, impact_map, lock_map, touch_down_map
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
@@ -481,12 +481,13 @@ class Plant:
         """Advance to the schedule's next phase; after its last one, swap the legs (a new step)."""
         bm, n = self.bm, self._n
         self.k += 1
-        self.held = ()
         if self.k == len(bm.mechanism.phases):
             q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
             self._x[:n], self._x[n: 2 * n] = q2, v2
             self.k = 0
             self.step += 1
+        # a joint that starts the phase on the stop that ends it is held there until it is released
+        self.held = resting_at_stop(bm, self.phase, self._x[:n], self._x[n: 2 * n])
         self._set_mode()
 
     def _released_touch_down(self, q: np.ndarray, v: np.ndarray) -> ImpactResult | None:

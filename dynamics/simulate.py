@@ -27,7 +27,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from biped.dynamics.constraints import anchors_of
-from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards
+from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
 from biped.dynamics.impact import ImpactError, event_map, lock_map
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics, row_names
@@ -336,7 +336,8 @@ def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, 
     segments: list[Segment] = []
     inner: list[EventRecord] = []
     work = np.zeros(len(bm.motors))
-    held: tuple[str, ...] = ()
+    # a joint that starts the phase on the stop that ends it rests there until it is released
+    held: tuple[str, ...] = resting_at_stop(bm, phase, q0, v0)
     t, q, v = t0, q0, v0
     for _ in range(_MAX_MODE_SWITCHES):
         mode = phase if not held else dataclasses.replace(
@@ -390,8 +391,10 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
     tol = 1e-12
     # A guard that starts a hair below zero (within the 1e-6 constraint tolerance, e.g. a just
     # lifted toe at -4e-7 m) but is moving back up has not crossed; anything further below has.
+    # (b must fall below a by more than roundoff: at a stop's release the joint's acceleration is
+    # ~0, and its second-order look ahead, 0.5 dt^2 qdd ~ 1e-19, would read as re-entering)
     crossed = [g for g, a, b in zip(ode.guards, g0, g1)
-               if a < -_ENTRY_TOL or (a < -1e-9 and b <= a) or (a <= tol and b < a)]
+               if a < -_ENTRY_TOL or (a < -1e-9 and b <= a) or (a <= tol and b < a - _LOOK_TOL)]
     end_now = any(g.kind == "end" for g in crossed)
     if end_now and phase.end.kind == "take_off":
         # A toe that is released at once (its normal force is already <= 0) cannot slip.
@@ -440,6 +443,7 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
 
 _TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip of the unloading toe with |f_z| below this is its take-off
 _TAKE_OFF_TIME_TOL = 1e-3  # s: ... and so is one whose f_z, at its current rate, reaches zero this soon
+_LOOK_TOL = 1e-14  # guard units: a look-ahead change below this is roundoff, not a direction
 _ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
 
 

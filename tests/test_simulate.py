@@ -439,6 +439,33 @@ def test_a_stance_knee_reaching_straight_strikes_its_stop_and_is_held():
     assert np.all(held.forces[:, col] >= -1e-9)
 
 
+def test_a_knee_starting_on_the_stop_that_ends_its_phase_rests_there_until_released():
+    """semi_telescopic's kneed swing ends when the swing knee locks straight; a swing knee that
+    starts the phase straight and still (as after the rear stop strike) is held on its stop, not
+    "locked" at the phase's first instant: pushed into the stop (an extending torque) it stays,
+    and when the torque flexes it the stop force would pull, a stop release, and it swings bent."""
+    bm = model("semi_telescopic")
+    ph = bm.mechanism.phases[0]
+    assert (ph.end.kind, ph.end.target) == ("knee_lock", "knee_right")
+    q0, v0 = single_support_state(bm, ph.constraints, dict(JOINTS, knee_right=0.0, hip_right=-0.45),
+                                  dict(RATES, knee_right=0.0, hip_right=0.0))
+    j = bm.idx("knee_right")
+
+    def torque(t, q, v, phase, step):
+        tau = np.zeros(bm.nv)
+        tau[j] = 25.0 * (t - 0.02)  # N m: into the stop, then (continuously) flexing
+        return tau
+
+    res = simulate(bm, q0, v0, budgeted(torque), steps=1, start_phase=0, options=SimOptions(max_phase_time=0.3))
+    first = res.segments[0]
+    assert "knee_right" in first.locked and first.t[0] == 0.0 and np.all(np.abs(first.q[:, j]) < 1e-9)
+    release = res.events[0]
+    assert (release.kind, release.target) == ("stop_release", "knee_right")
+    assert 0.0 < release.t < 0.04
+    assert not any(e.kind == "knee_lock" and e.t <= release.t for e in res.events)
+    assert res.segments[1].q[-1, j] > 0.0  # bent after the release
+
+
 def test_take_off_wins_a_tie_with_the_slip_guard():
     """When the rear toe unloads inside the cone, mu f_z - |f_x| and f_z reach zero together; the
     event must be the take-off (the unloaded toe needs no friction), not a slip."""

@@ -82,6 +82,29 @@ def _walks(path: Path, steps: int) -> dict:
     return s
 
 
+def test_tracked_springy_gaits_take_off_at_the_rear_stop_strike():
+    """The committed springy gaits in closed loop: each step's double support ends at the rear
+    spring's stop strike, which releases the rear toe; semi_telescopic's new swing knee, straight
+    and still on its stop after the strike, rests there until the controller's torque would pull
+    the stop (a stop release), then flexes, instead of "locking" at the phase's first instant."""
+    root = Path(__file__).resolve().parents[1] / "gaits"
+    for mech in ("springy_shin", "semi_telescopic"):
+        rec = run_tracking(read_gait(root / f"{mech}.json"), TrackOptions(steps=2))
+        s = rec["summary"]
+        assert s["steps_completed"] == 2 and not s["fell"], (mech, s["failure"])
+        ev = [(e["kind"], e["target"], e["t"]) for e in rec["events"]]
+        strikes = [e for e in ev if e[0] == "joint_stop"]
+        assert len(strikes) == 2 and {e[1] for e in strikes} == {"shin_left", "shin_right"}
+        assert not any(e[0] == "take_off" for e in ev)
+        if mech == "semi_telescopic":
+            for _, shin, t in strikes[:-1]:  # (the walk ends at its last strike)
+                knee = "knee_" + shin.split("_", 1)[1]  # the rear leg's knee: the next swing knee
+                rel = [e for e in ev if e[0] == "stop_release" and e[1] == knee]
+                assert rel and 0 <= rel[0][2] - t <= 2e-3
+                lock = next(e for e in ev if e[0] == "knee_lock" and e[1] == knee and e[2] > t)
+                assert lock[2] - t > 0.1  # it swings bent before it locks
+
+
 @pytest.mark.slow
 def test_the_seed_kneed_gait_walks_twenty_tracked_steps():
     """gaits/seeds/kneed.json (the current NLP's kneed optimum) slipped at its first take-off before
