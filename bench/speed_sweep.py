@@ -8,12 +8,18 @@ A speed whose optimization fails is kept in the table with its status, never dro
 already in OUT (its gait file exists) is not recomputed, so an interrupted sweep resumes.
 
 Run:  python bench/speed_sweep.py --mechanism semi_compass --speeds 0.3:1.2:10 [--out DIR]
+      python bench/speed_sweep.py --mechanism springy_shin --optimize-args "--substeps 6 --stages min_cot"
+
+``--optimize-args`` are passed on to every ``biped optimize`` (e.g. the committed line's
+integrator; from a converged neighbour the ``feasible`` stage's torque regularization pulls the
+gait out of its basin, so a warm-started family skips it).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import shlex
 import subprocess
 import sys
 import time
@@ -36,6 +42,7 @@ def main() -> int:
     ap.add_argument("--speeds", default="0.3:1.2:10", help="start:stop:count, m/s")
     ap.add_argument("--out", default="bench/speed_sweep")
     ap.add_argument("--start", default=None, help="gait file to start from (default gaits/<mechanism>.json)")
+    ap.add_argument("--optimize-args", default="", help="more options for each `biped optimize`, one string")
     args = ap.parse_args()
     from biped.control.gaitfile import read_gait
 
@@ -56,7 +63,7 @@ def main() -> int:
         if not gait_file.exists():
             cmd = [sys.executable, "-m", "biped.control.cli", "optimize", "--mechanism", args.mechanism,
                    "--speed", str(c), "--warm-start", str(warm), "--out", str(gait_file),
-                   "--checkpoint-dir", str(out / ".checkpoints" / f"{c:.3f}")]
+                   "--checkpoint-dir", str(out / ".checkpoints" / f"{c:.3f}")] + shlex.split(args.optimize_args)
             print(f"speed {c:.3f} m/s: warm start from {warm}", flush=True)
             proc = subprocess.run(cmd, capture_output=True, text=True)
             status = "ok" if proc.returncode == 0 else f"failed (exit {proc.returncode})"

@@ -207,7 +207,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     ``params``: a robot parameter mapping (``RobotParams.as_dict()``, the stiffness already set);
     ``speed`` m/s; ``warm_gait``: a ``biped-gait/1`` mapping to start from (its clock rescaled to
     ``speed``) or None for the kinematic guess; ``options``: ``segments`` (shooting segments per
-    phase), ``stages`` (names of the solve stages, default all), ``transcription`` (other
+    phase), ``stages`` (names of the solve stages, default all), ``substeps`` (RK4 substeps per
+    segment of every stage, at least; default the stages'), ``transcription`` (other
     ``TranscriptionOptions`` fields), ``check`` (re-simulation check of the exported gait, default
     True). Never raises for a failed optimization: the dict has
     ``status`` "converged" or "failed", ``reason``, the figures (COT, error, stride m, period s,
@@ -239,6 +240,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
         by_name = {st.name: st for st in DEFAULT_STAGES}
         names = list(options.get("stages") or by_name)
         stages = tuple(by_name[n] for n in names)
+        if options.get("substeps"):  # a stiff model's finer integrator in every stage
+            stages = tuple(dataclasses.replace(st, substeps=max(st.substeps, int(options["substeps"]))) for st in stages)
         opts = TranscriptionOptions(speed=float(speed), segments=int(options.get("segments", 10)),
                                     **dict(options.get("transcription") or {}))
         z0 = None

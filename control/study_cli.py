@@ -99,7 +99,11 @@ def cmd_study(args) -> int:
         own = {k: v for k, v in inherited.items() if v != getattr(TranscriptionOptions, k)}
         print("transcription options of the seed gait: " + (", ".join(f"{k}={v}" for k, v in own.items())
               or "the defaults") + " (--nlp-option NAME=VALUE overrides)")
+    if args.substeps is not None and args.substeps < 1:
+        raise ValueError(f"--substeps: must be at least 1, got {args.substeps}")
     options = {"segments": args.segments, "stages": stages, "transcription": nlp}
+    if args.substeps is not None:
+        options["substeps"] = args.substeps
     spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     try:
         rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers,
@@ -137,6 +141,8 @@ def register(subparsers) -> None:
                    help="gait the first wave starts from (default gaits/<mechanism>.json if it exists, else cold)")
     p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
     p.add_argument("--stages", default=None, help="comma-separated solve stages (default feasible,min_cot,refine)")
+    p.add_argument("--substeps", type=int, default=None,
+                   help="RK4 substeps per segment for every stage, at least (as `biped optimize --substeps`)")
     p.add_argument("--nlp-option", action="append", metavar="NAME=VALUE",
                    help="another TranscriptionOptions field for every point, e.g. friction_margin=0.05")
     p.add_argument("--retry-failed", action="store_true", help="recompute the points that failed before")

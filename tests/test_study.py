@@ -251,6 +251,17 @@ def test_a_dask_local_cluster_runs_the_real_task(tmp_path):
     assert 0 < row["peak_torque"] <= 10.0 + 1e-6
 
 
+def test_a_point_runs_its_stages_with_at_least_the_studys_substeps():
+    """``substeps`` raises every stage's RK4 substeps (as ``biped optimize --substeps``): the
+    exported gait records the finer integrator it was solved with."""
+    from biped.control.study import solve_point
+
+    out = solve_point("semi_compass", PARAMS.as_dict(), 0.6, None, {"segments": 2, "stages": ["feasible"], "check": False,
+                                                           "substeps": 5})
+    assert out["status"] == "converged", out["reason"]
+    assert out["gait"]["substeps"] == 5
+
+
 def _instant_task(mechanism, params, speed, warm, options, checkpoint_dir):
     return {"status": "converged", "cot": speed, "error": 0.0, "wall_time": 0.0, "worker": "w", "gait": {"v": speed}}
 
