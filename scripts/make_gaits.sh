@@ -1,14 +1,20 @@
 #!/bin/sh
-# Regenerate the optimal gaits, gaits/<mechanism>.json, each line the command that wrote the
-# committed file (its options are also recorded in the file, "options"); all from cold starts.
-# The kneed and semi_compass files were written by their lines at commit e0d5b2d; the NLP has
-# since changed (interior rate rows, lift-off toe rows, the scaled min_cot objective) and the same
-# lines now give kneed COT 0.0807 and semi_compass COT 0.0503 (README, "Gait optimization").
+# Regenerate the optimal gaits, gaits/<mechanism>.json: each line is the command that wrote the
+# committed file or one of its seeds (options are also recorded in each file, "options").
 # Interrupted runs resume from .checkpoints/. Run from the repository root: sh scripts/make_gaits.sh
 set -e
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4
 biped optimize --mechanism semi_compass
-biped optimize --mechanism semi_telescopic
+# semi_telescopic: the cold start (COT 0.27) ...
+biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
+# ... its spring stiffness co-optimized (k 2538 N/m, COT 0.0435) ...
+biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_cold.json \
+    --stages min_cot,refine --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/semi_telescopic_stiffness.json
+# ... projected back onto the 2000 N/m robot (COT 0.094) and optimized there at the same
+# integrator accuracy (a warm-started min_cot at 3 substeps starts infeasible and wanders off)
+biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_stiffness.json \
+    --stages refine --out gaits/seeds/semi_telescopic_2000.json
+biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_2000.json --substeps 8 --stages min_cot
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README)
 biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --error-tol 1e-9
