@@ -18,3 +18,6 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README)
 biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --error-tol 1e-9
+# the springy_shin stiffness optimum (README, "Design studies"; not a committed gait)
+biped optimize --mechanism springy_shin --warm-start gaits/springy_shin.json --substeps 6 --stages min_cot \
+    --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/springy_shin_stiffness.json
