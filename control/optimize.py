@@ -213,7 +213,7 @@ class Stage:
     project: bool = False  # objective: distance to the previous stage's gait (a projection), not COT
     # IPOPT's obj_scaling_factor. The COT's gradient on a power slack is h w / (m g stride), about
     # 6e-4 per W: unscaled, IPOPT's adaptive barrier inflates every slack pair to ~17 W and then
-    # creeps back at 1e-4 of COT per iteration (springy_shin from its feasible gait: 1500
+    # creeps back by 3e-4 of COT per iteration (springy_shin from its feasible gait: 1500
     # iterations, nodes' COT 0.06 -> 6.2 -> 5.8); scaled by 100, the same start converges in
     # 350 iterations, 34 s (README, "Gait optimization").
     objective_scale: float = 1.0

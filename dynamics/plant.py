@@ -73,9 +73,10 @@ class PlantOptions:
     # instead (the unilateral-contact solution), when the next phase is that toe's take-off: double
     # support then lasts zero time. False = the simulator's rule (an ImpactError, a failure).
     release_pulling_toe: bool = True
-    # N s: a held toe's touch-down impulse down to -impulse_tol counts as zero. Behind a springy
-    # leg it is zero by design (only the new leg's 0.1 kg lower shin is stopped) and the closed
-    # loop's drift makes it +-3e-5 N s (a 7 um/s velocity change of the 4 kg robot), not a pull.
+    # N s: a held toe's impulse (touch-down or stop strike) down to -impulse_tol counts as zero, as
+    # in SimOptions (a lower shin's hop the model neglects). Behind a springy leg a touch-down's is
+    # zero by design (only the new leg's 0.1 kg lower shin is stopped) and the closed loop's drift
+    # makes it +-3e-5 N s (a 7 um/s velocity change of the 4 kg robot), not a pull.
     impulse_tol: float = 1e-4
 
 
