@@ -257,17 +257,16 @@ class GaitNLP:
                 j = bm.idx(ph.end.target)
                 s = np.arange(1, self.opts.segments) / self.opts.segments
                 lo[X[1:-1, j]] = np.maximum(lo[X[1:-1, j]], self.lock_floor(s))
-            for name in bm.joint_names:  # grounded knees off their limit (pinned ends excepted)
+            s_nodes = np.arange(self.opts.segments + 1) / self.opts.segments
+            for name in bm.joint_names:  # grounded knees and springs off their limit (pinned ends excepted)
                 if name.startswith("knee_") and self.knee_margin(p, name) > 0:
-                    j = bm.idx(name)
-                    lo[X[:, j]] = np.where(np.isfinite(lo[X[:, j]]),
-                                           np.maximum(lo[X[:, j]], bm.lower_limit[j] + self.knee_margin(p, name)),
-                                           lo[X[:, j]])
-            for name in bm.joint_names:  # grounded springs off their stop (0 at pinned ends)
-                if name.startswith("shin_") and name not in ph.locked:
-                    j = bm.idx(name)
-                    floor = self.spring_floor(p, name, np.arange(self.opts.segments + 1) / self.opts.segments)
-                    lo[X[:, j]] = np.where(np.isfinite(lo[X[:, j]]), np.maximum(lo[X[:, j]], floor), lo[X[:, j]])
+                    floor = bm.lower_limit[bm.idx(name)] + self.knee_margin(p, name)
+                elif name.startswith("shin_") and name not in ph.locked:
+                    floor = self.spring_floor(p, name, s_nodes)
+                else:
+                    continue
+                col = X[:, bm.idx(name)]
+                lo[col] = np.where(np.isfinite(lo[col]), np.maximum(lo[col], floor), lo[col])
             for j in self.held_before(p):
                 if j in bm.index:
                     lo[X[0, bm.idx(j)]] = -np.inf
