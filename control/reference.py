@@ -19,6 +19,7 @@ step's end, like the simulator, so the controller works in canonical names (stan
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,10 @@ class GaitReference:
             self.stance_toe.append(bm.toe_position(data, ph.q[0], "toe_left"))
             self.hip_ahead.append(ph.q[:, bm.idx("base_x")] - self.stance_toe[-1][0])
         self._zero_a = np.zeros(n)
+        # plain lists for the per-tick lookups: bisect on a list costs ~0.3 us, np.searchsorted ~3 us
+        self._t_list = [t.tolist() for t in self.t]
+        self._hip_list = [x.tolist() for x in self.hip_ahead]
+        self._end_hip_speed = [float(tab[-1, n + bm.idx("base_x")]) for tab in self.table]
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The file's first sample (canonical = physical at step 0)."""
@@ -94,9 +99,11 @@ class GaitReference:
             out[:n] += over * out[n: 2 * n]
             out[2 * n: 3 * n] = 0.0
             return out
-        i = int(np.searchsorted(t, s, side="right"))
-        w = (s - t[i - 1]) / (t[i] - t[i - 1])
-        return tab[i - 1] + w * (tab[i] - tab[i - 1])
+        tl = self._t_list[k]
+        i = bisect_right(tl, s)
+        w = (s - tl[i - 1]) / (tl[i] - tl[i - 1])
+        a = tab[i - 1]
+        return a + w * (tab[i] - a)
 
     def phase_time_from_hip(self, k: int, hip_ahead: float) -> float:
         """The phase time (s) at which the file's hip is ``hip_ahead`` m ahead of the stance toe.
@@ -105,13 +112,15 @@ class GaitReference:
         is a phase variable that follows the robot rather than the clock. Before the first sample it
         is 0; past the last it extends along the last sample's hip speed.
         """
-        x, t = self.hip_ahead[k], self.t[k]
+        x, t = self._hip_list[k], self._t_list[k]
         if len(t) == 1 or hip_ahead <= x[0]:
             return 0.0
         if hip_ahead >= x[-1]:
-            speed = self.table[k][-1, self.nv + self.bm.idx("base_x")]
-            return float(t[-1] + (hip_ahead - x[-1]) / speed) if speed > 1e-6 else float(t[-1])
-        return float(np.interp(hip_ahead, x, t))
+            speed = self._end_hip_speed[k]
+            return t[-1] + (hip_ahead - x[-1]) / speed if speed > 1e-6 else t[-1]
+        i = bisect_right(x, hip_ahead)  # x[i-1] <= hip_ahead < x[i]
+        x0, x1 = x[i - 1], x[i]
+        return t[i - 1] + (hip_ahead - x0) / (x1 - x0) * (t[i] - t[i - 1]) if x1 > x0 else t[i - 1]
 
     def sample(self, k: int, s: float) -> RefSample:
         r = self.row(k, s)
@@ -137,9 +146,16 @@ class PhaseTracker:
         self.k, self.step, self.t_start = k, 0, float(t0)
         self.armed = False  # the phase's end target was seen not yet there (toe open, joint unlatched)
         self.transitions: list[tuple[float, int, str, str]] = []  # (t, step, phase left, cause)
+        self._swapped: dict[frozenset[str], frozenset[str]] = {}
 
     def canonical(self, names: frozenset[str]) -> frozenset[str]:
-        return frozenset(swap_name(x) for x in names) if self.step % 2 else names
+        """A sensor set (physical names) in canonical names: legs swapped on odd steps."""
+        if not self.step % 2:
+            return names
+        out = self._swapped.get(names)
+        if out is None:  # at most 2^(toes + joints) sets: memoized, the tick then costs a dict lookup
+            out = self._swapped[names] = frozenset(swap_name(x) for x in names)
+        return out
 
     def update(self, t: float, contacts: frozenset[str], latched: frozenset[str]) -> bool:
         """Advance through every phase whose end the sensors (physical names) show; True if the phase changed."""

@@ -30,6 +30,7 @@ motor limit, counts the failure and keeps the status.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from dataclasses import dataclass
 
@@ -190,6 +191,9 @@ class _ModeQP:
         self.knee_rows = r0 + self.nm
         for r, i in enumerate(self.free_knees):
             self.C[self.knee_rows + r, i] = 1.0
+        self.knee_idx = np.array(self.free_knees, dtype=int)
+        self.knee_lower = bm.lower_limit[self.knee_idx]  # rad
+        self.knee_upper = bm.upper_limit[self.free_knees]
         self.lift_rows = self.knee_rows + len(self.free_knees)
         self.lifting = False  # lift rows set at the last update
         self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
@@ -212,6 +216,7 @@ class _ModeQP:
         s.max_iter = gains.max_iter
         s.verbose = False
         s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self.warm = True  # the settings ask for a warm start (setting it costs ~3 us: only on a change)
         self.initialized = False
 
     def rows_off(self, r0: int, r1: int) -> None:
@@ -238,11 +243,13 @@ class WholeBodyController:
             for r in range(len(free) + 1):
                 for held in itertools.combinations(free, r):
                     self.modes[(k, held)] = _ModeQP(bm, k, held, self.gains)
+        self._mode_of: dict[tuple[int, frozenset[str]], _ModeQP] = {}
         self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held} for k in range(len(bm.mechanism.phases))}
         g = self.gains
         self.kp = np.array([g.kp_base if j.startswith("base_") else g.kp for j in bm.joint_names])
         self.kd = np.array([g.kd_base if j.startswith("base_") else g.kd for j in bm.joint_names])
         self.ix, self.iz = bm.idx("base_x"), bm.idx("base_z")
+        self.nv = bm.nv
         self.stance_fid = bm.toe_frame["toe_left"]
         self.P = bm.swap_permutation
         if self.gains.phase_variable not in ("time", "hip"):
@@ -313,10 +320,12 @@ class WholeBodyController:
             q, v = q[self.P], v[self.P]
         k = tr.k
         c_sensed, l_sensed = tr.canonical(contacts), tr.canonical(latched)
-        held = tuple(sorted(j for j in l_sensed if j in self._free[k]))
-        mode = self.modes[(k, held)]
-        nv = self.bm.nv
-        if not np.isfinite(q @ q + v @ v):
+        mode = self._mode_of.get((k, l_sensed))
+        if mode is None:  # memoized: the sensor sets are few
+            held = tuple(sorted(j for j in l_sensed if j in self._free[k]))
+            mode = self._mode_of[(k, l_sensed)] = self.modes[(k, held)]
+        nv = self.nv
+        if not math.isfinite(q @ q + v @ v):
             ref = self.ref.row(k, t - tr.t_start)
             return self._fallback(t_in, mode, k, tr.step, "non-finite measurement", ref[:nv], ref[nv: 2 * nv],
                                   ref[3 * nv: 4 * nv], q, v, odd)
@@ -371,6 +380,7 @@ class WholeBodyController:
             # the first solve, or a retry (a failed solve leaves no warm start): afresh, from the
             # equality-constrained guess (the guess is chosen at init)
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            mode.warm = False
             qp.init(mode.H, gvec, A, b, mode.C, mode.l, mode.u)
             mode.initialized = True
         elif c_changed:
@@ -380,22 +390,26 @@ class WholeBodyController:
         t_solve = time.perf_counter()
         qp.solve()
         t_done = time.perf_counter()
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        if not mode.warm:
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            mode.warm = True
         res = qp.results
         if self.recorded is not None:
-            self.recorded.append(((k, held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
+            self.recorded.append(((k, mode.held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
                                   mode.l.copy(), mode.u.copy(), res.x.copy(), res.info.status == _SOLVED))
         status = res.info.status
         x = res.x
         tau_m = x[nv:f0]
         lim = self.bm.torque_limit
-        if status != _SOLVED or not np.all(np.isfinite(x)) or np.max(np.abs(tau_m), initial=0.0) > lim * (1 + 1e-6):
+        # x @ x is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
+        if (status != _SOLVED or not math.isfinite(x @ x)
+                or (mode.nm and max(tau_m.max(), -tau_m.min()) > lim * (1 + 1e-6))):
             reason = status.name if status != _SOLVED else "non-finite or over-limit solution"
             return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
         self._prev = (mode, tr.step, tau_m.copy(), x[f0:].copy())
         tau = np.zeros(nv)
-        tau[mode.motor_idx] = np.clip(tau_m, -lim, lim)
+        tau[mode.motor_idx] = np.minimum(np.maximum(tau_m, -lim), lim)  # np.clip costs ~5 us more
         out = tau[self.P] if odd else tau
         self.last_tau = out
         self.info = TickInfo(k, tr.step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
@@ -412,12 +426,10 @@ class WholeBodyController:
         for s in self.bm.springs:
             b[s.index] += -s.stiffness * (q[s.index] - s.rest) - s.damping * v[s.index]
         for c, fid in enumerate(mode.toe_fids):
-            J6 = pin.getFrameJacobian(model, data, fid, _LWA)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows
             r = nv + 2 * c
-            A[r, :nv] = J6[0]
-            A[r + 1, :nv] = J6[2]
-            A[:nv, f0 + 2 * c] = -J6[0]
-            A[:nv, f0 + 2 * c + 1] = -J6[2]
+            A[r: r + 2, :nv] = J
+            A[:nv, f0 + 2 * c: f0 + 2 * c + 2] = -J.T
             acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
             b[r] = -acc[0]
             b[r + 1] = -acc[2]
@@ -431,10 +443,11 @@ class WholeBodyController:
             mode.l[rows], mode.u[rows] = -_INF, _INF
             return
         al = self.gains.limit_rate
-        kn = mode.free_knees
-        qk, vk = q[kn], v[kn]
-        mode.l[rows] = -2.0 * al * vk - al * al * (qk - self.bm.lower_limit[kn])
-        mode.u[rows] = -2.0 * al * vk + al * al * (self.bm.upper_limit[kn] - qk)
+        kn = mode.knee_idx
+        qk = q[kn]
+        damp = (-2.0 * al) * v[kn]
+        mode.l[rows] = damp - (al * al) * (qk - mode.knee_lower)
+        mode.u[rows] = damp + (al * al) * (mode.knee_upper - qk)
 
     def _force_drift(self, mode: _ModeQP, step: int) -> np.ndarray:
         """How the constraint forces drifted over the last tick under its held torque (N, N m).
@@ -446,9 +459,10 @@ class WholeBodyController:
         prev = self._prev
         if prev is None or prev[0] is not mode or prev[1] != step:
             return np.zeros(mode.nf)
-        nv, f0 = self.bm.nv, self.bm.nv + mode.nm
+        nv = self.nv
         A = mode.A
-        _lu, _piv, sol, info = _dgesv(A[:, mode.qf_cols], mode.b - A[:, nv:f0] @ prev[2])
+        rhs = mode.b - A[:, nv: nv + mode.nm] @ prev[2]
+        _lu, _piv, sol, info = _dgesv(A.take(mode.qf_cols, axis=1), rhs, overwrite_a=1, overwrite_b=1)
         if info != 0:
             return np.zeros(mode.nf)
         return sol[nv:] - prev[3]
