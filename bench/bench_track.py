@@ -4,7 +4,10 @@
    the time of ``WholeBodyController.compute`` (state in -> torque out, Python included) and of
    ``qp.solve`` alone, and keeps every tick's QP (H, g, A, b, C, l, u and the solution).
 2. The same controller is then replayed on the recorded measurements without the plant in
-   between (the compute alone, warm caches): the lower bound of the in-loop figure.
+   between (the compute alone, warm caches): the lower bound of the in-loop figure. The plant
+   (RK4 at 0.1 ms, Python) run between two ticks evicts the controller's data from the core's
+   caches; a second closed loop runs the controller in its own process, on the other core, as on
+   a robot (``biped track --controller-process``), and times it there (and its round trip).
 3. The recorded QPs are solved again, each from scratch, by: ProxQP dense (cold: init + solve),
    ProxQP sparse, and OSQP when it is installed (``pip install osqp``; not a project dependency)
    or else scipy's SLSQP. Each is timed per QP and checked against the in-loop solution and the
@@ -19,6 +22,7 @@ Run:  python bench/bench_track.py [--mechanism kneed] [--steps 10] [--qps 1000]
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
@@ -28,6 +32,7 @@ import scipy.sparse as sp
 
 from biped.control.gaitfile import read_gait
 from biped.control.reference import GaitReference
+from biped.control.tracking import TrackOptions, run_tracking
 from biped.control.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
@@ -128,7 +133,7 @@ def main() -> None:
     ap.add_argument("--qps", type=int, default=1000, help="recorded QPs re-solved by each solver (evenly spread)")
     args = ap.parse_args()
     print(f"python {platform.python_version()}, proxsuite {proxsuite.__version__}, numpy {np.__version__}, "
-          f"machine {platform.machine()}")
+          f"machine {platform.machine()}, load average {os.getloadavg()[0]:.2f} (1 min; above ~0.1 the other core is busy)")
     bm, ref, ctrl, tick, solve, meas, plant = closed_loop(args.mechanism, args.steps)
     print(f"{args.mechanism}: closed loop {plant.step} steps, {len(tick)} ticks, fell: {plant.failed is not None}, "
           f"QP failures {ctrl.failures}")
@@ -140,6 +145,10 @@ def main() -> None:
     row("  of which qp.solve", solve)
     rep = replay(bm, ref, meas)
     row("tick replayed without the plant", rep)
+    rec = run_tracking(ref.gait, TrackOptions(steps=args.steps, controller_process=True))
+    row("tick in its own process (biped track --controller-process)", np.asarray(rec["ticks"]["tick_us"]))
+    row("  its round trip through shared memory", np.asarray(rec["ticks"]["tick_roundtrip_us"]))
+    print(f"    ({rec['summary']['steps_completed']} steps, QP failures {rec['summary']['qp_failures']})")
     recs = ctrl.recorded
     pick = np.linspace(0, len(recs) - 1, min(args.qps, len(recs))).astype(int)
     sizes = sorted({(r[3].shape[1], r[3].shape[0], r[5].shape[0]) for r in recs})

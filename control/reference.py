@@ -87,6 +87,18 @@ class GaitReference:
         first = self.gait.phases[0]
         return first.q[0].copy(), first.v[0].copy()
 
+    def phase_start(self, k: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """The first sample of phase k: its time (s, the file's clock), q and v (canonical = physical at step 0)."""
+        ph = self.gait.phases[k]
+        return float(ph.t[0]), ph.q[0].copy(), ph.v[0].copy()
+
+    def phase_index(self, name: str) -> int:
+        """The index of the schedule's phase ``name`` (ReferenceError naming the phases if unknown)."""
+        names = [p.name for p in self.gait.phases]
+        if name not in names:
+            raise ReferenceError(f"{self.bm.name} has no phase {name!r}; its phases are {', '.join(names)}")
+        return names.index(name)
+
     def row(self, k: int, s: float) -> np.ndarray:
         """The raw table row of phase k at phase time s (s): q | v | a | tau | forces, interpolated."""
         t, tab = self.t[k], self.table[k]

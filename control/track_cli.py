@@ -36,6 +36,12 @@ def register(subparsers) -> None:
                    help="std of v measurement noise, m/s and rad/s (default 10 x SIGMA per s)")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--realtime", action="store_true", help="pace the loop at 1 kHz on the wall clock, count deadline misses")
+    p.add_argument("--start-phase", default=None, metavar="PHASE",
+                   help="start at the first sample of this phase of the gait file (default: its first phase); "
+                        "a phase that begins at a touch-down holds every toe, a state consistent for any --mass-scale")
+    p.add_argument("--controller-process", action="store_true",
+                   help="run the controller in its own process (own core, state and torque through shared memory), "
+                        "as on a robot; the tick is timed there")
     p.add_argument("--plant-dt", type=float, default=1e-4, help="plant RK4 step, s (default 1e-4)")
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
@@ -79,6 +85,7 @@ def cmd_track(args) -> int:
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
+                        controller_process=args.controller_process, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, gains=parse_gains(args.gain))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
     wall = time.perf_counter()
@@ -93,6 +100,9 @@ def cmd_track(args) -> int:
         print(f"  FAILURE {f['name']} at t = {f['t']:.4f} s in {f['phase']}: {f['message']}")
     print(f"  tick (state in -> torque out) p50 {s['tick_us_p50']:.1f} us, p99 {s['tick_us_p99']:.1f} us; "
           f"QP solve p50 {s['qp_solve_us_p50']:.1f} us; QP failures {s['qp_failures']}")
+    if s["controller"] == "process":
+        print(f"  (timed in the controller's process; round trip through shared memory p50 "
+              f"{s['tick_roundtrip_us_p50']:.1f} us)")
     cot = f"{s['cot']:.4f}" if s["cot"] is not None else "n/a"
     print(f"  COT {cot} (gait {s['gait_cot']:.4f}); mean |power| {s['mean_abs_power']:.3f} W "
           f"(gait {s['gait_mean_abs_power']:.3f} W); max |f_x|/f_z {s['max_friction_ratio']:.3f} (mu {s['friction']})")

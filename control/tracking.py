@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from biped.control.controller_process import ControllerProcess
 from biped.control.gaitfile import Gait
 from biped.control.reference import GaitReference
 from biped.control.wbc import WBCGains, WholeBodyController
@@ -59,6 +60,12 @@ class TrackOptions:
     realtime: bool = False
     max_time: float | None = None  # s of simulated time; default 1.5 x steps x period + 0.5
     release_pulling_toe: bool = True  # see PlantOptions
+    controller_process: bool = False  # run the controller in its own process (biped.control.controller_process)
+    # start at the first sample of this phase of the file (None: its first phase). A phase that
+    # begins at a touch-down starts with every toe held: a state consistent for any plant mass,
+    # where the file's first phase may begin at a take-off whose zero force only the nominal
+    # masses keep (the swing toe would start into the ground). The first step is then partial.
+    start_phase: str | None = None
     gains: WBCGains = field(default_factory=WBCGains)
 
 
@@ -85,12 +92,30 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     params = params if params is not None else load_params()
     bm = load_model(gait.mechanism, params)
     ref = GaitReference(bm, gait)
-    ctrl = WholeBodyController(bm, ref, opts.gains, control_dt=opts.control_dt)
+    k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
+    t0 = ref.phase_start(k0)[0] if k0 else 0.0
+    if opts.controller_process:
+        ctrl = ControllerProcess(gait, params, opts.gains, control_dt=opts.control_dt, start_phase=k0, t0=t0)
+    else:
+        ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0)
+    try:
+        walked = _walk(gait, opts, dist, params, bm, ref, ctrl, progress, k0, t0)
+    finally:
+        if opts.controller_process:
+            ctrl.close()  # also fetches its failure counts and phase switches
+    return _record(gait, bm, ref, ctrl, opts, dist, *walked)
+
+
+def _walk(gait, opts, dist, params, bm, ref, ctrl, progress, k0: int, t0: float) -> tuple:
+    """The loop of :func:`run_tracking` (``ctrl``: a controller in this process or in its own),
+    from the first sample of phase k0 at time t0 (s)."""
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
-    q0, v0 = ref.initial_state()
+    _, q0, v0 = ref.phase_start(k0)
+    partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
     plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
-                                            release_pulling_toe=opts.release_pulling_toe))
+                                            release_pulling_toe=opts.release_pulling_toe),
+                  start_phase=k0, t0=t0)
     rng = np.random.default_rng(dist.seed)
     sig_q = dist.noise
     sig_v = 10.0 * dist.noise if dist.noise_rate is None else dist.noise_rate
@@ -99,14 +124,15 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     n_ticks = math.ceil(max_time / dt)
     motors = [bm.idx(m) for m in bm.motors]
     toes = list(bm.toe_frame)
-    ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "qp_update_us", "qp_solve_us", "qp_iter", "qp_ok",
-                                              "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
+    remote = isinstance(ctrl, ControllerProcess)
+    ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "tick_roundtrip_us", "qp_update_us", "qp_solve_us",
+                                              "qp_iter", "qp_ok", "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
                                               "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
     wall0 = time.perf_counter()
     for i in range(n_ticks):
-        if plant.failed is not None or plant.step >= opts.steps:
+        if plant.failed is not None or plant.step >= opts.steps + partial:
             break
         if not pushed and plant.t >= dist.push_time - 1e-12:
             if dist.push_duration > 0.0:
@@ -136,7 +162,9 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         err = q_true - q_ref
         forces = plant.toe_forces()
         ticks["t"].append(meas.t)
-        ticks["tick_us"].append((t_out - t_in) * 1e6)
+        # the compute alone: timed here, or in the controller's process (its round trip timed here)
+        ticks["tick_us"].append(ctrl.last_tick_us if remote else (t_out - t_in) * 1e6)
+        ticks["tick_roundtrip_us"].append((t_out - t_in) * 1e6)
         ticks["qp_update_us"].append(info.update_us)
         ticks["qp_solve_us"].append(info.solve_us)
         ticks["qp_iter"].append(info.iterations)
@@ -153,20 +181,23 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         steps_before = plant.step
         plant.advance(tau, dt)
         if progress and plant.step > steps_before:
-            progress(f"step {plant.step} done at t = {plant.t:.4f} s")
+            progress(f"step {plant.step - partial} done at t = {plant.t:.4f} s" if plant.step > partial
+                     else f"partial first step done at t = {plant.t:.4f} s")
         if opts.realtime and time.perf_counter() > wall0 + (i + 1) * dt:
             overruns += 1
             wall0 = time.perf_counter() - (i + 1) * dt  # re-base: the next tick is released now
-    return _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, overruns)
+    return pbm, plant, ticks, toes, misses, overruns
 
 
-def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, overruns) -> dict:
+def _record(gait, bm, ref, ctrl, opts, dist, pbm, plant, ticks, toes, misses, overruns) -> dict:
     tick_us = np.asarray(ticks["tick_us"])
     solve_ok = np.asarray([s for s, ok in zip(ticks["qp_solve_us"], ticks["qp_ok"]) if ok])
     ix = pbm.idx("base_x")
-    q0 = ref.initial_state()[0]
+    k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
+    t_start, q0, _ = ref.phase_start(k0)
+    t0 = t_start if k0 else 0.0  # as run_tracking started the plant
     distance = float(plant.q[ix] - q0[ix])
-    duration = float(plant.t)
+    duration = float(plant.t - t0)  # s, the partial first step included (as is its distance)
     work = float(np.sum(plant.work))
     cot = cost_of_transport(work, pbm.total_mass, pbm.gravity, distance) if distance > 0 else None
     mean_power = work / duration if duration > 0 else 0.0
@@ -180,7 +211,7 @@ def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, ov
         return float(np.percentile(a, p)) if len(a) else None
 
     summary = {
-        "steps_completed": int(plant.step),
+        "steps_completed": int(max(plant.step - (1 if k0 else 0), 0)),  # whole steps (after a partial first one)
         "steps_asked": int(opts.steps),
         "fell": plant.failed is not None,
         "failure": asdict(plant.failed) if plant.failed is not None else None,
@@ -188,6 +219,10 @@ def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, ov
         "tick_us_p50": pct(tick_us, 50),
         "tick_us_p99": pct(tick_us, 99),
         "tick_us_max": float(tick_us.max()) if len(tick_us) else None,
+        # "process": the tick is timed in the controller's own process, and the round trip (the
+        # exchange through shared memory included) here; "in-loop": both are the same timing
+        "controller": "process" if opts.controller_process else "in-loop",
+        "tick_roundtrip_us_p50": pct(np.asarray(ticks["tick_roundtrip_us"]), 50),
         "qp_solve_us_p50": pct(solve_ok, 50),
         "qp_solve_us_p99": pct(solve_ok, 99),
         "qp_failures": int(ctrl.failures),
@@ -218,11 +253,12 @@ def _record(gait, bm, pbm, ref, ctrl, plant, opts, dist, ticks, toes, misses, ov
         "toes": toes,
         "options": {"steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
                     "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe,
+                    "controller_process": opts.controller_process, "start_phase": opts.start_phase,
                     "gains": asdict(opts.gains)},
         "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
         "summary": summary,
         "events": [asdict(e) for e in plant.events],
-        "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.tracker.transitions],
+        "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.transitions],
         "ticks": ticks,
     }
 

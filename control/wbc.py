@@ -49,6 +49,10 @@ from biped.robots.mechanisms import ConstraintSet, swap_name
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+NON_FINITE_MEASUREMENT = "non-finite measurement"
+BAD_SOLUTION = "non-finite or over-limit solution"
+#: every status a tick can report: ProxQP's outputs, then the controller's own fallback reasons
+STATUSES = tuple(proxsuite.proxqp.QPSolverOutput.__members__) + (NON_FINITE_MEASUREMENT, BAD_SOLUTION)
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,10 @@ class WBCGains:
     event_horizon: float = 1e-3  # s: a tick whose phase end is predicted this close also keeps the next mode's cone
     cone_lookahead: float = 1.0  # ticks: the cone also holds for the forces drifted this many ticks ahead
     lift_force: float = 0.5  # N, the pull a toe the controller lifts must get in the held dynamics (it leaves at once)
-    lift_below: float = 2.0  # N: an unloading toe this light is lifted when the cone cannot be kept through the tick
+    # N: an unloading toe this light (in the QP's model) is lifted. At 2 N a 10 % lighter plant's
+    # real toe force was already near 0 and its toe slid in the double support; 6 N walks it, and
+    # the four nominal walks are unchanged (README, "Tracking controller")
+    lift_below: float = 6.0
     lift_acceleration: float = 2.0  # m/s^2, least upward acceleration of a toe the controller lifts
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
     fallback_kd: float = 1.0  # N m s/rad
@@ -231,11 +238,11 @@ class WholeBodyController:
     """The QP tracking controller of one mechanism on a gait reference. Call :meth:`compute` each tick."""
 
     def __init__(self, bm: BipedModel, reference: GaitReference, gains: WBCGains | None = None, t0: float = 0.0,
-                 control_dt: float = 1e-3):
+                 control_dt: float = 1e-3, start_phase: int = 0):
         self.bm, self.ref = bm, reference
         self.gains = gains or WBCGains()
         self.data = bm.create_data()
-        self.tracker = PhaseTracker(bm, reference, t0=t0)
+        self.tracker = PhaseTracker(bm, reference, k=start_phase, t0=t0)  # phase start_phase began at t0 (s)
         self.modes: dict[tuple[int, tuple[str, ...]], _ModeQP] = {}
         springs = [s.joint for s in bm.springs]
         for k, ph in enumerate(bm.mechanism.phases):
@@ -266,6 +273,11 @@ class WholeBodyController:
         self.data2 = bm.create_data()  # for the post-event dynamics
         self._prev: tuple | None = None  # (mode, step, tau_m, f) of the last solved tick
 
+    @property
+    def transitions(self) -> list[tuple[float, int, str, str]]:
+        """The phase switches so far: (t in s, step, phase left, cause)."""
+        return self.tracker.transitions
+
     # ---- the tick -----------------------------------------------------------------------------
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
                 latched: frozenset[str]) -> np.ndarray:
@@ -274,7 +286,7 @@ class WholeBodyController:
         tr = self.tracker
         tr.update(t, contacts, latched)
         out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
-        if self._nearly_unloaded(tr) and self.info.status != "non-finite measurement":
+        if self._nearly_unloaded(tr) and self.info.status != NON_FINITE_MEASUREMENT:
             # the unloading toe is (nearly) unloaded, or cannot stay in the cone through the tick while
             # it is light: the controller lifts it now, at the tick's start, where the torque steps
             if not self.info.ok:
@@ -284,7 +296,7 @@ class WholeBodyController:
         for level in (2, 1, 0):
             # the margins cannot all be kept: solve again without the touch-down impulse's cone, then
             # also without the next mode's cone, then also without the look-ahead and the knee barrier
-            if self.info.ok or self.info.status == "non-finite measurement":
+            if self.info.ok or self.info.status == NON_FINITE_MEASUREMENT:
                 break
             self._uncount(self.info.status)
             out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
@@ -327,7 +339,7 @@ class WholeBodyController:
         nv = self.nv
         if not math.isfinite(q @ q + v @ v):
             ref = self.ref.row(k, t - tr.t_start)
-            return self._fallback(t_in, mode, k, tr.step, "non-finite measurement", ref[:nv], ref[nv: 2 * nv],
+            return self._fallback(t_in, mode, k, tr.step, NON_FINITE_MEASUREMENT, ref[:nv], ref[nv: 2 * nv],
                                   ref[3 * nv: 4 * nv], q, v, odd)
         model, data = self.bm.model, self.data
         M = pin.crba(model, data, q)
@@ -404,7 +416,7 @@ class WholeBodyController:
         # x @ x is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
         if (status != _SOLVED or not math.isfinite(x @ x)
                 or (mode.nm and max(tau_m.max(), -tau_m.min()) > lim * (1 + 1e-6))):
-            reason = status.name if status != _SOLVED else "non-finite or over-limit solution"
+            reason = status.name if status != _SOLVED else BAD_SOLUTION
             return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
         self._prev = (mode, tr.step, tau_m.copy(), x[f0:].copy())

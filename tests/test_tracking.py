@@ -120,3 +120,22 @@ def test_track_command_takes_controller_gains(tmp_path, capsys):
     assert json.loads(out.read_text())["options"]["gains"]["kp"] == 900.0
     assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--gain", "no_such_gain=1", "--out", str(out)]) == 2
     assert "no_such_gain" in capsys.readouterr().err
+
+
+def test_a_walk_started_in_double_support_counts_whole_steps_only(tmp_path, capsys):
+    """--start-phase double_support: the plant and the controller start at that phase's first
+    sample (both toes held), the partial first step is walked but not counted, and an unknown
+    phase is a one-line error naming the schedule's phases."""
+    gait = read_gait(GAIT)
+    rec = run_tracking(gait, TrackOptions(steps=1, start_phase="double_support"))
+    s = rec["summary"]
+    assert s["steps_completed"] == 1 and not s["fell"], s["failure"]
+    ds = gait.phases[1]
+    assert rec["ticks"]["t"][0] == pytest.approx(ds.t[0])
+    assert rec["phase_switches"][0]["left"] == "double_support"
+    # the partial step (the rest of the double support) and one whole step
+    assert s["duration"] == pytest.approx(ds.t[-1] - ds.t[0] + gait.period, abs=0.02)
+    assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--start-phase", "flight",
+                 "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "single_support, double_support" in err and "Traceback" not in err
