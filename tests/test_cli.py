@@ -70,19 +70,24 @@ def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_
 REPLAY_DRIFT = {"springy_shin": (3e-3, 1.5e-2, 2e-2)}
 
 
-@pytest.mark.parametrize("mech", MECHANISMS)
-def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech, tmp_path, capsys):
-    """`biped simulate -m NAME` replays gaits/NAME.json. The gait file's trajectory is the
-    dynamics' own: replayed open loop from its first sample through the hybrid simulator (events
-    detected, not taken from the file) it completes the step with the file's phase durations,
-    stride and COT."""
+# every committed gait file: the optimum of each mechanism, and the robust kneed variant
+GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/robust/kneed.json")]
+
+
+@pytest.mark.parametrize("mech, path", GAIT_FILES)
+def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech, path, tmp_path, capsys):
+    """`biped simulate -m NAME` replays gaits/NAME.json (`--gait` another file). The gait file's
+    trajectory is the dynamics' own: replayed open loop from its first sample through the hybrid
+    simulator (events detected, not taken from the file) it completes the step with the file's
+    phase durations, stride and COT."""
     from biped.control.gaitfile import read_gait
 
     out = tmp_path / "replay.json"
-    assert main(["simulate", "--mechanism", mech, "--out", str(out)]) == 0
-    assert f"the first sample of gaits/{mech}.json" in capsys.readouterr().out
+    extra = [] if path == f"gaits/{mech}.json" else ["--gait", path]
+    assert main(["simulate", "--mechanism", mech, "--out", str(out)] + extra) == 0
+    assert f"the first sample of {path}" in capsys.readouterr().out
     rec = json.loads(out.read_text())
-    gait = read_gait(f"gaits/{mech}.json")
+    gait = read_gait(path)
     assert rec["steps_completed"] == 1 and not rec["fell"] and rec["flags"] == []
     # the events of the step, in the schedule's order, at the file's phase ends (an instant
     # phase of the file ends where it starts)

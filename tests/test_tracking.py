@@ -139,3 +139,17 @@ def test_a_walk_started_in_double_support_counts_whole_steps_only(tmp_path, caps
                  "--out", str(tmp_path / "x.json")]) == 2
     err = capsys.readouterr().err
     assert "single_support, double_support" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("scale", [0.9, 1.1])
+def test_the_robust_kneed_gait_walks_on_a_plant_with_10_percent_mass_error(scale):
+    """gaits/robust/kneed.json (its touch-down and forces inside 0.8 mu) on a plant whose links
+    are 10 % lighter or heavier than the controller's model, started in double support (a state
+    consistent for any mass): 3 whole steps. The lighter plant needs the 6 N lift threshold
+    (WBCGains.lift_below; at 2 N its unloading toe slid in the first double support)."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed.json")
+    s = run_tracking(gait, TrackOptions(steps=3, start_phase="double_support"), Disturbances(mass_scale=scale))["summary"]
+    assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
+    assert s["max_friction_ratio"] <= s["friction"]
