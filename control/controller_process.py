@@ -86,11 +86,13 @@ def _child_main() -> None:
     out = sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing else may write to the message pipe
     try:
-        name, layout, gait, params, gains, control_dt, start_phase, t0 = pickle.load(sys.stdin.buffer)
+        name, layout, gait, params, gains, control_dt, start_phase, t0, cpu = pickle.load(sys.stdin.buffer)
         shm = shared_memory.SharedMemory(name=name)
     except Exception as exc:
         _send(out, "error", f"{type(exc).__name__}: {exc}")
         return
+    if cpu is not None:  # pinned, as a robot's control loop is
+        os.sched_setaffinity(0, {cpu})
     # the parent owns the block: without this the child's resource tracker would unlink it at exit
     resource_tracker.unregister(shm._name, "shared_memory")
     try:
@@ -139,10 +141,17 @@ def _child_main() -> None:
 
 
 class ControllerProcess:
-    """:class:`WholeBodyController` for ``gait`` running in a child process (see the module doc)."""
+    """:class:`WholeBodyController` for ``gait`` running in a child process (see the module doc).
+
+    ``cpu``: pin the child to this core (``os.sched_setaffinity``); None leaves it to the scheduler.
+    ``start_phase``, ``t0``: the phase the controller starts in and its start time (s).
+    """
 
     def __init__(self, gait: Gait, params: RobotParams | None = None, gains: WBCGains | None = None,
-                 control_dt: float = 1e-3, timeout: float = 60.0, start_phase: int = 0, t0: float = 0.0):
+                 control_dt: float = 1e-3, timeout: float = 60.0, start_phase: int = 0, t0: float = 0.0,
+                 cpu: int | None = None):
+        if cpu is not None and cpu not in os.sched_getaffinity(0):
+            raise ValueError(f"cpu {cpu} is not one this process may run on: {sorted(os.sched_getaffinity(0))}")
         bm = load_model(gait.mechanism, params)
         self.toes, self.joints = list(bm.toe_frame), list(bm.joint_names)
         n_forces = max(ph.constraints.rows + len(bm.springs) for ph in bm.mechanism.phases)
@@ -155,7 +164,7 @@ class ControllerProcess:
         # caller's __main__, which a user's script need not guard)
         self._proc = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE)
-        pickle.dump((self._shm.name, L, gait, params, gains or WBCGains(), control_dt, start_phase, t0),
+        pickle.dump((self._shm.name, L, gait, params, gains or WBCGains(), control_dt, start_phase, t0, cpu),
                     self._proc.stdin)
         self._proc.stdin.close()
         self._seq = 0.0

@@ -42,6 +42,8 @@ def register(subparsers) -> None:
     p.add_argument("--controller-process", action="store_true",
                    help="run the controller in its own process (own core, state and torque through shared memory), "
                         "as on a robot; the tick is timed there")
+    p.add_argument("--controller-cpu", type=int, default=None, metavar="N",
+                   help="with --controller-process: pin the controller's process to core N")
     p.add_argument("--plant-dt", type=float, default=1e-4, help="plant RK4 step, s (default 1e-4)")
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
@@ -85,7 +87,8 @@ def cmd_track(args) -> int:
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
-                        controller_process=args.controller_process, start_phase=args.start_phase,
+                        controller_process=args.controller_process or args.controller_cpu is not None,
+                        controller_cpu=args.controller_cpu, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, gains=parse_gains(args.gain))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
     wall = time.perf_counter()

@@ -61,6 +61,7 @@ class TrackOptions:
     max_time: float | None = None  # s of simulated time; default 1.5 x steps x period + 0.5
     release_pulling_toe: bool = True  # see PlantOptions
     controller_process: bool = False  # run the controller in its own process (biped.control.controller_process)
+    controller_cpu: int | None = None  # ... pinned to this core (None: the scheduler's choice)
     # start at the first sample of this phase of the file (None: its first phase). A phase that
     # begins at a touch-down starts with every toe held: a state consistent for any plant mass,
     # where the file's first phase may begin at a take-off whose zero force only the nominal
@@ -95,7 +96,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
     t0 = ref.phase_start(k0)[0] if k0 else 0.0
     if opts.controller_process:
-        ctrl = ControllerProcess(gait, params, opts.gains, control_dt=opts.control_dt, start_phase=k0, t0=t0)
+        ctrl = ControllerProcess(gait, params, opts.gains, control_dt=opts.control_dt, start_phase=k0, t0=t0,
+                                 cpu=opts.controller_cpu)
     else:
         ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0)
     try:
@@ -253,7 +255,8 @@ def _record(gait, bm, ref, ctrl, opts, dist, pbm, plant, ticks, toes, misses, ov
         "toes": toes,
         "options": {"steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
                     "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe,
-                    "controller_process": opts.controller_process, "start_phase": opts.start_phase,
+                    "controller_process": opts.controller_process, "controller_cpu": opts.controller_cpu,
+                    "start_phase": opts.start_phase,
                     "gains": asdict(opts.gains)},
         "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
         "summary": summary,

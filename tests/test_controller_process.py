@@ -3,6 +3,7 @@ info as the controller in the loop, the same tracked walk, and a dead child repo
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -81,3 +82,12 @@ def test_a_failure_inside_the_process_is_reported_with_its_message():
     gait = read_gait(GAIT)
     with pytest.raises(ControllerProcessError, match="phase_variable"):
         ControllerProcess(gait, gains=WBCGains(phase_variable="bogus"))
+
+
+def test_the_process_can_be_pinned_to_a_core():
+    gait = read_gait(GAIT)
+    cpu = max(os.sched_getaffinity(0))
+    with ControllerProcess(gait, cpu=cpu) as cp:
+        assert os.sched_getaffinity(cp._proc.pid) == {cpu}
+    with pytest.raises(ValueError, match="not one this process may run on"):
+        ControllerProcess(gait, cpu=10_000)
