@@ -257,6 +257,13 @@ class WholeBodyController:
         self.kd = np.array([g.kd_base if j.startswith("base_") else g.kd for j in bm.joint_names])
         self.ix, self.iz = bm.idx("base_x"), bm.idx("base_z")
         self.nv = bm.nv
+        self._lim = float(bm.torque_limit)  # N m
+        self._mu_qp = bm.friction - self.gains.friction_margin  # the QP's friction cone
+        # springs as arrays: generalized force -k (q - rest) - d v on joint index (N, N m)
+        self._spring_idx = np.array([s.index for s in bm.springs], dtype=int)
+        self._spring_k = np.array([s.stiffness for s in bm.springs])
+        self._spring_rest = np.array([s.rest for s in bm.springs])
+        self._spring_d = np.array([s.damping for s in bm.springs])
         self.stance_fid = bm.toe_frame["toe_left"]
         self.P = bm.swap_permutation
         if self.gains.phase_variable not in ("time", "hip"):
@@ -412,7 +419,7 @@ class WholeBodyController:
         status = res.info.status
         x = res.x
         tau_m = x[nv:f0]
-        lim = self.bm.torque_limit
+        lim = self._lim
         # x @ x is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
         if (status != _SOLVED or not math.isfinite(x @ x)
                 or (mode.nm and max(tau_m.max(), -tau_m.min()) > lim * (1 + 1e-6))):
@@ -430,21 +437,20 @@ class WholeBodyController:
 
     def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:
         """The equality rows at the state (canonical): M qdd - S^T tau - J^T f = f_spring - h, J qdd = -Jdot v."""
-        model, data, nv = self.bm.model, self.data, self.bm.nv
+        model, data, nv = self.bm.model, self.data, self.nv
         A, b = mode.A, mode.b
         A[:nv, :nv] = M
         f0 = nv + mode.nm
-        b[:nv] = -h
-        for s in self.bm.springs:
-            b[s.index] += -s.stiffness * (q[s.index] - s.rest) - s.damping * v[s.index]
+        np.negative(h, out=b[:nv])
+        if self._spring_idx.size:
+            si = self._spring_idx
+            b[si] -= self._spring_k * (q[si] - self._spring_rest) + self._spring_d * v[si]
         for c, fid in enumerate(mode.toe_fids):
             J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows
             r = nv + 2 * c
             A[r: r + 2, :nv] = J
-            A[:nv, f0 + 2 * c: f0 + 2 * c + 2] = -J.T
-            acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
-            b[r] = -acc[0]
-            b[r + 1] = -acc[2]
+            np.negative(J.T, out=A[:nv, f0 + 2 * c: f0 + 2 * c + 2])
+            np.negative(pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[0:3:2], out=b[r: r + 2])
 
     def _knee_bounds(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, on: bool) -> None:
         """Knee range barrier on the free knees' accelerations (rad/s^2): qdd >= -2 a v - a^2 (q - q_min), and above."""
@@ -481,9 +487,10 @@ class WholeBodyController:
 
     def _cone_bounds(self, mode: _ModeQP, drift: np.ndarray) -> None:
         """Normal-force floor and friction cone on each held toe at the tick's start and at its predicted end."""
-        mu = self.bm.friction - self.gains.friction_margin
+        mu = self._mu_qp
+        d = drift.tolist()  # Python floats: cheaper than numpy scalars in this loop
         for c in range(mode.nc):
-            dx, dz = drift[2 * c], drift[2 * c + 1]
+            dx, dz = d[2 * c], d[2 * c + 1]
             r = 3 * c
             mode.l[r] = mode.f_floor[c]  # at the start; the cone rows keep f_z >= 0 at the end
             mode.u[r + 1] = min(0.0, mu * dz - dx)
