@@ -11,7 +11,9 @@ Subcommands:
   given by ``--params``, which has no committed gait) runs the keyframe PD demonstration step.
 - ``biped optimize --mechanism NAME``: the staged gait NLP (IPOPT), exported as a gait file
   with its re-simulation and path checks; resumes from its checkpoints when run again.
-  ``--optimize-stiffness LO:HI`` (springy mechanisms) co-optimizes the spring stiffness (N/m).
+  ``--optimize-stiffness LO:HI`` (springy mechanisms) co-optimizes the spring stiffness (N/m);
+  ``--stage-substeps NAME=N,...`` and ``--accept NAME=VIOL:DUAL,...`` set single stages' RK4
+  substeps and acceptance points (see :func:`biped.control.optimize.select_stages`).
 
 Every subcommand takes ``--params FILE`` (a robot parameter file; default: TARMER). Bad input
 (unknown mechanism, malformed file, inconsistent state) ends with a one-line error and exit 2.
@@ -145,6 +147,31 @@ def _stiffness_bounds(text: str | None, bm) -> tuple[float, float] | None:
     return bounds
 
 
+def _per_stage(text: str | None, option: str, parse) -> dict:
+    """``NAME=VALUE,NAME=VALUE`` (a stage's setting, e.g. ``--stage-substeps feasible=3,min_cot=6``)
+    -> {name: parse(value)}; a clear error for a malformed item."""
+    out: dict = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = parse(value.strip())
+        except ValueError:
+            raise ValueError(f"{option}: expected NAME=VALUE[,NAME=VALUE], got {item!r}") from None
+    return out
+
+
+def _accept_point(text: str) -> tuple[float, float]:
+    """``VIOLATION:DUAL`` -> (violation, dual) (see ``--accept``)."""
+    viol, sep, dual = text.partition(":")
+    if not sep:
+        raise ValueError
+    return float(viol), float(dual)
+
+
 def _cmd_optimize(args) -> int:
     import dataclasses
 
@@ -155,7 +182,7 @@ def _cmd_optimize(args) -> int:
     from biped.control.transcription import TranscriptionOptions
     from biped.dynamics.model import load_model
 
-    from biped.control.optimize import DEFAULT_STAGES
+    from biped.control.optimize import select_stages
 
     bm = load_model(args.mechanism, load_params(args.params))
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
@@ -163,14 +190,11 @@ def _cmd_optimize(args) -> int:
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
-    by_name = {st.name: st for st in DEFAULT_STAGES}
-    names = args.stages.split(",") if args.stages else list(by_name)
-    unknown = [n for n in names if n not in by_name]
-    if unknown:
-        raise ValueError(f"--stages: unknown stage {unknown[0]!r}; stages are {', '.join(by_name)}")
-    stages = tuple(by_name[n] for n in names)
-    if args.substeps is not None:  # stiff models (the springy shins) need a finer shooting integrator throughout
-        stages = tuple(dataclasses.replace(st, substeps=max(st.substeps, args.substeps)) for st in stages)
+    # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
+    stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
+                           stage_substeps=_per_stage(args.stage_substeps, "--stage-substeps", int),
+                           accept=_per_stage(args.accept, "--accept", _accept_point))
+    names = [st.name for st in stages]
     z0 = None
     if args.warm_start:
         from biped.control.gaitfile import file_stiffness, read_gait
@@ -216,6 +240,8 @@ def _cmd_optimize(args) -> int:
     gait, defect = export_gait(nlp, z, urdf, extra={
         "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
+        "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
+                           for st in stages],
         "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")},
     })
     resim = resimulation_error(bm, gait)
@@ -274,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--friction-margin", type=float, default=TranscriptionOptions.friction_margin,
                    help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
     p.add_argument("--substeps", type=int, default=None,
-                   help="RK4 substeps per segment for every stage (default: 3, then 8 to refine)")
+                   help="RK4 substeps per segment, at least this many in every stage (default: 3, then 8 to refine)")
     p.add_argument("--impulse-margin", type=float, default=None,
                    help="N s, least normal impulse of a toe held through an impact (default 0.01 for rigid "
                         "shins, 0 for springy ones: their spring isolates the held toe from the touch-down)")
@@ -297,6 +323,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stages", default=None,
                    help="comma-separated subset of the solve stages, in order (default: all: "
                         "feasible,min_cot,refine)")
+    p.add_argument("--stage-substeps", default=None, metavar="NAME=N,...",
+                   help="RK4 substeps of single stages, exactly (after --substeps), e.g. feasible=3,min_cot=6")
+    p.add_argument("--accept", default=None, metavar="NAME=VIOL:DUAL,...",
+                   help="stop these stages at the first iterate whose constraint violation and dual infeasibility "
+                        "(IPOPT's per-iteration figures) are within VIOL and DUAL, instead of at convergence: "
+                        "for a stage that only starts the next one, e.g. feasible=1e-8:1e-5")
     p.add_argument("--optimize-stiffness", default=None, metavar="LO:HI",
                    help="springy mechanisms: optimize the spring stiffness too (one k for both legs, N/m, within "
                         "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")

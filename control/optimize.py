@@ -45,12 +45,22 @@ class OptimizationResult:
 
     @property
     def success(self) -> bool:
-        return self.status in (0, 1)
+        return self.status in SOLVED
+
+
+# A stage's acceptance point (``Stage.accept``): the solve was stopped at the first iterate whose
+# violation and dual infeasibility were within the stage's thresholds. Not an IPOPT status; a
+# finished solve like IPOPT's 0 (solved) and 1 (solved to an acceptable level).
+ACCEPTED = 100
+SOLVED = (0, 1, ACCEPTED)
 
 
 class _Ipopt:
-    def __init__(self, nlp: GaitNLP, progress, checkpoint: Path | None, every: int):
+    def __init__(self, nlp: GaitNLP, progress, checkpoint: Path | None, every: int,
+                 accept: tuple[float, float] | None = None):
         self.nlp, self.progress, self.checkpoint, self.every = nlp, progress, checkpoint, every
+        self.accept = accept
+        self.accepted = False
         self.history: list[dict] = []
         self.problem = None
         self.t0 = time.perf_counter()
@@ -83,6 +93,9 @@ class _Ipopt:
                 save_checkpoint(self.checkpoint, z, self.nlp)
             except Exception:  # a checkpoint must never stop the solve
                 pass
+        if self.accept is not None and inf_pr <= self.accept[0] and inf_du <= self.accept[1]:
+            self.accepted = True
+            return False  # IPOPT stops here (user_requested_stop) and returns this iterate
         return True
 
 
@@ -122,7 +135,7 @@ def _load(path: Path, nlp: GaitNLP):
         if "stiffness_bounds" in d.files and not np.array_equal(d["stiffness_bounds"], _bounds_record(nlp)):
             return None
         done = None
-        if "status" in d.files and int(d["status"]) in (0, 1):
+        if "status" in d.files and int(d["status"]) in SOLVED:
             done = OptimizationResult(z=np.asarray(d["z"], dtype=float), status=int(d["status"]),
                                       message=str(d["message"]), iterations=int(d["iterations"]),
                                       wall_time=float(d["wall_time"]), cot=float(d["cot"]), violation=nlp.violation(d["z"]))
@@ -141,12 +154,17 @@ def optimize(
     warm: bool = False,
     lbfgs_memory: int = 20,
     objective_scale: float = 1.0,
+    accept: tuple[float, float] | None = None,
 ) -> OptimizationResult:
     """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed.
 
     ``warm``: z0 is a converged point of a neighbouring problem (the previous stage), so IPOPT
     starts from it nearly as is (small bound push, small initial barrier) instead of moving it
-    well inside its bounds. ``objective_scale``: IPOPT's obj_scaling_factor (see :class:`Stage`)."""
+    well inside its bounds. ``objective_scale``: IPOPT's obj_scaling_factor (see :class:`Stage`).
+    ``accept = (violation, dual)``: stop at the first iterate whose (scaled) constraint violation
+    and dual infeasibility, as IPOPT reports them per iteration, are both within these; the
+    result has status ACCEPTED (see :class:`Stage`). Until then IPOPT's iterates are those of the
+    solve without it."""
     import cyipopt
 
     ck = Path(checkpoint) if checkpoint is not None else None
@@ -163,7 +181,7 @@ def optimize(
             z0 = resumed
             warm = True  # an iterate of this very problem: start from it as is
     z0 = np.clip(np.asarray(z0, dtype=float), nlp.lower, nlp.upper)
-    cb = _Ipopt(nlp, progress, ck, checkpoint_every)
+    cb = _Ipopt(nlp, progress, ck, checkpoint_every, accept)
     prob = cyipopt.Problem(n=nlp.n, m=nlp.m, problem_obj=cb, lb=nlp.lower, ub=nlp.upper, cl=nlp.cl, cu=nlp.cu)
     cb.problem = prob
     for key, val in {
@@ -186,9 +204,14 @@ def optimize(
     t0 = time.perf_counter()
     z, info = prob.solve(z0)
     wall = time.perf_counter() - t0
+    status = int(info["status"])
+    message = info["status_msg"].decode() if isinstance(info["status_msg"], bytes) else str(info["status_msg"])
+    if cb.accepted:
+        status = ACCEPTED
+        message = (f"Stopped at the stage's acceptance point (violation <= {accept[0]:g}, "
+                   f"dual infeasibility <= {accept[1]:g}).")
     res = OptimizationResult(
-        z=np.asarray(z), status=int(info["status"]), message=info["status_msg"].decode() if isinstance(
-            info["status_msg"], bytes) else str(info["status_msg"]),
+        z=np.asarray(z), status=status, message=message,
         iterations=len(cb.history), wall_time=wall, cot=float(info["obj_val"]), violation=nlp.violation(np.asarray(z)),
         history=cb.history,
     )
@@ -217,6 +240,12 @@ class Stage:
     # iterations, nodes' COT 0.06 -> 6.2 -> 5.8); scaled by 100, the same start converges in
     # 350 iterations, 34 s (README, "Gait optimization").
     objective_scale: float = 1.0
+    # (violation, dual infeasibility), or None: stop the solve at the first iterate within both
+    # (see :func:`optimize`) instead of at IPOPT's convergence tolerances. For a continuation
+    # stage whose optimum only starts the next one (feasible): IPOPT's L-BFGS tail polishes the
+    # torque regularization of a gait that is already feasible (springy_shin at 6 substeps: 140
+    # of its 500 iterations, 40 s; README, "Gait optimization").
+    accept: tuple[float, float] | None = None
 
 
 DEFAULT_STAGES = (
@@ -224,6 +253,42 @@ DEFAULT_STAGES = (
     Stage("min_cot", cot_weight=1.0, torque_weight=1e-5, substeps=3, max_iter=1000, restarts=1, objective_scale=100.0),
     Stage("refine", cot_weight=0.0, torque_weight=0.0, substeps=8, max_iter=300, project=True),
 )
+
+
+def select_stages(names=None, substeps: int | None = None, stage_substeps: dict[str, int] | None = None,
+                  accept: dict[str, tuple[float, float]] | None = None) -> tuple[Stage, ...]:
+    """The solve stages ``names`` (of DEFAULT_STAGES, in the given order; default all) with
+    ``substeps``: every stage's RK4 substeps raised to at least this; then ``stage_substeps``
+    ({name: substeps}): those stages' substeps set to exactly this (a coarse feasible stage, a finer
+    min_cot); ``accept`` ({name: (violation, dual)}): those stages stop at that acceptance point
+    (``Stage.accept``). Raises ValueError for an unknown stage or one not selected, or
+    substeps below 1."""
+    import dataclasses
+
+    by_name = {st.name: st for st in DEFAULT_STAGES}
+    names = list(names) if names else list(by_name)
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"--stages: unknown stage {unknown[0]!r}; stages are {', '.join(by_name)}")
+    stages = [by_name[n] for n in names]
+    if substeps is not None:
+        if substeps < 1:
+            raise ValueError(f"--substeps: must be at least 1, got {substeps}")
+        stages = [dataclasses.replace(st, substeps=max(st.substeps, substeps)) for st in stages]
+    for what, table in (("substeps", stage_substeps), ("acceptance point", accept)):
+        for name in table or {}:
+            if name not in names:
+                raise ValueError(f"{what} of stage {name!r}, which is not among the stages run ({', '.join(names)})")
+    for name, n in (stage_substeps or {}).items():
+        if int(n) < 1:
+            raise ValueError(f"substeps of stage {name!r} must be at least 1, got {n}")
+        stages = [dataclasses.replace(st, substeps=int(n)) if st.name == name else st for st in stages]
+    for name, (viol, dual) in (accept or {}).items():
+        if not (viol > 0 and dual > 0):
+            raise ValueError(f"acceptance point of stage {name!r} must be positive, got {viol:g}:{dual:g}")
+        stages = [dataclasses.replace(st, accept=(float(viol), float(dual))) if st.name == name else st
+                  for st in stages]
+    return tuple(stages)
 
 
 def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
@@ -263,7 +328,8 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
         for attempt in range(st.restarts + 1):
             try:
                 res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress,
-                               warm=k > 0 or z0 is not None or attempt > 0, objective_scale=st.objective_scale)
+                               warm=k > 0 or z0 is not None or attempt > 0, objective_scale=st.objective_scale,
+                               accept=st.accept)
                 break
             except OptimizationFailed as exc:
                 res = exc.result

@@ -16,8 +16,9 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
     --stages refine --out gaits/seeds/semi_telescopic_2000.json
 biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_2000.json --substeps 8 --stages min_cot
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
-# 3-substep min_cot the refine's projection lands on another gait (README)
-biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --error-tol 1e-9
+# 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
+# stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)
+biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --accept feasible=1e-8:1e-5 --error-tol 1e-9
 # the springy_shin stiffness optimum (README, "Design studies"; not a committed gait)
 biped optimize --mechanism springy_shin --warm-start gaits/springy_shin.json --substeps 6 --stages min_cot \
     --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/springy_shin_stiffness.json

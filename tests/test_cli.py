@@ -63,6 +63,17 @@ def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_
     assert "gait file is for kneed" in capsys.readouterr().err
 
 
+def test_optimize_rejects_malformed_per_stage_settings(capsys):
+    """--stage-substeps and --accept name their item; a stage that is not run is refused."""
+    for argv, msg in ((["--stage-substeps", "feasible"], "--stage-substeps: expected NAME=VALUE"),
+                      (["--stage-substeps", "feasible=three"], "--stage-substeps: expected NAME=VALUE"),
+                      (["--accept", "feasible=1e-8"], "--accept: expected NAME=VALUE"),
+                      (["--stages", "min_cot", "--stage-substeps", "feasible=3"], "not among the stages run"),
+                      (["--accept", "feasible=0:1e-5"], "must be positive")):
+        assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
+        assert msg in capsys.readouterr().err
+
+
 # (event time s, stride and COT rel.) a replay may drift from its file over the step. springy_shin's
 # bouncing stance spring, optimized at 6 RK4 substeps (shooting defect 3.2e-4 against the accurate
 # integration; the issue's 20 ms re-simulation bar holds: 7e-6 m, 3.1e-4 m/s), drifts 2.5 ms

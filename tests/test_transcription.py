@@ -470,3 +470,52 @@ def test_grounded_knees_keep_their_margin_above_straight():
             assert g[i] == pytest.approx(gp[names[nlp.row_names[i]]] - m, abs=1e-12)
     semi = GaitNLP(load_model("semi_compass"), dataclasses.replace(OPTS, knee_margin=m))
     assert semi.knee_margin(0, "knee_right") == 0.0  # the swing knee that locks
+
+
+def test_a_stage_stops_at_its_acceptance_point_on_the_unmodified_path(tmp_path):
+    """``accept = (violation, dual)`` stops IPOPT at the first iterate within both, as the full
+    solve reports them: the iterates up to there are the full solve's own, the result counts as
+    finished (and its checkpoint is returned, not solved again)."""
+    from biped.control.optimize import ACCEPTED, optimize
+
+    nlp = GaitNLP(load_model("semi_compass"), TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2,
+                                                                    cot_weight=0.0))
+    z0 = nlp.with_slacks(kinematic_guess(nlp))
+    full = optimize(nlp, z0, max_iter=300, progress=None)
+    assert full.success
+    # a point the full solve passes well before its end
+    viol, dual = 1e-6, 1e-2
+    first = next(k for k, h in enumerate(full.history) if h["inf_pr"] <= viol and h["inf_du"] <= dual)
+    assert 0 < first < len(full.history) - 5
+    ck = tmp_path / "ck.npz"
+    res = optimize(nlp, z0, max_iter=300, progress=None, accept=(viol, dual), checkpoint=ck)
+    assert res.status == ACCEPTED and res.success and "acceptance point" in res.message
+    assert res.iterations == first + 1
+    for a, b in zip(res.history, full.history[: first + 1]):
+        assert (a["iter"], a["cot"], a["inf_pr"], a["inf_du"]) == (b["iter"], b["cot"], b["inf_pr"], b["inf_du"])
+    assert res.violation <= 10 * viol
+    lines = []
+    again = optimize(nlp, z0 + 1.0, max_iter=1, checkpoint=ck, progress=lines.append, accept=(viol, dual))
+    assert again.status == ACCEPTED and np.array_equal(again.z, res.z)
+    assert any("finished before" in s for s in lines)
+
+
+def test_stages_by_name_with_their_own_substeps_and_acceptance_points():
+    from biped.control.optimize import DEFAULT_STAGES, select_stages
+
+    assert select_stages() == DEFAULT_STAGES
+    st = select_stages(["feasible", "min_cot"], substeps=6)
+    assert [(s.name, s.substeps) for s in st] == [("feasible", 6), ("min_cot", 6)]
+    # a stage's own substeps are exact, after --substeps raised them all
+    st = select_stages(["feasible", "min_cot"], substeps=6, stage_substeps={"feasible": 3},
+                       accept={"feasible": (1e-8, 1e-5)})
+    assert [(s.name, s.substeps, s.accept) for s in st] == [("feasible", 3, (1e-8, 1e-5)), ("min_cot", 6, None)]
+    assert st[1] == dataclasses.replace(DEFAULT_STAGES[1], substeps=6)  # everything else is the default's
+    with pytest.raises(ValueError, match="unknown stage 'fastest'"):
+        select_stages(["feasible", "fastest"])
+    with pytest.raises(ValueError, match="not among the stages run"):
+        select_stages(["min_cot"], stage_substeps={"feasible": 3})
+    with pytest.raises(ValueError, match="at least 1"):
+        select_stages(["min_cot"], stage_substeps={"min_cot": 0})
+    with pytest.raises(ValueError, match="must be positive"):
+        select_stages(["feasible"], accept={"feasible": (0.0, 1e-5)})
