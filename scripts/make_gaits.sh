@@ -4,6 +4,9 @@
 # Interrupted runs resume from .checkpoints/. Run from the repository root: sh scripts/make_gaits.sh
 set -e
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4
+# the robust kneed variant: forces and touch-down impulse inside 0.8 mu, 0.01 N s on the old toe
+# (README, "Tracking controller": it walks 10 % mass error and 1 N s pushes; COT 0.1467)
+biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --out gaits/robust/kneed.json
 biped optimize --mechanism semi_compass
 # semi_telescopic: the cold start (COT 0.27) ...
 biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
