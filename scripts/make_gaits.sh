@@ -22,6 +22,10 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
 # 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
 # stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)
 biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --accept feasible=1e-8:1e-5 --error-tol 1e-9
+# the robust springy_shin variant: a grounded spring stays 1 cm from its stop (README, "Tracking
+# controller": it walks 10 % mass error and 0.5 N s pushes over 50 ms; COT 0.0144)
+biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot --accept feasible=1e-8:1e-5 \
+    --error-tol 1e-9 --spring-margin 0.01 --out gaits/robust/springy_shin.json
 # the springy_shin stiffness optimum (README, "Design studies"; not a committed gait)
 biped optimize --mechanism springy_shin --warm-start gaits/springy_shin.json --substeps 6 --stages min_cot \
     --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/springy_shin_stiffness.json

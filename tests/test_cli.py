@@ -81,8 +81,9 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
 REPLAY_DRIFT = {"springy_shin": (3e-3, 1.5e-2, 2e-2)}
 
 
-# every committed gait file: the optimum of each mechanism, and the robust kneed variant
-GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/robust/kneed.json")]
+# every committed gait file: the optimum of each mechanism, and the robust variants
+GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/robust/kneed.json"),
+                                                             ("springy_shin", "gaits/robust/springy_shin.json")]
 
 
 @pytest.mark.parametrize("mech, path", GAIT_FILES)

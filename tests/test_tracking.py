@@ -153,3 +153,17 @@ def test_the_robust_kneed_gait_walks_on_a_plant_with_10_percent_mass_error(scale
     s = run_tracking(gait, TrackOptions(steps=3, start_phase="double_support"), Disturbances(mass_scale=scale))["summary"]
     assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
     assert s["max_friction_ratio"] <= s["friction"]
+
+
+def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
+    """gaits/robust/springy_shin.json keeps a grounded spring 1 cm from its stop (--spring-margin
+    0.01): on a 10 % lighter plant its stance spring no longer extends to the stop (a strike that
+    would pull the toe, i.e. a hop), which the committed min-COT gait's does in its first step."""
+    from biped.control.tracking import Disturbances
+
+    root = Path(__file__).resolve().parents[1] / "gaits"
+    light = Disturbances(mass_scale=0.9)
+    s = run_tracking(read_gait(root / "robust" / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
+    assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
+    s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
+    assert s["fell"] and "shin" in s["failure"]["message"]
