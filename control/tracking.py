@@ -94,25 +94,26 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     bm = load_model(gait.mechanism, params)
     ref = GaitReference(bm, gait)
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
-    t0 = ref.phase_start(k0)[0] if k0 else 0.0
+    t_file, q0, v0 = ref.phase_start(k0)
+    t0 = t_file if k0 else 0.0  # s: the plant's clock at the start (the file's own, for a later phase)
     if opts.controller_process:
         ctrl = ControllerProcess(gait, params, opts.gains, control_dt=opts.control_dt, start_phase=k0, t0=t0,
                                  cpu=opts.controller_cpu)
     else:
         ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0)
     try:
-        walked = _walk(gait, opts, dist, params, bm, ref, ctrl, progress, k0, t0)
+        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0)
     finally:
         if opts.controller_process:
             ctrl.close()  # also fetches its failure counts and phase switches
-    return _record(gait, bm, ref, ctrl, opts, dist, *walked)
+    return _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, *walked)
 
 
-def _walk(gait, opts, dist, params, bm, ref, ctrl, progress, k0: int, t0: float) -> tuple:
+def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: np.ndarray,
+          v0: np.ndarray) -> tuple:
     """The loop of :func:`run_tracking` (``ctrl``: a controller in this process or in its own),
-    from the first sample of phase k0 at time t0 (s)."""
+    from the first sample (q0, v0) of phase k0 at time t0 (s)."""
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
-    _, q0, v0 = ref.phase_start(k0)
     partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
     plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
@@ -191,13 +192,10 @@ def _walk(gait, opts, dist, params, bm, ref, ctrl, progress, k0: int, t0: float)
     return pbm, plant, ticks, toes, misses, overruns
 
 
-def _record(gait, bm, ref, ctrl, opts, dist, pbm, plant, ticks, toes, misses, overruns) -> dict:
+def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes, misses, overruns) -> dict:
     tick_us = np.asarray(ticks["tick_us"])
     solve_ok = np.asarray([s for s, ok in zip(ticks["qp_solve_us"], ticks["qp_ok"]) if ok])
     ix = pbm.idx("base_x")
-    k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
-    t_start, q0, _ = ref.phase_start(k0)
-    t0 = t_start if k0 else 0.0  # as run_tracking started the plant
     distance = float(plant.q[ix] - q0[ix])
     duration = float(plant.t - t0)  # s, the partial first step included (as is its distance)
     work = float(np.sum(plant.work))
