@@ -84,8 +84,8 @@ class GaitReference:
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The file's first sample (canonical = physical at step 0)."""
-        first = self.gait.phases[0]
-        return first.q[0].copy(), first.v[0].copy()
+        _, q, v = self.phase_start(0)
+        return q, v
 
     def phase_start(self, k: int) -> tuple[float, np.ndarray, np.ndarray]:
         """The first sample of phase k: its time (s, the file's clock), q and v (canonical = physical at step 0)."""
