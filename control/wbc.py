@@ -200,7 +200,7 @@ class _ModeQP:
             self.C[self.knee_rows + r, i] = 1.0
         self.knee_idx = np.array(self.free_knees, dtype=int)
         self.knee_lower = bm.lower_limit[self.knee_idx]  # rad
-        self.knee_upper = bm.upper_limit[self.free_knees]
+        self.knee_upper = bm.upper_limit[self.knee_idx]
         self.lift_rows = self.knee_rows + len(self.free_knees)
         self.lifting = False  # lift rows set at the last update
         self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
@@ -259,11 +259,6 @@ class WholeBodyController:
         self.nv = bm.nv
         self._lim = float(bm.torque_limit)  # N m
         self._mu_qp = bm.friction - self.gains.friction_margin  # the QP's friction cone
-        # springs as arrays: generalized force -k (q - rest) - d v on joint index (N, N m)
-        self._spring_idx = np.array([s.index for s in bm.springs], dtype=int)
-        self._spring_k = np.array([s.stiffness for s in bm.springs])
-        self._spring_rest = np.array([s.rest for s in bm.springs])
-        self._spring_d = np.array([s.damping for s in bm.springs])
         self.stance_fid = bm.toe_frame["toe_left"]
         self.P = bm.swap_permutation
         if self.gains.phase_variable not in ("time", "hip"):
@@ -441,10 +436,7 @@ class WholeBodyController:
         A, b = mode.A, mode.b
         A[:nv, :nv] = M
         f0 = nv + mode.nm
-        np.negative(h, out=b[:nv])
-        if self._spring_idx.size:
-            si = self._spring_idx
-            b[si] -= self._spring_k * (q[si] - self._spring_rest) + self._spring_d * v[si]
+        np.subtract(self.bm.spring_force(q, v), h, out=b[:nv])
         for c, fid in enumerate(mode.toe_fids):
             J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows
             r = nv + 2 * c
