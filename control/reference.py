@@ -81,6 +81,9 @@ class GaitReference:
         self._t_list = [t.tolist() for t in self.t]
         self._hip_list = [x.tolist() for x in self.hip_ahead]
         self._end_hip_speed = [float(tab[-1, n + bm.idx("base_x")]) for tab in self.table]
+        # row i - row (i - 1) of each table: the lookup interpolates with one subtraction fewer (~0.7 us),
+        # the same differences it would take
+        self._step = [np.diff(tab, axis=0) for tab in self.table]
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The file's first sample (canonical = physical at step 0)."""
@@ -100,22 +103,23 @@ class GaitReference:
         return names.index(name)
 
     def row(self, k: int, s: float) -> np.ndarray:
-        """The raw table row of phase k at phase time s (s): q | v | a | tau | forces, interpolated."""
-        t, tab = self.t[k], self.table[k]
+        """The raw table row of phase k at phase time s (s): q | v | a | tau | forces, interpolated.
+
+        A new array each call (the caller may change it in place).
+        """
+        tl, tab = self._t_list[k], self.table[k]  # the list: comparing Python floats costs less
         n = self.nv
-        if s <= 0.0 or len(t) == 1:
+        if s <= 0.0 or len(tl) == 1:
             return tab[0].copy()
-        if s >= t[-1]:
+        if s >= tl[-1]:
             out = tab[-1].copy()
-            over = min(s - t[-1], self.extrapolate)
+            over = min(s - tl[-1], self.extrapolate)
             out[:n] += over * out[n: 2 * n]
             out[2 * n: 3 * n] = 0.0
             return out
-        tl = self._t_list[k]
         i = bisect_right(tl, s)
         w = (s - tl[i - 1]) / (tl[i] - tl[i - 1])
-        a = tab[i - 1]
-        return a + w * (tab[i] - a)
+        return tab[i - 1] + w * self._step[k][i - 1]  # = a + w (b - a), a and b the rows around s
 
     def phase_time_from_hip(self, k: int, hip_ahead: float) -> float:
         """The phase time (s) at which the file's hip is ``hip_ahead`` m ahead of the stance toe.

@@ -122,7 +122,8 @@ def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndar
 class _ModeQP:
     """The fixed-size QP of one mode, with its preallocated matrices."""
 
-    def __init__(self, bm: BipedModel, k: int, held: tuple[str, ...], gains: WBCGains):
+    def __init__(self, bm: BipedModel, k: int, held: tuple[str, ...], gains: WBCGains, ref_rows: int | None = None):
+        """``ref_rows``: the reference's constraint forces of phase k (default: the phase's constraint rows)."""
         phase = bm.mechanism.phases[k]
         self.phase, self.held = phase, held
         self.cset = ConstraintSet(phase.contacts, phase.locked + held)
@@ -133,6 +134,7 @@ class _ModeQP:
         self.n, self.neq = n, nv + self.nf
         self.motor_idx = np.array([bm.idx(m) for m in phase.motors], dtype=int)
         self.toe_fids = [bm.toe_frame[t] for t in phase.contacts]
+        self.motor_idx_odd = np.argsort(bm.swap_permutation)[self.motor_idx]  # where the motors land in tau[P]
         end = phase.end
         self.free_knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in self.cset.locked
                            and not (end.kind == "knee_lock" and end.target == j)]
@@ -186,7 +188,7 @@ class _ModeQP:
             ix, iz = f0 + 2 * c, f0 + 2 * c + 1
             r = 3 * c
             self.C[r, iz] = 1.0
-            self.l[r] = self.f_floor[c]
+            self.l[r] = self.f_floor[c]  # constant: the tick only moves the cone rows
             self.C[r + 1, ix], self.C[r + 1, iz] = 1.0, -mu  # f_x - mu f_z <= 0
             self.u[r + 1] = 0.0
             self.C[r + 2, ix], self.C[r + 2, iz] = 1.0, mu  # f_x + mu f_z >= 0
@@ -201,6 +203,9 @@ class _ModeQP:
         self.knee_idx = np.array(self.free_knees, dtype=int)
         self.knee_lower = bm.lower_limit[self.knee_idx]  # rad
         self.knee_upper = bm.upper_limit[self.knee_idx]
+        # (row, joint, lower, upper) as Python ints and floats: the barrier is computed per knee
+        self.knees = list(zip(range(self.knee_rows, self.knee_rows + len(self.free_knees)), self.free_knees,
+                              self.knee_lower.tolist(), self.knee_upper.tolist()))
         self.lift_rows = self.knee_rows + len(self.free_knees)
         self.lifting = False  # lift rows set at the last update
         self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
@@ -216,6 +221,27 @@ class _ModeQP:
         self.wq = w
         self.H = np.diag(np.concatenate([w, np.full(self.nm, gains.w_tau), np.full(self.nf, gains.w_force)]))
         self.g = np.zeros(n)
+        # the linear cost from the reference row in two ufuncs: g_q = -w a*, and the motor torques and
+        # reference forces at once, g_tf = coef * row[ref_cols] (the same products as elementwise)
+        ref_rows = phase.constraints.rows if ref_rows is None else ref_rows
+        self.neg_wq = -w
+        self.g_q = self.g[:nv]
+        self.g_tf = self.g[nv: f0 + ref_rows]
+        self.g_coef = np.concatenate([np.full(self.nm, -gains.w_tau), np.full(ref_rows, -gains.w_force)])
+        self.ref_cols = np.concatenate([3 * nv + self.motor_idx, 4 * nv + np.arange(ref_rows)])
+        # views of the equality rows written each tick (slicing them costs ~0.3 us each): M, the spring
+        # and bias forces, the motor columns (-S^T) and per held toe (frame, J rows, -J^T columns as a
+        # transposed view, -Jdot v rows)
+        self.A_M = self.A[:nv, :nv]
+        self.b_q = self.b[:nv]
+        self.A_tau = self.A[:, nv: f0]
+        self.toe_rows = [(fid, self.A[nv + 2 * c: nv + 2 * c + 2, :nv], self.A[:nv, f0 + 2 * c: f0 + 2 * c + 2].T,
+                          self.b[nv + 2 * c: nv + 2 * c + 2]) for c, fid in enumerate(self.toe_fids)]
+        # the ending event's frame (touch-down) or joint and its stop (rad, m)
+        self.end_fid = bm.toe_frame[end.target] if end.kind == "touch_down" else None
+        self.end_joint = None
+        if end.kind not in ("touch_down", "take_off"):
+            self.end_joint = (bm.idx(end.target), float(bm.lower_limit[bm.idx(end.target)]))
         self.qp = proxsuite.proxqp.dense.QP(n, self.neq, n_in)
         s = self.qp.settings
         s.eps_abs = gains.eps_abs
@@ -224,6 +250,10 @@ class _ModeQP:
         s.verbose = False
         s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.warm = True  # the settings ask for a warm start (setting it costs ~3 us: only on a change)
+        # ProxQP returns its results and their x by reference, sized once (init and solve write in
+        # place): kept, they save ~4 us a tick over qp.results.x
+        self.res = self.qp.results
+        self.x = self.res.x
         self.initialized = False
 
     def rows_off(self, r0: int, r1: int) -> None:
@@ -249,7 +279,7 @@ class WholeBodyController:
             free = [j for j in springs if j not in ph.locked and not (ph.end.kind == "joint_stop" and ph.end.target == j)]
             for r in range(len(free) + 1):
                 for held in itertools.combinations(free, r):
-                    self.modes[(k, held)] = _ModeQP(bm, k, held, self.gains)
+                    self.modes[(k, held)] = _ModeQP(bm, k, held, self.gains, reference.rows[k])
         self._mode_of: dict[tuple[int, frozenset[str]], _ModeQP] = {}
         self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held} for k in range(len(bm.mechanism.phases))}
         g = self.gains
@@ -258,6 +288,7 @@ class WholeBodyController:
         self.ix, self.iz = bm.idx("base_x"), bm.idx("base_z")
         self.nv = bm.nv
         self._lim = float(bm.torque_limit)  # N m
+        self._lim_tol = self._lim * (1 + 1e-6)  # N m, the most a solution's torque may reach
         self._mu_qp = bm.friction - self.gains.friction_margin  # the QP's friction cone
         self.stance_fid = bm.toe_frame["toe_left"]
         self.P = bm.swap_permutation
@@ -268,6 +299,12 @@ class WholeBodyController:
         self.statuses: dict[str, int] = {}
         self.last_tau = np.zeros(bm.nv)
         self._zero = np.zeros(bm.nv)
+        self._springs = bool(bm.springs)
+        self._e, self._e2 = np.empty(bm.nv), np.empty(bm.nv)  # scratch for a* (each tick, no allocation)
+        # live views of the toes' world positions (m): Pinocchio returns data.oMf[fid].translation by
+        # reference, so these follow each updateFramePlacements (looking them up costs ~0.5 us each)
+        self._toe_pos = {fid: self.data.oMf[fid].translation for fid in bm.toe_frame.values()}
+        self._stance_ref = [st.tolist() for st in reference.stance_toe]  # (x, z) per phase, m
         self.info: TickInfo | None = None
         self.recorded: list | None = None  # set to [] to keep every tick's QP (bench/bench_track.py)
         self.phases = bm.mechanism.phases
@@ -329,7 +366,8 @@ class WholeBodyController:
               latched: frozenset[str], margins: int) -> np.ndarray:
         """One QP in the tracker's current phase (see :meth:`compute`)."""
         tr = self.tracker
-        odd = tr.step % 2 == 1
+        step = tr.step
+        odd = step % 2 == 1
         if odd:
             q, v = q[self.P], v[self.P]
         k = tr.k
@@ -339,9 +377,10 @@ class WholeBodyController:
             held = tuple(sorted(j for j in l_sensed if j in self._free[k]))
             mode = self._mode_of[(k, l_sensed)] = self.modes[(k, held)]
         nv = self.nv
-        if not math.isfinite(q @ q + v @ v):
+        # finite iff every entry is (|q|, |v| < 1e154); q.dot(q) costs ~0.3 us less than q @ q
+        if not math.isfinite(q.dot(q) + v.dot(v)):
             ref = self.ref.row(k, t - tr.t_start)
-            return self._fallback(t_in, mode, k, tr.step, NON_FINITE_MEASUREMENT, ref[:nv], ref[nv: 2 * nv],
+            return self._fallback(t_in, mode, k, step, NON_FINITE_MEASUREMENT, ref[:nv], ref[nv: 2 * nv],
                                   ref[3 * nv: 4 * nv], q, v, odd)
         model, data = self.bm.model, self.data
         M = pin.crba(model, data, q)
@@ -349,35 +388,39 @@ class WholeBodyController:
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.updateFramePlacements(model, data)
-        toe = data.oMf[self.stance_fid].translation
+        # Python floats from here on for the scalar work: numpy scalars cost ~0.1 us per operation
+        ql, vl = q.tolist(), v.tolist()
+        toe_x, _, toe_z = self._toe_pos[self.stance_fid].tolist()
         if self._hip_phase:
-            s_ref = self.ref.phase_time_from_hip(k, q[self.ix] - toe[0])
+            s_ref = self.ref.phase_time_from_hip(k, ql[self.ix] - toe_x)
         else:
             s_ref = t - tr.t_start
-        ref = self.ref.row(k, s_ref)
-        q_ref, v_ref, a_ref, tau_ff = ref[:nv], ref[nv: 2 * nv], ref[2 * nv: 3 * nv], ref[3 * nv: 4 * nv]
-        st = self.ref.stance_toe[k]
-        q_ref = q_ref.copy()
-        q_ref[self.ix] += toe[0] - st[0]
-        q_ref[self.iz] += toe[2] - st[1]
-        a_star = a_ref + self.kp * (q_ref - q) + self.kd * (v_ref - v)
+        ref = self.ref.row(k, s_ref)  # a new array: its q part becomes this tick's q_ref in place
+        q_ref, v_ref, a_ref = ref[:nv], ref[nv: 2 * nv], ref[2 * nv: 3 * nv]
+        st_x, st_z = self._stance_ref[k]
+        q_ref[self.ix] += toe_x - st_x
+        q_ref[self.iz] += toe_z - st_z
+        # a* = a_ref + kp (q_ref - q) + kd (v_ref - v), in the same order, into scratch buffers
+        e, e2 = self._e, self._e2
+        np.add(a_ref, np.multiply(self.kp, np.subtract(q_ref, q, out=e), out=e), out=e)
+        np.add(e, np.multiply(self.kd, np.subtract(v_ref, v, out=e2), out=e2), out=e)
         self._dynamics_rows(mode, q, v, M, h)
         f0 = nv + mode.nm
         gvec = mode.g
-        gvec[:nv] = -mode.wq * a_star
-        gvec[nv:f0] = -self.gains.w_tau * tau_ff[mode.motor_idx]
-        fr = ref[4 * nv:]
-        gvec[f0: f0 + len(fr)] = -self.gains.w_force * fr
-        self._knee_bounds(mode, q, v, margins >= 1)
-        drift = self._force_drift(mode, tr.step)
-        t_event = self._event_time(mode, q, v) if mode.post_set is not None else _INF
+        np.multiply(mode.neg_wq, e, out=mode.g_q)  # -w a*
+        np.multiply(mode.g_coef, ref.take(mode.ref_cols), out=mode.g_tf)  # -w_tau tau_ff, -w_force f_ref
+        self._knee_bounds(mode, ql, vl, margins >= 1)
+        drift = self._force_drift(mode, step)
+        t_event = self._event_time(mode, ql, vl) if mode.post_set is not None else _INF
         # the cone holds through the coming tick, or up to the phase's end if that comes first
         ahead = min(self.gains.cone_lookahead, t_event / self.control_dt) if margins >= 1 else 0.0
-        self._cone_bounds(mode, drift * ahead)
-        lifting = [i for i, name in enumerate(mode.swing_toes) if name in c_sensed]
+        self._cone_bounds(mode, drift, ahead)
+        lifting = []  # the swing toes still on the ground; isdisjoint first: rarely any (the list costs ~0.5 us)
+        if not c_sensed.isdisjoint(mode.swing_toes):
+            lifting = [i for i, name in enumerate(mode.swing_toes) if name in c_sensed]
         c_changed = bool(lifting) or mode.lifting
         if c_changed:
-            self._set_lift_rows(mode, lifting, M, mode.b[:nv], c_sensed, l_sensed)
+            self._set_lift_rows(mode, lifting, M, mode.b_q, c_sensed, l_sensed)
         if mode.post_set is not None:
             on = margins >= 2 and t_event <= self.gains.event_horizon
             if on or mode.event_on:
@@ -407,60 +450,67 @@ class WholeBodyController:
         if not mode.warm:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             mode.warm = True
-        res = qp.results
+        x = mode.x  # this solve's solution: a live view (copy what is kept)
+        res_info = mode.res.info
+        status = res_info.status
         if self.recorded is not None:
             self.recorded.append(((k, mode.held), mode.H.copy(), gvec.copy(), A.copy(), b.copy(), mode.C.copy(),
-                                  mode.l.copy(), mode.u.copy(), res.x.copy(), res.info.status == _SOLVED))
-        status = res.info.status
-        x = res.x
+                                  mode.l.copy(), mode.u.copy(), x.copy(), status == _SOLVED))
         tau_m = x[nv:f0]
-        lim = self._lim
-        # x @ x is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
-        if (status != _SOLVED or not math.isfinite(x @ x)
-                or (mode.nm and max(tau_m.max(), -tau_m.min()) > lim * (1 + 1e-6))):
+        tl = tau_m.tolist()  # the limit check on Python floats: tau_m.max() and .min() cost ~2.5 us more
+        peak = max(max(tl), -min(tl)) if tl else 0.0  # N m, largest |tau_m|
+        # x.dot(x) is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
+        if status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol:
             reason = status.name if status != _SOLVED else BAD_SOLUTION
-            return self._fallback(t_in, mode, k, tr.step, reason, q_ref, v_ref, tau_ff, q, v, odd,
-                                  (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res.info.iter))
-        self._prev = (mode, tr.step, tau_m.copy(), x[f0:].copy())
-        tau = np.zeros(nv)
-        tau[mode.motor_idx] = np.minimum(np.maximum(tau_m, -lim), lim)  # np.clip costs ~5 us more
-        out = tau[self.P] if odd else tau
+            return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
+                                  (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
+        self._prev = (mode, step, tau_m.copy(), x[f0:].copy())
+        # the torque in physical names in one scatter (tau[motor_idx] = tau_m, then tau[P] on odd steps)
+        out = np.zeros(nv)
+        lim = self._lim
+        if peak > lim:
+            tau_m = np.minimum(np.maximum(tau_m, -lim), lim)  # np.clip costs ~5 us more
+        # else the clip is the identity: skipped
+        out[mode.motor_idx_odd if odd else mode.motor_idx] = tau_m
         self.last_tau = out
-        self.info = TickInfo(k, tr.step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
-                             int(res.info.iter), q_ref, x[f0:].copy(), margins)
+        self.info = TickInfo(k, step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
+                             int(res_info.iter), q_ref, x[f0:].copy(), margins)
         return out
 
     def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:
         """The equality rows at the state (canonical): M qdd - S^T tau - J^T f = f_spring - h, J qdd = -Jdot v."""
-        model, data, nv = self.bm.model, self.data, self.nv
-        A, b = mode.A, mode.b
-        A[:nv, :nv] = M
-        f0 = nv + mode.nm
-        np.subtract(self.bm.spring_force(q, v), h, out=b[:nv])
-        for c, fid in enumerate(mode.toe_fids):
+        model, data = self.bm.model, self.data
+        mode.A_M[...] = M
+        # without springs bm.spring_force is a zero vector: the preallocated one saves ~0.5 us
+        np.subtract(self.bm.spring_force(q, v) if self._springs else self._zero, h, out=mode.b_q)
+        for fid, a_j, a_jt, b_j in mode.toe_rows:
             J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows
-            r = nv + 2 * c
-            A[r: r + 2, :nv] = J
-            np.negative(J.T, out=A[:nv, f0 + 2 * c: f0 + 2 * c + 2])
-            np.negative(pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[0:3:2], out=b[r: r + 2])
+            a_j[...] = J
+            np.negative(J, out=a_jt)  # into the transposed view of -J^T: ~0.3 us cheaper than from J.T
+            np.negative(pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[0:3:2], out=b_j)
 
-    def _knee_bounds(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, on: bool) -> None:
-        """Knee range barrier on the free knees' accelerations (rad/s^2): qdd >= -2 a v - a^2 (q - q_min), and above."""
+    def _knee_bounds(self, mode: _ModeQP, q: list[float], v: list[float], on: bool) -> None:
+        """Knee range barrier on the free knees' accelerations (rad/s^2): qdd >= -2 a v - a^2 (q - q_min), and above.
+
+        q (rad) and v (rad/s) as Python lists: per knee on floats, the same operations as elementwise
+        on arrays, ~3 us cheaper for the one or two knees.
+        """
         if not mode.free_knees:
             return
-        rows = slice(mode.knee_rows, mode.lift_rows)
+        lo, up = mode.l, mode.u
         if not on:
-            mode.l[rows], mode.u[rows] = -_INF, _INF
+            rows = slice(mode.knee_rows, mode.lift_rows)
+            lo[rows], up[rows] = -_INF, _INF
             return
         al = self.gains.limit_rate
-        kn = mode.knee_idx
-        qk = q[kn]
-        damp = (-2.0 * al) * v[kn]
-        mode.l[rows] = damp - (al * al) * (qk - mode.knee_lower)
-        mode.u[rows] = damp + (al * al) * (mode.knee_upper - qk)
+        c_damp, al2 = -2.0 * al, al * al
+        for r, i, q_min, q_max in mode.knees:
+            damp = c_damp * v[i]
+            lo[r] = damp - al2 * (q[i] - q_min)
+            up[r] = damp + al2 * (q_max - q[i])
 
-    def _force_drift(self, mode: _ModeQP, step: int) -> np.ndarray:
-        """How the constraint forces drifted over the last tick under its held torque (N, N m).
+    def _force_drift(self, mode: _ModeQP, step: int) -> list[float]:
+        """How the constraint forces drifted over the last tick under its held torque (N, N m), as Python floats.
 
         The forces the current state gives with the previous tick's torque (the equality rows
         solved with tau fixed) minus the previous QP's forces; zero after a mode switch. Over the
@@ -468,25 +518,24 @@ class WholeBodyController:
         """
         prev = self._prev
         if prev is None or prev[0] is not mode or prev[1] != step:
-            return np.zeros(mode.nf)
-        nv = self.nv
-        A = mode.A
-        rhs = mode.b - A[:, nv: nv + mode.nm] @ prev[2]
-        _lu, _piv, sol, info = _dgesv(A.take(mode.qf_cols, axis=1), rhs, overwrite_a=1, overwrite_b=1)
+            return [0.0] * mode.nf
+        rhs = mode.b - mode.A_tau @ prev[2]
+        # positional flags (overwrite_a, overwrite_b): keywords cost ~0.3 us more
+        _lu, _piv, sol, info = _dgesv(mode.A.take(mode.qf_cols, axis=1), rhs, 1, 1)
         if info != 0:
-            return np.zeros(mode.nf)
-        return sol[nv:] - prev[3]
+            return [0.0] * mode.nf
+        return (sol[self.nv:] - prev[3]).tolist()
 
-    def _cone_bounds(self, mode: _ModeQP, drift: np.ndarray) -> None:
-        """Normal-force floor and friction cone on each held toe at the tick's start and at its predicted end."""
+    def _cone_bounds(self, mode: _ModeQP, drift: list[float], ahead: float) -> None:
+        """Friction cone on each held toe at the tick's start and at its predicted end, the forces
+        drifted ``ahead`` times ``drift`` (N); the normal-force floor rows are constant (set in _ModeQP)."""
         mu = self._mu_qp
-        d = drift.tolist()  # Python floats: cheaper than numpy scalars in this loop
+        lo, up = mode.l, mode.u
         for c in range(mode.nc):
-            dx, dz = d[2 * c], d[2 * c + 1]
+            dx, dz = drift[2 * c] * ahead, drift[2 * c + 1] * ahead
             r = 3 * c
-            mode.l[r] = mode.f_floor[c]  # at the start; the cone rows keep f_z >= 0 at the end
-            mode.u[r + 1] = min(0.0, mu * dz - dx)
-            mode.l[r + 2] = max(0.0, -dx - mu * dz)
+            up[r + 1] = min(0.0, mu * dz - dx)
+            lo[r + 2] = max(0.0, -dx - mu * dz)
 
     def _set_lift_rows(self, mode: _ModeQP, lifting: list[int], M: np.ndarray, rhs: np.ndarray,
                        contacts: frozenset[str], latched: frozenset[str]) -> None:
@@ -518,17 +567,17 @@ class WholeBodyController:
             mode.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
             mode.l[r + 1] = self.gains.lift_acceleration - pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
 
-    def _event_time(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray) -> float:
+    def _event_time(self, mode: _ModeQP, q: list[float], v: list[float]) -> float:
         """s until the phase's ending event at the current rates: the target joint reaching its stop,
-        or the swing toe reaching z = 0 (flat ground; the controller does not know the terrain)."""
-        end = mode.phase.end
-        if end.kind == "touch_down":
-            fid = self.bm.toe_frame[end.target]
-            gap = float(self.data.oMf[fid].translation[2])
-            rate = float(pin.getFrameVelocity(self.bm.model, self.data, fid, _LWA).linear[2])
+        or the swing toe reaching z = 0 (flat ground; the controller does not know the terrain).
+        q, v as Python lists (m, rad; m/s, rad/s)."""
+        fid = mode.end_fid
+        if fid is not None:  # a touch-down
+            gap = self._toe_pos[fid].item(2)
+            rate = pin.getFrameVelocity(self.bm.model, self.data, fid, _LWA).linear.item(2)
         else:
-            i = self.bm.idx(end.target)
-            gap, rate = float(q[i] - self.bm.lower_limit[i]), float(v[i])
+            i, stop = mode.end_joint
+            gap, rate = q[i] - stop, v[i]
         return gap / -rate if rate < 0.0 else _INF
 
     def _set_event_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, on: bool) -> None:

@@ -128,6 +128,30 @@ def test_qp_dimensions_are_fixed_per_mode_and_allocated_once():
     assert (k, ()) in ctrl.modes and (k, ("shin_left",)) in ctrl.modes
 
 
+def test_the_controllers_kept_views_are_the_libraries_live_memory():
+    """The tick reads ProxQP's results and Pinocchio's toe positions through views kept at build
+    time (they save ~5 us a tick): they must stay the libraries' own memory through init, solve
+    and a retry's re-init, or the controller would read stale numbers."""
+    name = "springy_shin"
+    bm = model(name)
+    k = [p.name for p in bm.mechanism.phases].index("single_support")
+    ctrl = controller_in_phase(name, k)
+    cset = bm.mechanism.phases[k].constraints
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        q, v = random_state(bm, k, rng)
+        ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
+        for mode in ctrl.modes.values():
+            assert np.shares_memory(mode.x, mode.qp.results.x)
+        mode = ctrl.modes[(k, ())]
+        mode.qp.init(mode.H, mode.g, mode.A, mode.b, mode.C, mode.l, mode.u)  # a retry's re-init
+        mode.qp.solve()
+        assert np.shares_memory(mode.x, mode.qp.results.x) and np.array_equal(mode.x, mode.qp.results.x)
+        for fid, pos in ctrl._toe_pos.items():
+            assert np.shares_memory(pos, ctrl.data.oMf[fid].translation)
+            assert np.array_equal(pos, ctrl.data.oMf[fid].translation)
+
+
 def test_impossible_force_request_ends_in_the_counted_fallback():
     """A normal force of 10 kN on the stance toe cannot be produced within 10 N m: the QP fails, the
     controller returns the clipped PD fallback, counts it and keeps the solver's status."""
