@@ -208,7 +208,9 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     ``speed`` m/s; ``warm_gait``: a ``biped-gait/1`` mapping to start from (its clock rescaled to
     ``speed``) or None for the kinematic guess; ``options``: ``segments`` (shooting segments per
     phase), ``stages`` (names of the solve stages, default all), ``substeps`` (RK4 substeps per
-    segment of every stage, at least; default the stages'), ``transcription`` (other
+    segment of every stage, at least; default the stages'), ``stage_substeps`` ({stage: substeps},
+    exactly), ``accept`` ({stage: [violation, dual]}, the stage's acceptance point; see
+    :func:`biped.control.optimize.select_stages`), ``transcription`` (other
     ``TranscriptionOptions`` fields), ``check`` (re-simulation check of the exported gait, default
     True). Never raises for a failed optimization: the dict has
     ``status`` "converged" or "failed", ``reason``, the figures (COT, error, stride m, period s,
@@ -219,7 +221,7 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     from biped.control.gait_check import path_violations, resimulation_error
     from biped.control.gaitfile import gait_from_dict
     from biped.control.initial_guess import guess_from_gait
-    from biped.control.optimize import DEFAULT_STAGES, OptimizationFailed, optimize_gait
+    from biped.control.optimize import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
     from biped.control.transcription import GaitNLP, TranscriptionOptions
     from biped.dynamics.model import load_model
     from biped.robots.params import params_from_dict
@@ -237,11 +239,10 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
                            "resim_velocity": None, "gait": None}
     try:
         bm = load_model(mechanism, params_from_dict(params, source="<study>"))
-        by_name = {st.name: st for st in DEFAULT_STAGES}
-        names = list(options.get("stages") or by_name)
-        stages = tuple(by_name[n] for n in names)
-        if options.get("substeps"):  # a stiff model's finer integrator in every stage
-            stages = tuple(dataclasses.replace(st, substeps=max(st.substeps, int(options["substeps"]))) for st in stages)
+        names = list(options.get("stages") or (st.name for st in DEFAULT_STAGES))
+        # a stiff model's finer integrator in every stage, single stages' own, acceptance points
+        stages = select_stages(names, substeps=options.get("substeps"), stage_substeps=options.get("stage_substeps"),
+                               accept={k: tuple(v) for k, v in (options.get("accept") or {}).items()})
         opts = TranscriptionOptions(speed=float(speed), segments=int(options.get("segments", 10)),
                                     **dict(options.get("transcription") or {}))
         z0 = None
@@ -256,6 +257,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
         gait, _defect = export_gait(nlp, z, f"robots/urdf/{bm.name}.urdf", extra={
             "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
             "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
+            "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
+                               for st in stages],
             "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")}})
         if options.get("check", True):
             resim = resimulation_error(bm, gait)

@@ -2,7 +2,8 @@
 
     biped study --mechanism springy_shin --stiffness 500:8000:12 --speed 0.3:1.2:10 --out DIR
                 [--scheduler tcp://host:port | --workers N] [--seed-gait GAIT|cold] [--segments S]
-                [--stages a,b] [--nlp-option NAME=VALUE ...] [--retry-failed] [--no-plots]
+                [--stages a,b] [--substeps N] [--stage-substeps NAME=N,...] [--accept NAME=VIOL:DUAL,...]
+                [--nlp-option NAME=VALUE ...] [--retry-failed] [--no-plots]
 
 Ranges are ``start:stop:count`` (ends included) or one value; stiffness in N/m (springy
 mechanisms only), speed in m/s. Writes ``DIR/study.csv``, ``DIR/study.json``, ``DIR/gaits/<point>.json``
@@ -70,7 +71,8 @@ def _check_seed(bm, gait, path) -> None:
 
 def cmd_study(args) -> int:
     from biped.control.gaitfile import read_gait
-    from biped.control.optimize import DEFAULT_STAGES
+    from biped.control.cli import _accept_point, _per_stage
+    from biped.control.optimize import DEFAULT_STAGES, select_stages
     from biped.control.study import StudySpec, make_grid, run_on_dask
     from biped.dynamics.model import load_model
     from biped.robots.params import load_params
@@ -81,11 +83,10 @@ def cmd_study(args) -> int:
     grid = make_grid(args.mechanism, bool(bm.springs), args.stiffness, args.speed, params.springy_shin.stiffness)
     if args.segments < 1:
         raise ValueError(f"--segments: must be at least 1, got {args.segments}")
-    names = [st.name for st in DEFAULT_STAGES]
-    stages = args.stages.split(",") if args.stages else names
-    bad = [s for s in stages if s not in names]
-    if bad:
-        raise ValueError(f"--stages: unknown stage {bad[0]!r}; stages are {', '.join(names)}")
+    stages = args.stages.split(",") if args.stages else [st.name for st in DEFAULT_STAGES]
+    stage_substeps = _per_stage(args.stage_substeps, "--stage-substeps", int)
+    accept = _per_stage(args.accept, "--accept", _accept_point)
+    select_stages(stages, substeps=args.substeps, stage_substeps=stage_substeps, accept=accept)  # checks them
     seed_path = args.seed_gait if args.seed_gait is not None else f"gaits/{args.mechanism}.json"
     seed, source = None, "cold"
     if seed_path != "cold" and (args.seed_gait is not None or Path(seed_path).is_file()):
@@ -99,11 +100,13 @@ def cmd_study(args) -> int:
         own = {k: v for k, v in inherited.items() if v != getattr(TranscriptionOptions, k)}
         print("transcription options of the seed gait: " + (", ".join(f"{k}={v}" for k, v in own.items())
               or "the defaults") + " (--nlp-option NAME=VALUE overrides)")
-    if args.substeps is not None and args.substeps < 1:
-        raise ValueError(f"--substeps: must be at least 1, got {args.substeps}")
     options = {"segments": args.segments, "stages": stages, "transcription": nlp}
     if args.substeps is not None:
         options["substeps"] = args.substeps
+    if stage_substeps:
+        options["stage_substeps"] = stage_substeps
+    if accept:
+        options["accept"] = {k: list(v) for k, v in accept.items()}
     spec = StudySpec(args.mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     try:
         rows = run_on_dask(spec, args.out, scheduler=args.scheduler, workers=args.workers,
@@ -143,6 +146,10 @@ def register(subparsers) -> None:
     p.add_argument("--stages", default=None, help="comma-separated solve stages (default feasible,min_cot,refine)")
     p.add_argument("--substeps", type=int, default=None,
                    help="RK4 substeps per segment for every stage, at least (as `biped optimize --substeps`)")
+    p.add_argument("--stage-substeps", default=None, metavar="NAME=N,...",
+                   help="single stages' RK4 substeps, exactly (as `biped optimize --stage-substeps`)")
+    p.add_argument("--accept", default=None, metavar="NAME=VIOL:DUAL,...",
+                   help="stop a stage at its first iterate within these (as `biped optimize --accept`)")
     p.add_argument("--nlp-option", action="append", metavar="NAME=VALUE",
                    help="another TranscriptionOptions field for every point, e.g. friction_margin=0.05")
     p.add_argument("--retry-failed", action="store_true", help="recompute the points that failed before")

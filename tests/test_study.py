@@ -62,6 +62,11 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
     assert "semi_compass has no springs" in capsys.readouterr().err
     assert main(["study", "-m", "kneed", "--speed", "1:2", "--out", str(tmp_path)]) == 2
     assert main(["study", "-m", "kneed", "--nlp-option", "bogus=1", "--out", str(tmp_path)]) == 2
+    assert main(["study", "-m", "kneed", "--stages", "min_cot", "--accept", "feasible=1e-8:1e-5",
+                 "--out", str(tmp_path)]) == 2
+    assert "not among the stages run" in capsys.readouterr().err
+    assert main(["study", "-m", "kneed", "--stage-substeps", "min_cot", "--out", str(tmp_path)]) == 2
+    assert "--stage-substeps: expected NAME=VALUE" in capsys.readouterr().err
     assert main(["study", "-m", "semi_compass", "--seed-gait", "gaits/kneed.json", "--out", str(tmp_path)]) == 2
     assert "--seed-gait gaits/kneed.json: not a start for semi_compass" in capsys.readouterr().err
 
@@ -260,6 +265,14 @@ def test_a_point_runs_its_stages_with_at_least_the_studys_substeps():
                                                            "substeps": 5})
     assert out["status"] == "converged", out["reason"]
     assert out["gait"]["substeps"] == 5
+    # a single stage's own substeps and acceptance point (as ``biped optimize --stage-substeps,
+    # --accept``), recorded in the gait
+    out = solve_point("semi_compass", PARAMS.as_dict(), 0.6, None,
+                      {"segments": 2, "stages": ["feasible"], "check": False, "substeps": 5,
+                       "stage_substeps": {"feasible": 2}, "accept": {"feasible": [1e-6, 1e-2]}})
+    assert out["status"] == "converged", out["reason"]
+    assert out["gait"]["stage_settings"] == [{"name": "feasible", "substeps": 2, "accept": [1e-6, 1e-2]}]
+    assert any("acceptance point" in line for line in out["log"])
 
 
 def _instant_task(mechanism, params, speed, warm, options, checkpoint_dir):
