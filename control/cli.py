@@ -188,7 +188,7 @@ def _cmd_optimize(args) -> int:
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
                                 swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
-                                knee_margin=args.knee_margin,
+                                knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
@@ -312,6 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spring-margin", type=float, default=TranscriptionOptions.spring_margin,
                    help="m, a grounded leg's spring stays this far from its stop inside a phase "
                         "(default %(default)s: off)")
+    p.add_argument("--touchdown-steepness", type=float, default=TranscriptionOptions.touchdown_steepness,
+                   help="the swing toe touches down with -v_z >= this x |v_x| (default %(default)s: off); "
+                        "a steep approach survives a raised ground")
     p.add_argument("--knee-margin", type=float, default=TranscriptionOptions.knee_margin,
                    help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
     p.add_argument("--strike-pull-tol", type=float, default=TranscriptionOptions.strike_pull_tol,

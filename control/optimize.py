@@ -155,6 +155,7 @@ def optimize(
     lbfgs_memory: int = 20,
     objective_scale: float = 1.0,
     accept: tuple[float, float] | None = None,
+    central_multipliers: bool = False,
 ) -> OptimizationResult:
     """Solve the NLP from ``z0`` (or from the checkpoint if it exists). Raises OptimizationFailed.
 
@@ -164,7 +165,17 @@ def optimize(
     ``accept = (violation, dual)``: stop at the first iterate whose (scaled) constraint violation
     and dual infeasibility, as IPOPT reports them per iteration, are both within these; the
     result has status ACCEPTED (see :class:`Stage`). Until then IPOPT's iterates are those of the
-    solve without it."""
+    solve without it.
+
+    ``central_multipliers``: each bound multiplier starts at mu / slack (IPOPT's
+    ``bound_mult_init_method mu-based``), on the central path of the initial barrier, instead of
+    at 1. For a start at a converged point of this same problem (a gait file, a neighbouring
+    speed or stiffness): with multipliers of 1 the dual infeasibility of such a start jumps to
+    1e4 and the solve leaves the optimum (semi_telescopic's min_cot from its own gait file: COT
+    0.0456 -> 12 in 40 iterations; on the central path: back at 0.0456 in 11 iterations,
+    README, "Gait optimization"). Not for a start at another objective's optimum (the stage
+    before): kneed's min_cot from its feasible stage then creeps (still at 0.0834 after 330
+    iterations, where it converges in 79 from multipliers of 1)."""
     import cyipopt
 
     ck = Path(checkpoint) if checkpoint is not None else None
@@ -201,6 +212,8 @@ def optimize(
     if warm:
         for key, val in {"bound_push": 1e-6, "bound_frac": 1e-6, "mu_init": 1e-4}.items():
             prob.add_option(key, val)
+    if central_multipliers:
+        prob.add_option("bound_mult_init_method", "mu-based")
     t0 = time.perf_counter()
     z, info = prob.solve(z0)
     wall = time.perf_counter() - t0
@@ -296,7 +309,9 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
                   z0_nlp: GaitNLP | None = None):
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
 
-    ``z0`` is a variable vector of the first stage's NLP layout, or of ``z0_nlp``'s. Returns (nlp of the last stage, z,
+    ``z0`` is a variable vector of the first stage's NLP layout, or of ``z0_nlp``'s: a converged
+    gait, so the first stage starts its multipliers on the central path (``central_multipliers``
+    of :func:`optimize`); the later stages start from the stage before. Returns (nlp of the last stage, z,
     list of per-stage OptimizationResult). Raises
     OptimizationFailed if the last stage fails, or an earlier one ends with a violation above
     ``intermediate_violation`` (its checkpoint keeps the last iterate for a resume).
@@ -329,7 +344,7 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
             try:
                 res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress,
                                warm=k > 0 or z0 is not None or attempt > 0, objective_scale=st.objective_scale,
-                               accept=st.accept)
+                               accept=st.accept, central_multipliers=k == 0 and z0 is not None)
                 break
             except OptimizationFailed as exc:
                 res = exc.result

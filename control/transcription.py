@@ -130,6 +130,10 @@ class TranscriptionOptions:
     # hyperextends it (the simulator has no knee-stop mode). 0: the limit itself
     knee_margin: float = 0.0
     swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
+    # the swing toe touches down at least this steeply: its velocity's -v_z >= this x |v_x| (m/s
+    # over m/s; 0: off). On a raised ground it touches down early, at a state the last few ms of
+    # a steep approach barely change, so the impulse stays in the cone (README, "Tracking controller")
+    touchdown_steepness: float = 0.0
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
@@ -759,11 +763,19 @@ class GaitNLP:
             xe = X[S]
             ev = ph.end
             if ev.kind == "touch_down":
-                def g_td(zz, t=ev.target):
-                    pos, vel = self.toe_state(zz, t)
-                    return np.array([pos[1], -vel[1]])
+                steep = float(self.opts.touchdown_steepness)
 
-                add([f"event[{ph.name}].toe_z", f"event[{ph.name}].toe_vz_down"], xe, g_td, [0.0, 0.0], [0.0, np.inf])
+                def g_td(zz, t=ev.target, steep=steep):
+                    pos, vel = self.toe_state(zz, t)
+                    rows = [pos[1], -vel[1]]
+                    if steep > 0.0:  # -v_z >= steep |v_x|
+                        rows += [-vel[1] - steep * vel[0], -vel[1] + steep * vel[0]]
+                    return np.array(rows)
+
+                names = [f"event[{ph.name}].toe_z", f"event[{ph.name}].toe_vz_down"]
+                if steep > 0.0:
+                    names += [f"event[{ph.name}].toe_approach+", f"event[{ph.name}].toe_approach-"]
+                add(names, xe, g_td, [0.0] * len(names), [0.0] + [np.inf] * (len(names) - 1))
             elif ev.kind == "take_off":
                 k = ph.constraints.contacts.index(ev.target)
 

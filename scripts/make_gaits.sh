@@ -10,14 +10,11 @@ biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-
 biped optimize --mechanism semi_compass
 # semi_telescopic: the cold start (COT 0.27) ...
 biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
-# ... its spring stiffness co-optimized (k 2538 N/m, COT 0.0435) ...
+# ... its spring stiffness co-optimized (k 2870 N/m, COT 0.0401), which leaves the cold start's basin ...
 biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_cold.json \
-    --stages min_cot,refine --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/semi_telescopic_stiffness.json
-# ... projected back onto the 2000 N/m robot (COT 0.094) and optimized there at the same
-# integrator accuracy (a warm-started min_cot at 3 substeps starts infeasible and wanders off)
-biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_stiffness.json \
-    --stages refine --out gaits/seeds/semi_telescopic_2000.json
-biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_2000.json --substeps 8 --stages min_cot
+    --substeps 8 --stages min_cot --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/semi_telescopic_stiffness.json
+# ... and optimized on the 2000 N/m robot from there (COT 0.0456); together under 2 minutes
+biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_stiffness.json --substeps 8 --stages min_cot
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
 # stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)

@@ -278,6 +278,31 @@ def test_the_swing_toe_clears_a_bump_over_a_kneed_swing_only():
     assert lo[f"toe_z[{straight},3].toe_right"] == 0.0  # the straight swing only stays above ground
 
 
+def test_touchdown_steepness_rows_bound_the_toes_approach_angle_only_when_asked():
+    """``touchdown_steepness`` s adds -v_z - s v_x >= 0 and -v_z + s v_x >= 0 on the landing toe's
+    velocity at the touch-down node (checked against Pinocchio's frame velocity here)."""
+    import pinocchio as pin
+
+    bm = load_model("kneed")
+    off = GaitNLP(bm, dataclasses.replace(OPTS, segments=2))
+    assert not any("toe_approach" in n for n in off.row_names)
+    nlp = GaitNLP(bm, dataclasses.replace(OPTS, segments=2, touchdown_steepness=2.5))
+    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
+    ph = nlp.phases[p]
+    names = [f"event[{ph.name}].toe_approach+", f"event[{ph.name}].toe_approach-"]
+    rows = [nlp.row_names.index(n) for n in names]
+    assert nlp.m == off.m + 2 and all(nlp.cl[r] == 0.0 and nlp.cu[r] == np.inf for r in rows)
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    x = z[nlp.X_idx[p][-1]]
+    data = bm.model.createData()
+    pin.forwardKinematics(bm.model, data, x[: bm.nv], x[bm.nv:])
+    fid = bm.toe_frame[ph.end.target]
+    vel = pin.getFrameVelocity(bm.model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear
+    c = nlp.constraints(z)
+    assert c[rows[0]] == pytest.approx(-vel[2] - 2.5 * vel[0], abs=1e-12)
+    assert c[rows[1]] == pytest.approx(-vel[2] + 2.5 * vel[0], abs=1e-12)
+
+
 def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
     from biped.control.optimize import OptimizationResult, optimize, save_checkpoint
 
@@ -519,3 +544,25 @@ def test_stages_by_name_with_their_own_substeps_and_acceptance_points():
         select_stages(["min_cot"], stage_substeps={"min_cot": 0})
     with pytest.raises(ValueError, match="must be positive"):
         select_stages(["feasible"], accept={"feasible": (0.0, 1e-5)})
+
+
+def test_a_min_cot_warm_started_from_its_own_gait_file_stays_at_its_optimum():
+    """Restarted at the committed optimum (no multipliers in a gait file), IPOPT starts its bound
+    multipliers on the central path and converges back to the same COT; with multipliers of 1
+    this start left the optimum within 5 iterations and wandered off (COT 12 after 40)."""
+    from biped.control.gaitfile import read_gait
+    from biped.control.initial_guess import guess_from_gait
+    from biped.control.optimize import DEFAULT_STAGES, optimize_gait
+
+    gait = read_gait("gaits/semi_telescopic.json")
+    bm = load_model("semi_telescopic")
+    stage = dataclasses.replace(DEFAULT_STAGES[1], substeps=gait.extra["substeps"], max_iter=40, restarts=0)
+    opts = TranscriptionOptions(**gait.extra["options"])
+    first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=stage.cot_weight, torque_weight=stage.torque_weight,
+                                            substeps=stage.substeps))
+    z0 = first.with_slacks(guess_from_gait(first, gait))
+    assert first.violation(z0) > 1e-7  # the file's samples are not exactly the NLP's point
+    nlp, z, (res,) = optimize_gait(bm, opts, stages=(stage,), z0=z0, progress=None)
+    assert res.success and res.violation < 1e-8
+    assert nlp.cot_on_nodes(z) == pytest.approx(first.cot_on_nodes(z0), rel=1e-3)
+    assert max(h["cot"] for h in res.history) < 1.1 * first.cot_on_nodes(z0)  # it never left
