@@ -7,6 +7,11 @@ biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4
 # the robust kneed variant: forces and touch-down impulse inside 0.8 mu, 0.01 N s on the old toe
 # (README, "Tracking controller": it walks 10 % mass error and 1 N s pushes; COT 0.1467)
 biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --out gaits/robust/kneed.json
+# the step-robust kneed variant, from the robust one: the swing toe touches down moving down at
+# least as fast as forward, so on a raised ground its early touch-down stays in the cone (README,
+# "Tracking controller"; COT 0.2846)
+biped optimize --mechanism kneed --impulse-margin 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
+    --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --out gaits/robust/kneed_steep.json
 biped optimize --mechanism semi_compass
 # semi_telescopic: the cold start (COT 0.27) ...
 biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
