@@ -147,7 +147,7 @@ def _stiffness_bounds(text: str | None, bm) -> tuple[float, float] | None:
     return bounds
 
 
-def _per_stage(text: str | None, option: str, parse) -> dict:
+def per_stage_option(text: str | None, option: str, parse) -> dict:
     """``NAME=VALUE,NAME=VALUE`` (a stage's setting, e.g. ``--stage-substeps feasible=3,min_cot=6``)
     -> {name: parse(value)}; a clear error for a malformed item."""
     out: dict = {}
@@ -164,7 +164,7 @@ def _per_stage(text: str | None, option: str, parse) -> dict:
     return out
 
 
-def _accept_point(text: str) -> tuple[float, float]:
+def accept_point(text: str) -> tuple[float, float]:
     """``VIOLATION:DUAL`` -> (violation, dual) (see ``--accept``)."""
     viol, sep, dual = text.partition(":")
     if not sep:
@@ -192,8 +192,8 @@ def _cmd_optimize(args) -> int:
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
-                           stage_substeps=_per_stage(args.stage_substeps, "--stage-substeps", int),
-                           accept=_per_stage(args.accept, "--accept", _accept_point))
+                           stage_substeps=per_stage_option(args.stage_substeps, "--stage-substeps", int),
+                           accept=per_stage_option(args.accept, "--accept", accept_point))
     names = [st.name for st in stages]
     z0 = None
     if args.warm_start:

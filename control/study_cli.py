@@ -71,7 +71,7 @@ def _check_seed(bm, gait, path) -> None:
 
 def cmd_study(args) -> int:
     from biped.control.gaitfile import read_gait
-    from biped.control.cli import _accept_point, _per_stage
+    from biped.control.cli import accept_point, per_stage_option
     from biped.control.optimize import DEFAULT_STAGES, select_stages
     from biped.control.study import StudySpec, make_grid, run_on_dask
     from biped.dynamics.model import load_model
@@ -84,8 +84,8 @@ def cmd_study(args) -> int:
     if args.segments < 1:
         raise ValueError(f"--segments: must be at least 1, got {args.segments}")
     stages = args.stages.split(",") if args.stages else [st.name for st in DEFAULT_STAGES]
-    stage_substeps = _per_stage(args.stage_substeps, "--stage-substeps", int)
-    accept = _per_stage(args.accept, "--accept", _accept_point)
+    stage_substeps = per_stage_option(args.stage_substeps, "--stage-substeps", int)
+    accept = per_stage_option(args.accept, "--accept", accept_point)
     select_stages(stages, substeps=args.substeps, stage_substeps=stage_substeps, accept=accept)  # checks them
     seed_path = args.seed_gait if args.seed_gait is not None else f"gaits/{args.mechanism}.json"
     seed, source = None, "cold"
