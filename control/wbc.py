@@ -569,11 +569,12 @@ class WholeBodyController:
 
     def _event_time(self, mode: _ModeQP, q: list[float], v: list[float]) -> float:
         """s until the phase's ending event at the current rates: the target joint reaching its stop,
-        or the swing toe reaching z = 0 (flat ground; the controller does not know the terrain).
+        or the swing toe reaching the height of the stance toe (the controller knows no terrain map:
+        the ground is taken flat at the height it stands on, so a step up it has climbed is seen).
         q, v as Python lists (m, rad; m/s, rad/s)."""
         fid = mode.end_fid
         if fid is not None:  # a touch-down
-            gap = self._toe_pos[fid].item(2)
+            gap = self._toe_pos[fid].item(2) - self._toe_pos[self.stance_fid].item(2)
             rate = pin.getFrameVelocity(self.bm.model, self.data, fid, _LWA).linear.item(2)
         else:
             i, stop = mode.end_joint

@@ -167,3 +167,17 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
     s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
     assert s["fell"] and "shin" in s["failure"]["message"]
+
+
+def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
+    """gaits/robust/kneed_steep.json touches down steeply (--touchdown-steepness 1), so landing
+    1 cm early on a raised ground is an admissible impact; the controller takes the ground to be
+    at the stance toe's height, so once both feet are up it predicts the next touch-down there
+    (with z = 0 assumed it held a single-support torque into that touch-down, and the double
+    support slipped at once, at 2.815 s). 5 steps: the step at x = 1 m is met at the 3rd."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_steep.json")
+    s = run_tracking(gait, TrackOptions(steps=5), Disturbances(ground_step_x=1.0, ground_step_height=0.01))["summary"]
+    assert s["steps_completed"] == 5 and not s["fell"], s["failure"]
+    assert s["distance"] > 2.0  # m: past the edge, both feet on the raised ground
