@@ -200,12 +200,9 @@ class _ModeQP:
         self.knee_rows = r0 + self.nm
         for r, i in enumerate(self.free_knees):
             self.C[self.knee_rows + r, i] = 1.0
-        self.knee_idx = np.array(self.free_knees, dtype=int)
-        self.knee_lower = bm.lower_limit[self.knee_idx]  # rad
-        self.knee_upper = bm.upper_limit[self.knee_idx]
-        # (row, joint, lower, upper) as Python ints and floats: the barrier is computed per knee
-        self.knees = list(zip(range(self.knee_rows, self.knee_rows + len(self.free_knees)), self.free_knees,
-                              self.knee_lower.tolist(), self.knee_upper.tolist()))
+        # (row, joint, lower, upper limit in rad) as Python ints and floats: the barrier is computed per knee
+        self.knees = [(self.knee_rows + r, j, float(bm.lower_limit[j]), float(bm.upper_limit[j]))
+                      for r, j in enumerate(self.free_knees)]
         self.lift_rows = self.knee_rows + len(self.free_knees)
         self.lifting = False  # lift rows set at the last update
         self.event_rows = self.lift_rows + 2 * len(self.swing_toes)
