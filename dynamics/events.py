@@ -28,6 +28,9 @@ unilateral):
   straight, which an optimal gait may graze and its replay then reach).
 - ``release:<joint>``: the force of a held stop reaches zero (the stop would have to pull); the
   simulator frees the joint again, without an impulse.
+- ``land:<toe>``: a toe of the phase's contacts that an impact released (a hop, see
+  :func:`biped.dynamics.impact.release_pulled_toes`) reaches the ground again: the stepping plant
+  applies its touch-down and puts it back in contact.
 """
 
 from __future__ import annotations
@@ -55,14 +58,18 @@ class Evaluation:
 @dataclass(frozen=True)
 class Guard:
     name: str  # e.g. "touch_down:toe_right", "slip:toe_left"
-    kind: str  # "end", "flag", "stop" or "release"
+    kind: str  # "end", "flag", "stop", "release" or "land"
     fn: Callable[[Evaluation], float]
     direction: float = -1.0
     message: str = ""
 
 
-def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: tuple[str, ...] = ()) -> list[Guard]:
+def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: tuple[str, ...] = (),
+                 airborne: tuple[str, ...] = ()) -> list[Guard]:
     """The ending guard, the failure flags and the stop switches of ``phase``.
+
+    ``airborne``: toes off the ground after a hop (not in ``phase.contacts`` here, the current
+    mode's): they get a landing guard instead of the scuff flag.
 
     ``held_stops`` are shins or knees held at their stop in the current mode (they are also in
     ``phase.locked``); they get a release guard instead of limit guards, and a held joint whose
@@ -90,8 +97,10 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: t
                                 message=f"{toe} would need a pulling ground force"))
         guards.append(Guard(f"slip:{toe}", "flag", lambda e, t=toe: mu * e.forces[t][1] - abs(e.forces[t][0]),
                             message=f"{toe} left the friction cone (mu = {mu})"))
+    for toe in airborne:
+        guards.append(Guard(f"land:{toe}", "land", lambda e, t=toe: e.toe_z[t], message=f"{toe} landed"))
     for toe in bm.toe_frame:
-        if toe not in phase.contacts and not (end.kind == "touch_down" and end.target == toe):
+        if toe not in phase.contacts and toe not in airborne and not (end.kind == "touch_down" and end.target == toe):
             guards.append(Guard(f"scuff:{toe}", "flag", lambda e, t=toe: e.toe_z[t], message=f"{toe} went through the ground"))
     for name in held_stops:
         guards.append(Guard(f"release:{name}", "release", lambda e, n=name: e.locks[n],

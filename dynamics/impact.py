@@ -53,6 +53,11 @@ class ImpactResult:
     def lock_impulse(self, joint: str) -> float:
         return float(self.impulse[self.rows.index(joint)])
 
+    @property
+    def held_toes(self) -> tuple[str, ...]:
+        """The toes the impact held (those with impulse rows)."""
+        return tuple(r[:-2] for r in self.rows if r.endswith(".z"))
+
 
 def impact_map(bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet) -> ImpactResult:
     """Plastic impact onto the constraint set ``cset`` at configuration q."""
@@ -86,6 +91,7 @@ def touch_down_map(
     stop_joints: tuple[str, ...] = (),
     tol: float = 1e-9,
     impulse_tol: float = 1e-9,
+    release_pulled: bool = False,
 ) -> tuple[ImpactResult, ConstraintSet]:
     """Touch-down of ``new_toe``: a plastic impact onto ``cset`` with the checks the model needs.
 
@@ -101,19 +107,65 @@ def touch_down_map(
     - A shin at its hard stop (``stop_joints``, compression 0) that the impact would pull beyond
       the stop (negative post-impact rate) is held at the stop instead: the map is recomputed
       with that joint locked, and the returned set says so.
+    - With ``release_pulled``, a held toe other than ``new_toe`` that would be pulled is released
+      instead (the unilateral-contact solution, as in :func:`release_pulled_toes`): the returned
+      set lacks it, and it must leave the ground like ``released_toes``.
 
     Returns the result and the constraint set that was actually held.
     """
     held = cset
-    for _ in range(len(stop_joints) + 1):
+    hopped: tuple[str, ...] = ()
+    for _ in range(len(stop_joints) + len(cset.contacts) + 1):
         res = impact_map(bm, data, q, v_minus, held)
         pulled = [j for j in stop_joints if j not in held.locked and res.v_plus[bm.idx(j)] < -tol]
-        if not pulled:
+        if pulled:
+            held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
+            continue
+        toe = _most_pulled(res, held.contacts, (new_toe,), impulse_tol) if release_pulled else None
+        if toe is None:
             break
-        held = ConstraintSet(held.contacts, held.locked + tuple(pulled))
+        held = ConstraintSet(tuple(c for c in held.contacts if c != toe), held.locked)
+        hopped += (toe,)
     _check_contact_impulses(bm, res, held.contacts, f"touch-down of {new_toe}", impulse_tol)
-    _check_released_toes(bm, data, q, res, released_toes, f"touch-down of {new_toe}", tol)
+    _check_released_toes(bm, data, q, res, released_toes + hopped, f"touch-down of {new_toe}", tol)
     return res, held
+
+
+def _most_pulled(res: ImpactResult, contacts: tuple[str, ...], keep: tuple[str, ...], impulse_tol: float) -> str | None:
+    """The held toe (not in ``keep``) whose normal impulse is the most negative below -impulse_tol (N s), or None."""
+    worst, toe = -impulse_tol, None
+    for c in contacts:
+        lam_z = float(res.toe_impulse(c)[1])
+        if c not in keep and lam_z < worst:
+            worst, toe = lam_z, c
+    return toe
+
+
+def release_pulled_toes(bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet,
+                        tol: float = 1e-9, impulse_tol: float = 1e-9) -> ImpactResult:
+    """The plastic impact onto ``cset`` with unilateral contacts: a toe the ground would have to pull lets go.
+
+    A held toe whose normal impulse would be below ``-impulse_tol`` (N s) is released instead, the
+    most pulled one first, and the map is recomputed without it, until every held toe pushes: the
+    solution of the impact's complementarity conditions (a released toe has zero impulse and
+    leaves the ground). E.g. semi_telescopic's front toe at the rear spring's stop strike sits
+    behind its own free spring: the strike loads it by ~1e-4 N s of either sign, and where the
+    ground would pull, the 0.1 kg lower shin hops until its spring presses it down again.
+
+    Each released toe must leave the ground (post-impact vz >= -tol, m/s), else
+    :class:`ImpactError`. :attr:`ImpactResult.held_toes` says which toes the result holds.
+    """
+    held = cset
+    released: tuple[str, ...] = ()
+    for _ in range(len(cset.contacts) + 1):
+        res = impact_map(bm, data, q, v_minus, held)
+        toe = _most_pulled(res, held.contacts, (), impulse_tol)
+        if toe is None:
+            break
+        held = ConstraintSet(tuple(c for c in held.contacts if c != toe), held.locked)
+        released += (toe,)
+    _check_released_toes(bm, data, q, res, released, "the impact", tol)
+    return res
 
 
 def _check_released_toes(bm: BipedModel, data: pin.Data, q: np.ndarray, res: ImpactResult,
@@ -135,7 +187,7 @@ def _check_released_toes(bm: BipedModel, data: pin.Data, q: np.ndarray, res: Imp
 
 def lock_map(
     bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet, joint: str,
-    tol: float = 1e-9, impulse_tol: float = 1e-9, released_toes: tuple[str, ...] = (),
+    tol: float = 1e-9, impulse_tol: float = 1e-9, released_toes: tuple[str, ...] = (), release_pulled: bool = False,
 ) -> ImpactResult:
     """Knee strike or shin stop strike: the joint reaches its lower limit and is held there.
 
@@ -149,12 +201,18 @@ def lock_map(
     That is what a schedule models with ``released_toes``: toes on the ground before the strike
     and not held by ``cset`` (a springy leg whose stop strike is its take-off). Each must leave the
     ground, post-impact vz >= -tol (m/s), else :class:`ImpactError`.
+
+    With ``release_pulled`` a held toe that would be pulled is released instead
+    (:func:`release_pulled_toes`; the result's :attr:`~ImpactResult.held_toes` lacks it).
     """
-    res = impact_map(bm, data, q, v_minus, cset)
+    if release_pulled:
+        res = release_pulled_toes(bm, data, q, v_minus, cset, tol=tol, impulse_tol=impulse_tol)
+    else:
+        res = impact_map(bm, data, q, v_minus, cset)
     lam = res.lock_impulse(joint)
     if lam < -tol:
         raise ImpactError(f"{bm.name}: lock of {joint} needs an impulse out of its stop ({lam:.4g})")
-    _check_contact_impulses(bm, res, cset.contacts, f"lock of {joint}", impulse_tol)
+    _check_contact_impulses(bm, res, res.held_toes, f"lock of {joint}", impulse_tol)
     _check_released_toes(bm, data, q, res, released_toes, f"lock of {joint}", tol)
     return res
 
@@ -168,13 +226,17 @@ def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[s
 
 
 def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np.ndarray,
-              impulse_tol: float = 1e-9) -> ImpactResult | None:
+              impulse_tol: float = 1e-9, release_pulled: bool = False,
+              airborne: tuple[str, ...] = ()) -> ImpactResult | None:
     """The map of the event that ends phase ``k`` of the mechanism's schedule, at (q, v-).
 
     ``None`` for a take-off (no impulse: the velocity is unchanged). A touch-down is checked as in
     :func:`touch_down_map` and its new toe's impulse must also lie in the friction cone; a lock
     as in :func:`lock_map`. Toes in contact before the event that its impact set does not hold
-    are released by it (they must lift). Raises :class:`ImpactError` where the event cannot happen as modelled.
+    are released by it (they must lift). With ``release_pulled`` a held toe the impact would pull
+    is released too (the result's :attr:`~ImpactResult.held_toes` says which toes it holds).
+    ``airborne``: toes of the schedule's contacts that are off the ground at the event (after a
+    hop): the impact does not hold them. Raises :class:`ImpactError` where the event cannot happen as modelled.
     """
     mech = bm.mechanism
     phase = mech.phases[k]
@@ -182,11 +244,13 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
     if ev.kind == "take_off":
         return None
     cset = mech.impact_constraints(k)
-    released = tuple(c for c in phase.contacts if c not in cset.contacts)
+    if airborne:
+        cset = ConstraintSet(tuple(c for c in cset.contacts if c not in airborne), cset.locked)
+    released = tuple(c for c in phase.contacts if c not in cset.contacts and c not in airborne)
     if ev.kind == "touch_down":
         stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
         res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops,
-                                    impulse_tol=impulse_tol)
+                                    impulse_tol=impulse_tol, release_pulled=release_pulled)
         ratio = res.friction_ratio(ev.target)
         if ratio > bm.friction:
             raise ImpactError(
@@ -194,4 +258,5 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
                 f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"
             )
         return res
-    return lock_map(bm, data, q, v_minus, cset, ev.target, impulse_tol=impulse_tol, released_toes=released)
+    return lock_map(bm, data, q, v_minus, cset, ev.target, impulse_tol=impulse_tol, released_toes=released,
+                    release_pulled=release_pulled)

@@ -39,14 +39,14 @@ import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
-from biped.dynamics.impact import ImpactError, ImpactResult, event_map, impact_map, lock_map, touch_down_map
+from biped.dynamics.impact import ImpactError, event_map, impact_map, lock_map, touch_down_map
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
 from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
 from biped.robots.params import RobotParams, load_params, params_from_dict
 
 _ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
-_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "end": 2}
+_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "land": 1, "end": 2}
 _TAKE_OFF_TIE = 1e-5  # s: a slip of the unloading toe this close to its take-off is the take-off
 _MAX_SWITCHES = 40  # stop strikes / releases / phase ends inside one advance() before it counts as chatter
 
@@ -69,15 +69,24 @@ class PlantOptions:
     fall_height: float = 0.2  # m above the ground under the hip
     ground: Ground = field(default_factory=Ground)
     event_tol: float = 1e-10  # s, bracket width at which an event time is located
-    # A touch-down whose plastic impact would need a pulling impulse on a held toe releases that toe
-    # instead (the unilateral-contact solution), when the next phase is that toe's take-off: double
-    # support then lasts zero time. False = the simulator's rule (an ImpactError, a failure).
+    # An impact (touch-down, knee or spring stop strike) whose plastic map would need a pulling
+    # impulse on a held toe releases that toe instead (the unilateral-contact solution,
+    # impact.release_pulled_toes): it leaves the ground, and lands again by a touch-down of its own
+    # (a "hop"; e.g. semi_telescopic's front lower shin at the rear spring's stop strike), or it
+    # was about to take off anyway (a kneed touch-down that lifts the old toe: double support
+    # lasts zero time). False = the simulator's rule (an ImpactError, a failure).
     release_pulling_toe: bool = True
     # N s: a held toe's impulse (touch-down or stop strike) down to -impulse_tol counts as zero, as
     # in SimOptions (a lower shin's hop the model neglects). Behind a springy leg a touch-down's is
     # zero by design (only the new leg's 0.1 kg lower shin is stopped) and the closed loop's drift
     # makes it +-3e-5 N s (a 7 um/s velocity change of the 4 kg robot), not a pull.
     impulse_tol: float = 1e-4
+    # m: a released toe whose hop would rise and slide less than this before it lands again (its
+    # ballistic flight from the post-impact velocity and acceleration) is held instead, with its
+    # small pull: such a hop lasts microseconds, below the plant's step, and the rigid model's
+    # landing of a toe sliding a few nm/us would be meaningless (semi_telescopic's front lower
+    # shin at the rear stop strike: 1 nm high, 17 nm long, 4 us, for a pull of 2.9e-4 N s)
+    hop_tol: float = 1e-6
 
 
 @dataclass
@@ -99,7 +108,7 @@ class Measurement:
 class PlantEvent:
     t: float  # s
     step: int
-    kind: str  # touch_down, take_off, knee_lock, joint_stop, stop_strike, stop_release, push
+    kind: str  # touch_down, take_off, knee_lock, joint_stop, stop_strike, stop_release, push, hop, land
     target: str  # physical name
     phase_before: str
     phase_after: str
@@ -181,6 +190,7 @@ class Plant:
         self.step = 0
         self.k = start_phase
         self.held: tuple[str, ...] = ()
+        self.airborne: tuple[str, ...] = ()  # toes of the phase's contacts off the ground after a hop (canonical)
         self.failed: PlantFlag | None = None
         self.events: list[PlantEvent] = []
         self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
@@ -307,9 +317,11 @@ class Plant:
     def _set_mode(self) -> None:
         self._canonical_torque()  # the legs may just have been relabelled
         ph = self.phase
-        self._mode = ConstraintSet(ph.contacts, ph.locked + self.held)
-        mode_phase = ph if not self.held else dataclasses.replace(ph, constraints=self._mode)
-        self._guards: list[Guard] = phase_guards(self.bm, mode_phase, self.opts.fall_height, self.held)
+        contacts = tuple(c for c in ph.contacts if c not in self.airborne)
+        self._mode = ConstraintSet(contacts, ph.locked + self.held)
+        mode_phase = ph if self._mode == ph.constraints else dataclasses.replace(ph, constraints=self._mode)
+        self._guards: list[Guard] = phase_guards(self.bm, mode_phase, self.opts.fall_height, self.held,
+                                                 airborne=self.airborne)
         self._mask = np.zeros(self._n)
         self._mask[[self.bm.idx(m) for m in ph.motors]] = 1.0
         self._motor_mask = self._mask[self.bm.motor_indices]
@@ -323,6 +335,8 @@ class Plant:
         if self.hip_force:
             tau[self._ix] += self.hip_force  # a generalized force on base_x, not motor work
         acc = forward_dynamics(bm, self.data, q, v, tau, self._mode)
+        if self._mode.rows == 0:  # no constraint: the dynamics did not place the frames
+            pin.framesForwardKinematics(bm.model, self.data, q)
         ground = self.opts.ground
         toe_z = {}
         for toe, fid in bm.toe_frame.items():
@@ -355,9 +369,21 @@ class Plant:
 
     def _root(self, x0: np.ndarray, k1: np.ndarray, h: float, i: int, g0: float, g1: float) -> float:
         """Step length s in [0, h] at which guard i reaches zero (Illinois regula falsi)."""
+        a = 0.0
         if g0 <= 0.0:
-            return 0.0
-        a, b, ga, gb = 0.0, h, g0, g1
+            if self._guards[i].kind != "land":
+                return 0.0
+            # a toe that just hopped starts on the ground (z = 0) and rises for a few microseconds
+            # before its spring presses it down again: its landing is the return through zero
+            # after the first sample above it (none: it never rose, it lands at once)
+            for k in range(1, 40):
+                a = h * 0.5 ** k
+                g0 = self._guard_at(x0, k1, a, i)
+                if g0 > 0.0:
+                    break
+            else:
+                return 0.0
+        a, b, ga, gb = a, h, g0, g1
         side = 0
         for _ in range(60):
             if b - a <= self.opts.event_tol:
@@ -413,6 +439,8 @@ class Plant:
             self._fail_canonical(hit.name, hit.message)
         elif hit.kind == "end":
             self._end_phase()
+        elif hit.kind == "land":
+            self._land(hit.name.split(":", 1)[1])
         else:
             self._switch_stop(hit)
         return True
@@ -464,11 +492,21 @@ class Plant:
         phase = self.phase
         q, v = self._x[:n], self._x[n: 2 * n]
         try:
-            res = event_map(bm, self.data, self.k, q, v, impulse_tol=self.opts.impulse_tol)
+            res = event_map(bm, self.data, self.k, q, v, impulse_tol=self.opts.impulse_tol,
+                            release_pulled=self.opts.release_pulling_toe, airborne=self.airborne)
+            hopped: tuple[str, ...] = ()
+            if res is not None:
+                cset = mech.impact_constraints(self.k)
+                hopped = tuple(c for c in cset.contacts if c not in res.held_toes and c not in self.airborne)
+                nxt = mech.phases[(self.k + 1) % len(mech.phases)]
+                wrap = self.k + 1 == len(mech.phases)
+                lasting = [t for t in hopped if not (nxt.end.kind == "take_off"
+                                                     and nxt.end.target == (swap_name(t) if wrap else t))]
+                if lasting and len(lasting) == len(hopped) and self._negligible_hop(q, res.v_plus, cset, hopped):
+                    res = event_map(bm, self.data, self.k, q, v, impulse_tol=math.inf, airborne=self.airborne)
+                    hopped = ()
         except (ImpactError, SingularConstraintError) as exc:
-            released = self._released_touch_down(q, v) if self.opts.release_pulling_toe else None
-            if released is None:
-                self._fail_canonical(f"impact:{phase.end.kind}", str(exc))
+            self._fail_canonical(f"impact:{phase.end.kind}", str(exc))
             return
         after = mech.phases[(self.k + 1) % len(mech.phases)].name
         if res is None:
@@ -476,56 +514,63 @@ class Plant:
         else:
             self._x[n: 2 * n] = res.v_plus
             self._record(phase.end.kind, phase.end.target, after, res.impulse, res.rows, res.energy_loss)
-        self._enter_next_phase()
+        self._enter_next_phase(self.airborne, hopped)
 
-    def _enter_next_phase(self) -> None:
-        """Advance to the schedule's next phase; after its last one, swap the legs (a new step)."""
+    def _negligible_hop(self, q: np.ndarray, v_plus: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...]) -> bool:
+        """Whether each toe an impact released (canonical) would rise and slide less than
+        ``PlantOptions.hop_tol`` (m) before it lands again: its ballistic flight from the post-impact
+        velocity ``v_plus`` and the acceleration of the mode ``cset`` without those toes."""
+        bm, model, data = self.bm, self.bm.model, self.data
+        free = ConstraintSet(tuple(c for c in cset.contacts if c not in toes), cset.locked)
+        qdd = forward_dynamics(bm, data, q, v_plus, self._tau * self._mask, free).qdd
+        pin.forwardKinematics(model, data, q, v_plus, qdd)
+        pin.updateFramePlacements(model, data)
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for toe in toes:
+            vel = pin.getFrameVelocity(model, data, bm.toe_frame[toe], frame).linear
+            acc = pin.getFrameClassicalAcceleration(model, data, bm.toe_frame[toe], frame).linear
+            if acc[2] >= 0.0:
+                return False  # nothing brings it down
+            t_flight = 2.0 * max(vel[2], 0.0) / -acc[2]
+            height = max(vel[2], 0.0) ** 2 / (-2.0 * acc[2])
+            slip = abs(vel[0] * t_flight + 0.5 * acc[0] * t_flight ** 2)
+            if max(height, slip) > self.opts.hop_tol:
+                return False
+        return True
+
+    def _enter_next_phase(self, airborne: tuple[str, ...] = (), hopped: tuple[str, ...] = ()) -> None:
+        """Advance to the schedule's next phase; after its last one, swap the legs (a new step).
+
+        ``airborne``: toes off the ground after a hop, ``hopped``: toes the ending event's impact
+        released (canonical names of the phase being left). Those of the next phase's contacts stay
+        airborne until they land (a "hop" event for each new one); a next phase that is an airborne
+        toe's take-off ends at once (the toe has already left).
+        """
         bm, n = self.bm, self._n
-        self.k += 1
-        if self.k == len(bm.mechanism.phases):
-            q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
-            self._x[:n], self._x[n: 2 * n] = q2, v2
-            self.k = 0
-            self.step += 1
+        airborne = airborne + hopped
+        while True:
+            self.k += 1
+            if self.k == len(bm.mechanism.phases):
+                q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
+                self._x[:n], self._x[n: 2 * n] = q2, v2
+                self.k = 0
+                self.step += 1
+                airborne = tuple(swap_name(t) for t in airborne)
+                hopped = tuple(swap_name(t) for t in hopped)
+            phase = self.phase
+            self.airborne = tuple(t for t in airborne if t in phase.contacts)
+            end = phase.end
+            if not (end.kind == "take_off" and end.target in self.airborne):
+                break
+            after = bm.mechanism.phases[(self.k + 1) % len(bm.mechanism.phases)].name
+            self._record("take_off", end.target, after, [], [], 0.0)
+            airborne = self.airborne
+        for toe in hopped:
+            if toe in self.airborne:
+                self._record("hop", toe, self.phase.name, [], [], 0.0)
         # a joint that starts the phase on the stop that ends it is held there until it is released
         self.held = resting_at_stop(bm, self.phase, self._x[:n], self._x[n: 2 * n])
         self._set_mode()
-
-    def _released_touch_down(self, q: np.ndarray, v: np.ndarray) -> ImpactResult | None:
-        """The touch-down with the pulling held toe released (and the next phase, its take-off, skipped).
-
-        Only when the schedule's next phase ends with that toe's take-off, the toe is pulled by the
-        impact that holds it, and the impact without it is admissible (the released toe lifts, the
-        new toe's impulse is in the friction cone; :func:`biped.dynamics.impact.touch_down_map`).
-        Records the touch-down and the take-off at the same instant; None if it does not apply.
-        """
-        bm, mech, n = self.bm, self.bm.mechanism, self._n
-        k, phase = self.k, self.phase
-        if phase.end.kind != "touch_down" or k + 1 >= len(mech.phases):
-            return None
-        nxt = mech.phases[k + 1]
-        if nxt.end.kind != "take_off":
-            return None
-        old = nxt.end.target
-        full = mech.impact_constraints(k)
-        try:
-            res_full = impact_map(bm, self.data, q, v, full)
-            if res_full.toe_impulse(old)[1] >= -1e-9:
-                return None  # the toe is not pulled: the failure is something else
-            cset = ConstraintSet(tuple(c for c in full.contacts if c != old), full.locked)
-            stops = tuple(j for j in phase.locked if j.startswith("shin_") and j not in cset.locked)
-            res, _held = touch_down_map(bm, self.data, q, v, cset, phase.end.target, (old,), stops)
-        except (ImpactError, SingularConstraintError):
-            return None
-        if res.friction_ratio(phase.end.target) > bm.friction:
-            return None
-        self._x[n: 2 * n] = res.v_plus
-        self._record("touch_down", phase.end.target, nxt.name, res.impulse, res.rows, res.energy_loss)
-        self.k += 1
-        self._record("take_off", old, mech.phases[(self.k + 1) % len(mech.phases)].name, [], [], 0.0)
-        self.events[-1].phase_before = nxt.name
-        self._enter_next_phase()
-        return res
 
     def _switch_stop(self, hit: Guard) -> None:
         n = self._n
@@ -534,14 +579,55 @@ class Plant:
         if hit.kind == "stop":
             cset = ConstraintSet(self._mode.contacts, self._mode.locked + (joint,))
             try:
-                res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol)
+                res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol,
+                               release_pulled=self.opts.release_pulling_toe)
+                hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
+                if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
+                    res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=math.inf)
             except (ImpactError, SingularConstraintError) as exc:
                 self._fail_canonical(f"impact:stop:{joint}", str(exc))
                 return
             self._x[n: 2 * n] = res.v_plus
             self.held = self.held + (joint,)
             self._record("stop_strike", joint, self.phase.name, res.impulse, res.rows, res.energy_loss)
+            self._hop(tuple(c for c in cset.contacts if c not in res.held_toes))
         else:
             self.held = tuple(j for j in self.held if j != joint)
             self._record("stop_release", joint, self.phase.name, [], [], 0.0)
+        self._set_mode()
+
+    def _hop(self, toes: tuple[str, ...]) -> None:
+        """Toes of the current contacts an impact released (canonical): off the ground until they
+        land. The phase ends at once if it is the take-off of one of them."""
+        for toe in toes:
+            self._record("hop", toe, self.phase.name, [], [], 0.0)
+        self.airborne = self.airborne + toes
+        end = self.phase.end
+        if end.kind == "take_off" and end.target in self.airborne:
+            self._record("take_off", end.target, self.bm.mechanism.phases[(self.k + 1) % len(self.bm.mechanism.phases)].name,
+                         [], [], 0.0)
+            self._enter_next_phase(self.airborne)
+
+    def _land(self, toe: str) -> None:
+        """An airborne toe (canonical) reaches the ground again: a plastic touch-down onto the
+        current contacts plus it, which may in turn release a pulled toe; it must stay in the
+        friction cone. Then back to the phase's mode with it on the ground."""
+        bm, n = self.bm, self._n
+        q, v = self._x[:n], self._x[n: 2 * n]
+        airborne = tuple(t for t in self.airborne if t != toe)
+        cset = ConstraintSet(tuple(c for c in self.phase.contacts if c not in airborne), self._mode.locked)
+        try:
+            res, held = touch_down_map(bm, self.data, q, v, cset, toe, impulse_tol=self.opts.impulse_tol,
+                                       release_pulled=self.opts.release_pulling_toe)
+        except (ImpactError, SingularConstraintError) as exc:
+            self._fail_canonical(f"impact:land:{toe}", str(exc))
+            return
+        if res.friction_ratio(toe) > bm.friction:
+            self._fail_canonical(f"impact:land:{toe}", f"the landing of {toe} needs an impulse outside the friction "
+                                                       f"cone (|L_x|/L_z = {res.friction_ratio(toe):.3g}, mu = {bm.friction})")
+            return
+        self._x[n: 2 * n] = res.v_plus
+        self.airborne = airborne
+        self._record("land", toe, self.phase.name, res.impulse, res.rows, res.energy_loss)
+        self._hop(tuple(c for c in cset.contacts if c not in held.contacts))
         self._set_mode()

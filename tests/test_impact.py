@@ -13,7 +13,7 @@ from states import (
 )
 
 from biped.dynamics.constraints import jacobian_at
-from biped.dynamics.impact import ImpactError, impact_map, lock_map, touch_down_map
+from biped.dynamics.impact import ImpactError, impact_map, lock_map, release_pulled_toes, touch_down_map
 from biped.dynamics.phase import row_names
 
 EVENTS = impact_events()
@@ -274,3 +274,41 @@ def test_a_strikes_lock_impulse_has_the_sign_of_its_rate_into_the_stop(item):
             q, v = lock_state(bm, k, rate)
         lam = impact_map(bm, data, q, v, cset).lock_impulse(phase.end.target)
         assert np.sign(lam) == -np.sign(rate) and abs(lam) > 1e-4 * abs(rate)
+
+
+@pytest.mark.parametrize("mech", ["springy_shin", "semi_telescopic"])
+@pytest.mark.parametrize("impulse_tol", [1e-9, 1e-3])
+def test_release_pulled_toes_solves_the_unilateral_impact(mech, impulse_tol):
+    """Both toes held through the rear spring's stop strike: the rear toe would be pulled (the test
+    above). The unilateral solution releases it, and every toe ends either held with a pushing
+    impulse or released and lifting (complementarity), in a plastic impact on the held set. Where
+    the front toe's own ~1e-4 N s is within the tolerance it stays held, and the result is the
+    schedule's map, which releases the rear toe by design (an independent construction)."""
+    from biped.dynamics.impact import event_map
+    from biped.robots.mechanisms import ConstraintSet
+
+    bm = model(mech)
+    k = next(i for i, p in enumerate(bm.mechanism.phases) if p.end.kind == "joint_stop")
+    phase = bm.mechanism.phases[k]
+    rear = "toe_" + phase.end.target.split("_", 1)[1]
+    cset = bm.mechanism.impact_constraints(k)
+    both = ConstraintSet(cset.contacts + (rear,), cset.locked)
+    data = bm.create_data()
+    q, v = stop_strike_state(bm, k, rate=-0.3)
+    res = release_pulled_toes(bm, data, q, v, both, impulse_tol=impulse_tol)
+    assert rear not in res.held_toes
+    held = ConstraintSet(res.held_toes, both.locked)
+    check_plastic_impact(bm, q, v, res, held)
+    for toe in both.contacts:
+        if toe in res.held_toes:
+            assert res.toe_impulse(toe)[1] >= -impulse_tol
+        else:
+            assert toe_velocity(bm, q, res.v_plus, toe)[1] >= 0.0
+    front = cset.contacts[0]
+    schedule = event_map(bm, data, k, q, v, impulse_tol=np.inf)
+    if abs(schedule.toe_impulse(front)[1]) <= impulse_tol:
+        assert res.held_toes == (front,)
+        assert np.max(np.abs(res.v_plus - schedule.v_plus)) < 1e-12
+    # the strict map of the same set is an error, as before
+    with pytest.raises(ImpactError, match="pulling"):
+        lock_map(bm, data, q, v, both, phase.end.target)

@@ -178,3 +178,71 @@ def test_a_push_of_whole_ticks_delivers_its_impulse():
     ticks = [0.5 + 1e-3 * i for i in range(-5, 40)]
     assert sum(push_force(dist, t, 1e-3) * 1e-3 for t in ticks) == pytest.approx(-0.4, rel=1e-12)
     assert push_force(dist, 0.499, 1e-3) == 0.0 and push_force(dist, 0.52, 1e-3) == 0.0
+
+
+def _hop_strike():
+    """semi_telescopic at its rear spring's stop strike (shin_left at the stop, extending at 1 m/s):
+    the strike loads the front toe, behind its own free spring, by a pull of ~4e-4 N s."""
+    from states import stop_strike_state
+
+    bm = model("semi_telescopic")
+    q, v = stop_strike_state(bm, 2, rate=-1.0)
+    return bm, q, v
+
+
+def test_a_negligible_hop_keeps_the_toe_on_the_ground_with_its_small_pull():
+    """The rear stop strike would pull the front toe by more than impulse_tol. Released, its lower
+    shin would rise and slide far less than hop_tol before its spring pressed it down: the plant
+    holds it with that pull and walks on. With hop_tol = 0 the same toe hops (sensed off the
+    ground), and its landing, sliding, is flagged; the strict rule fails at the strike."""
+    bm, q, v = _hop_strike()
+    plant = Plant(bm, q, v, start_phase=2)
+    evs = plant.advance(np.zeros(bm.nv), 1e-4)
+    assert plant.failed is None and evs[0].kind == "joint_stop" and "hop" not in [e.kind for e in evs]
+    lz = dict(zip(evs[0].rows, evs[0].impulse))["toe_right.z"]
+    assert -1e-3 < lz < -plant.opts.impulse_tol
+    assert plant.measure().contacts == frozenset({"toe_right"})
+
+    hopping = Plant(bm, q, v, PlantOptions(hop_tol=0.0), start_phase=2)
+    evs = hopping.advance(np.zeros(bm.nv), 1e-5)
+    assert [e.kind for e in evs][:2] == ["joint_stop", "hop"] and evs[1].target == "toe_right"
+    assert hopping.failed is None and hopping.measure().contacts == frozenset()
+    hopping.advance(np.zeros(bm.nv), 1e-3)
+    assert hopping.failed is not None and hopping.failed.name == "impact:land:toe_right"
+
+    strict = Plant(bm, q, v, PlantOptions(release_pulling_toe=False), start_phase=2)
+    strict.advance(np.zeros(bm.nv), 1e-4)
+    assert strict.failed is not None and strict.failed.name == "impact:joint_stop"
+
+
+def test_a_stance_spring_strike_is_a_hop_that_flies_and_lands():
+    """The stance spring of semi_telescopic reaching its stop while still extending lifts the whole
+    robot: the toe is released (a hop, no contact sensed), the flight is passive (zero torque: the
+    mechanical energy is conserved), and the landing is a plastic touch-down with a pushing impulse
+    inside the friction cone, after which the toe is held again."""
+    from states import energy
+
+    bm = model("semi_telescopic")
+    ph = bm.mechanism.phases[0]
+    q, v = single_support_state(bm, ph.constraints,
+                                {"hip_left": 0.1, "knee_left": 0.0, "shin_left": 2e-4, "hip_right": -0.3, "knee_right": 0.5},
+                                {"hip_left": -0.8, "shin_left": -0.2, "hip_right": 1.2, "knee_right": -0.5})
+    plant = Plant(bm, q, v)
+    data = bm.create_data()
+    kinds, energies, sensed = [], [], set()
+    for _ in range(60):
+        evs = plant.advance(np.zeros(bm.nv), 1e-3)
+        kinds += [e.kind for e in evs]
+        if plant.airborne and not evs:
+            energies.append(energy(bm, data, *plant.canonical_state()))
+            sensed.add(plant.measure().contacts)
+        if plant.failed or "land" in kinds:
+            break
+    assert plant.failed is None
+    assert kinds[:2] == ["stop_strike", "hop"] and "land" in kinds
+    assert sensed == {frozenset()} and len(energies) > 10
+    assert max(energies) - min(energies) < 1e-6 * abs(np.mean(energies))
+    land = next(e for e in plant.events if e.kind == "land")
+    lx, lz = dict(zip(land.rows, land.impulse))["toe_left.x"], dict(zip(land.rows, land.impulse))["toe_left.z"]
+    assert lz > 0 and abs(lx) <= bm.friction * lz and land.energy_loss >= 0
+    assert plant.measure().contacts == frozenset({"toe_left"}) and not plant.airborne
