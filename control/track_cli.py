@@ -48,7 +48,10 @@ def register(subparsers) -> None:
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
     p.add_argument("--strict-impacts", action="store_true",
-                   help="a touch-down that would pull a held toe is a failure (the simulator's rule) instead of releasing it")
+                   help="an impact that would pull a held toe is a failure (the simulator's rule) instead of releasing it (a hop)")
+    p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
+                   help="m: a toe an impact releases that would rise and slide less than this before landing "
+                        "again is held instead, with its small pull (default 1e-6; 0: every such toe hops)")
     p.set_defaults(func=cmd_track)
 
 
@@ -89,7 +92,7 @@ def cmd_track(args) -> int:
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
-                        release_pulling_toe=not args.strict_impacts, gains=parse_gains(args.gain))
+                        release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol, gains=parse_gains(args.gain))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
@@ -111,6 +114,9 @@ def cmd_track(args) -> int:
           f"(gait {s['gait_mean_abs_power']:.3f} W); max |f_x|/f_z {s['max_friction_ratio']:.3f} (mu {s['friction']})")
     if s["instant_support_transfers"]:
         print(f"  {s['instant_support_transfers']} touch-downs released the old toe at once (no double support)")
+    if s["hops"] or s["max_held_pull"] > 0:
+        print(f"  {s['hops']} hops (toes an impact released off the ground); held toes pulled up to "
+              f"{s['max_held_pull']:.2g} N s at impacts")
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
     print(f"  wrote {out}")

@@ -60,6 +60,7 @@ class TrackOptions:
     realtime: bool = False
     max_time: float | None = None  # s of simulated time; default 1.5 x steps x period + 0.5
     release_pulling_toe: bool = True  # see PlantOptions
+    hop_tol: float = 1e-6  # m, see PlantOptions
     controller_process: bool = False  # run the controller in its own process (biped.control.controller_process)
     controller_cpu: int | None = None  # ... pinned to this core (None: the scheduler's choice)
     # start at the first sample of this phase of the file (None: its first phase). A phase that
@@ -117,7 +118,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
     partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
     plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
-                                            release_pulling_toe=opts.release_pulling_toe),
+                                            release_pulling_toe=opts.release_pulling_toe, hop_tol=opts.hop_tol),
                   start_phase=k0, t0=t0)
     rng = np.random.default_rng(dist.seed)
     sig_q = dist.noise
@@ -206,6 +207,10 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
     for e in plant.events:
         ev_t.setdefault(e.t, []).append(e.kind)
     transfers = sum(1 for kinds in ev_t.values() if "touch_down" in kinds and "take_off" in kinds)
+    # N s: the most a toe held through an impact was pulled (within the plant's impulse_tol, or a
+    # negligible hop, PlantOptions.hop_tol); 0 if none was
+    held_pull = max([-x for e in plant.events if e.kind != "push"
+                     for r, x in zip(e.rows, e.impulse) if r.endswith(".z")] + [0.0])
 
     def pct(a, p):
         return float(np.percentile(a, p)) if len(a) else None
@@ -240,6 +245,8 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "speed": distance / duration if duration > 0 else 0.0,
         "gait_speed": float(gait.velocity),
         "instant_support_transfers": int(transfers),
+        "hops": sum(1 for e in plant.events if e.kind == "hop"),  # toes an impact released off the ground (PlantOptions.hop_tol)
+        "max_held_pull": float(held_pull),
         "max_err_joint": float(np.max(ticks["err_joint"])) if ticks["err_joint"] else None,
         "deadline_misses": int(misses) if opts.realtime else None,
         "plant_overruns": int(overruns) if opts.realtime else None,
@@ -252,7 +259,7 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "motors": list(bm.motors),
         "toes": toes,
         "options": {"steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
-                    "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe,
+                    "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe, "hop_tol": opts.hop_tol,
                     "controller_process": opts.controller_process, "controller_cpu": opts.controller_cpu,
                     "start_phase": opts.start_phase,
                     "gains": asdict(opts.gains)},

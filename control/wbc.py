@@ -86,6 +86,11 @@ class WBCGains:
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
     fallback_kd: float = 1.0  # N m s/rad
     phase_variable: str = "hip"  # "hip": hip position over the stance toe; "time": time since the phase began
+    # s: with the hip phase variable, the phase time lags the time since the phase began by at most
+    # this. Unbounded, a hip that stops freezes the reference where it is and the robot can stand
+    # still: the step-robust kneed gait on a 10 % lighter plant balanced on its stance toe for 20 s
+    # (README, "Tracking controller")
+    phase_lag_max: float = 0.05
 
 
 @dataclass
@@ -292,6 +297,9 @@ class WholeBodyController:
         if self.gains.phase_variable not in ("time", "hip"):
             raise ValueError(f"phase_variable must be 'time' or 'hip', got {self.gains.phase_variable!r}")
         self._hip_phase = self.gains.phase_variable == "hip"
+        self._lag_max = float(self.gains.phase_lag_max)
+        if not self._lag_max >= 0.0:
+            raise ValueError(f"phase_lag_max must be >= 0 s, got {self.gains.phase_lag_max}")
         self.failures = 0
         self.statuses: dict[str, int] = {}
         self.last_tau = np.zeros(bm.nv)
@@ -390,6 +398,7 @@ class WholeBodyController:
         toe_x, _, toe_z = self._toe_pos[self.stance_fid].tolist()
         if self._hip_phase:
             s_ref = self.ref.phase_time_from_hip(k, ql[self.ix] - toe_x)
+            s_ref = max(s_ref, t - tr.t_start - self._lag_max)
         else:
             s_ref = t - tr.t_start
         ref = self.ref.row(k, s_ref)  # a new array: its q part becomes this tick's q_ref in place

@@ -181,3 +181,41 @@ def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
     s = run_tracking(gait, TrackOptions(steps=5), Disturbances(ground_step_x=1.0, ground_step_height=0.01))["summary"]
     assert s["steps_completed"] == 5 and not s["fell"], s["failure"]
     assert s["distance"] > 2.0  # m: past the edge, both feet on the raised ground
+
+
+def test_semi_telescopic_walks_a_10_percent_heavier_plant_holding_the_front_toe_through_the_rear_strike():
+    """On a 10 % heavier plant the rear spring's stop strike pulls the front toe (behind its own
+    free spring) by ~2e-4 N s, past the plant's impulse_tol, at every step. Released, its lower
+    shin would hop far less than 1 um: the plant holds it (hop_tol) and the walk goes on. With
+    every such toe released (hop_tol = 0) the first one lands microseconds later outside the
+    friction cone, and the walk ends in the first step."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json")
+    heavy = Disturbances(mass_scale=1.1)
+    s = run_tracking(gait, TrackOptions(steps=3, start_phase="double_support"), heavy)["summary"]
+    assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
+    assert s["hops"] == 0 and 1e-4 < s["max_held_pull"] < 1e-3
+    s = run_tracking(gait, TrackOptions(steps=3, start_phase="double_support", hop_tol=0.0), heavy)["summary"]
+    assert s["fell"] and s["failure"]["name"].startswith("impact:land:") and s["hops"] == 1
+
+
+def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
+    """The step-robust kneed gait on a 10 % lighter plant: with the hip phase variable unbounded
+    the hip stops over the stance toe after the first take-off, the reference freezes there (its
+    hip error is zero by construction), and the robot stands balanced on one toe: no fall, no
+    step. With the phase time at most 50 ms behind the clock (the default) it walks on."""
+    import dataclasses
+    import math
+
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_steep.json")
+    light = Disturbances(mass_scale=0.9)
+    opts = TrackOptions(steps=2, start_phase="double_support")
+    assert WBCGains().phase_lag_max == 0.05
+    s = run_tracking(gait, opts, light)["summary"]
+    assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
+    frozen = dataclasses.replace(opts, gains=WBCGains(phase_lag_max=math.inf))
+    s = run_tracking(gait, frozen, light)["summary"]
+    assert not s["fell"] and s["steps_completed"] == 0 and s["speed"] < 0.2
