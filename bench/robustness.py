@@ -98,11 +98,18 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--gaits", default=",".join(GAITS), help="comma-separated column names (default all)")
+    ap.add_argument("--extra", default="", metavar="NAME=FILE,...",
+                    help="more columns: gait files by name (e.g. candidate=/tmp/gait.json)")
     ap.add_argument("--cells", default="bar", help="comma-separated row names, or 'bar' (the issue's disturbances, "
                     "default) or 'range' (larger mass errors and pushes)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "robustness"))
     args = ap.parse_args()
-    gaits = [g.strip() for g in args.gaits.split(",")]
+    for item in filter(None, args.extra.split(",")):
+        name, eq, path = item.partition("=")
+        if not eq or not Path(path).is_file():
+            ap.error(f"--extra {item!r}: expected NAME=FILE with an existing gait file")
+        GAITS[name] = path
+    gaits = [g.strip() for g in args.gaits.split(",") if g.strip()] + [i.partition("=")[0] for i in filter(None, args.extra.split(","))]
     cells = {"bar": list(BAR), "range": list(RANGE)}.get(args.cells) or [c.strip() for c in args.cells.split(",")]
     for g in gaits:
         if g not in GAITS:

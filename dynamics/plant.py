@@ -172,6 +172,8 @@ class Plant:
         self.opts = options or PlantOptions()
         if not self.opts.dt > 0:
             raise ValueError(f"plant step must be positive, got {self.opts.dt} s")
+        if not (math.isfinite(self.opts.hop_tol) and self.opts.hop_tol >= 0):
+            raise ValueError(f"hop_tol must be a finite length >= 0, got {self.opts.hop_tol} m")
         mech = bm.mechanism
         if not 0 <= start_phase < len(mech.phases):
             raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")

@@ -246,3 +246,10 @@ def test_a_stance_spring_strike_is_a_hop_that_flies_and_lands():
     lx, lz = dict(zip(land.rows, land.impulse))["toe_left.x"], dict(zip(land.rows, land.impulse))["toe_left.z"]
     assert lz > 0 and abs(lx) <= bm.friction * lz and land.energy_loss >= 0
     assert plant.measure().contacts == frozenset({"toe_left"}) and not plant.airborne
+
+
+@pytest.mark.parametrize("bad", [-1e-6, math.nan, math.inf])
+def test_a_bad_hop_tolerance_is_a_clear_error(bad):
+    bm, q, v = _hop_strike()
+    with pytest.raises(ValueError, match="hop_tol"):
+        Plant(bm, q, v, PlantOptions(hop_tol=bad), start_phase=2)
