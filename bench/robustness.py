@@ -10,10 +10,18 @@ start the walk in double support (``--start-phase double_support``): its gait fi
 sample is a take-off whose zero rear-toe force only the nominal masses keep. A cell whose walk raises
 (it should not) is recorded as ``error`` with the exception, and the others still run.
 
+A single walk is not a reliable verdict on a gait with thin margins: the closed loop is not bit
+for bit reproducible between runs (``bench/determinism.py``: torques of two runs of the same walk
+may first differ at ~1.4 s by ~1e-14 N m, a floating-point path that depends on the memory
+layout), and a walk near its friction limits amplifies that into a different outcome (the step-robust kneed gait on a 10 % heavier plant walked 20 steps in some
+runs and slipped at step 8 in others). ``--repeats N --noise SIGMA`` walks each cell N times
+with measurement noise of std SIGMA (m, rad; seeds 0..N-1) and prints ``k/N`` walked.
+
 Cells run in parallel worker processes (``--workers``, default 2 = this machine's cores), so
 the wall time per walk is longer than alone; the table does not depend on it.
 
 Run:  python bench/robustness.py [--workers 2] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
+                                 [--repeats N --noise SIGMA] [--extra NAME=FILE,...]
 Writes bench/robustness/robustness.{csv,md} (or --out DIR; e.g. bench/robustness/range for --cells range).
 """
 
@@ -21,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import statistics
+from collections import Counter
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -67,30 +77,74 @@ BAR = tuple(CELLS)
 CELLS.update(RANGE)
 
 
-def run_cell(gait_path: str, cell: str, steps: int) -> dict:
+def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float = 0.0) -> dict:
     """One walk; the summary figures the table needs."""
     dist, start = CELLS[cell]
     gait = read_gait(ROOT / gait_path)
     phases = load_model(gait.mechanism).mechanism.phases
     start = start if any(p.end.kind == "take_off" for p in phases) else None
     t0 = time.perf_counter()
+    row = {"gait": gait_path, "cell": cell, "seed": seed, "noise": noise}
     try:
-        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start), Disturbances(**dist))
+        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start),
+                           Disturbances(**dist, noise=noise, seed=seed))
     except Exception as exc:  # a bench cell must not lose the others' work: recorded, shown as "error"
-        return {"gait": gait_path, "cell": cell, "steps": 0, "fell": True, "failure": f"error: {exc}",
-                "cot": None, "power_ratio": None, "max_friction_ratio": None, "hops": None,
-                "max_held_pull": None, "wall_s": time.perf_counter() - t0}
+        return {**row, "steps": 0, "fell": True, "failure": f"error: {exc}", "cot": None, "power_ratio": None,
+                "max_friction_ratio": None, "hops": None, "max_held_pull": None, "wall_s": time.perf_counter() - t0}
     s = rec["summary"]
-    return {"gait": gait_path, "cell": cell, "steps": s["steps_completed"], "fell": s["fell"],
+    return {**row, "steps": s["steps_completed"], "fell": s["fell"],
             "failure": s["failure"]["name"] if s["failure"] else "", "cot": s["cot"],
             "power_ratio": s["power_ratio"], "max_friction_ratio": s["max_friction_ratio"],
             "hops": s["hops"], "max_held_pull": s["max_held_pull"], "wall_s": time.perf_counter() - t0}
 
 
-def label(r: dict, steps: int) -> str:
-    if r["steps"] >= steps and not r["fell"]:
-        return f"**{steps}** (COT {r['cot']:.3g})" if r["cot"] is not None else f"**{steps}**"
-    return f"{r['steps']} {r['failure']}".strip()
+def walked(r: dict, steps: int) -> bool:
+    return r["steps"] >= steps and not r["fell"]
+
+
+def label(runs: list[dict], steps: int) -> str:
+    """One walk: ``**20** (COT c)`` or ``<steps> <failure>``. Repeats: ``k/N`` walked (bold when all
+    did), the median COT of those that walked, and the failures of the others."""
+    if len(runs) == 1:
+        r = runs[0]
+        if walked(r, steps):
+            return f"**{steps}** (COT {r['cot']:.3g})" if r["cot"] is not None else f"**{steps}**"
+        return f"{r['steps']} {r['failure']}".strip()
+    ok = [r for r in runs if walked(r, steps)]
+    text = f"{len(ok)}/{len(runs)}"
+    text = f"**{text}**" if len(ok) == len(runs) else text
+    cots = [r["cot"] for r in ok if r["cot"] is not None]
+    if cots:
+        text += f" (COT {statistics.median(cots):.3g})"
+    fails = Counter(f"{r['steps']} {r['failure']}".strip() for r in runs if not walked(r, steps))
+    return text + ("; " + ", ".join(f + (f" ×{n}" if n > 1 else "") for f, n in fails.items()) if fails else "")
+
+
+def table(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats: int, steps: int) -> str:
+    """The markdown table: one column per (name, gait file), one row per cell."""
+    lines = ["| | " + " | ".join(f"{name} (`{path}`)" for name, path in gaits) + " |",
+             "|---|" + "---|" * len(gaits)]
+    for c in cells:
+        row = [label([results[(path, c, seed)] for seed in range(repeats)], steps) for _, path in gaits]
+        lines.append(f"| {c} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def read_results(path: Path) -> tuple[dict, list[tuple[str, str]], list[str], int]:
+    """A written robustness.csv back as (results, gaits, cells, repeats), for --render."""
+    results, gaits, cells = {}, [], []
+    names = {v: k for k, v in GAITS.items()}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            r["steps"], r["seed"] = int(r["steps"]), int(r["seed"])
+            r["fell"] = r["fell"] == "True"
+            r["cot"] = float(r["cot"]) if r["cot"] else None
+            results[(r["gait"], r["cell"], r["seed"])] = r
+            if (names.get(r["gait"], r["gait"]), r["gait"]) not in gaits:
+                gaits.append((names.get(r["gait"], r["gait"]), r["gait"]))
+            if r["cell"] not in cells:
+                cells.append(r["cell"])
+    return results, gaits, cells, 1 + max(seed for _, _, seed in results)
 
 
 def main() -> None:
@@ -102,8 +156,21 @@ def main() -> None:
                     help="more columns: gait files by name (e.g. candidate=/tmp/gait.json)")
     ap.add_argument("--cells", default="bar", help="comma-separated row names, or 'bar' (the issue's disturbances, "
                     "default) or 'range' (larger mass errors and pushes)")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="walks per cell, seeds 0..N-1 of the measurement noise (needs --noise > 0; default 1)")
+    ap.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                    help="std of the q measurement noise, m and rad (v: 10 x that per s; default 0)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "robustness"))
+    ap.add_argument("--render", metavar="CSV", help="only write the table of an existing robustness.csv (beside it)")
     args = ap.parse_args()
+    if args.render:
+        results, cols, cells, repeats = read_results(Path(args.render))
+        text = table(results, cols, cells, repeats, args.steps)
+        (Path(args.render).parent / "robustness.md").write_text(text + "\n")
+        print(text)
+        return
+    if args.repeats < 1 or (args.repeats > 1 and not args.noise > 0):
+        ap.error("--repeats N > 1 needs --noise SIGMA > 0 (the repeats differ by their noise seed)")
     for item in filter(None, args.extra.split(",")):
         name, eq, path = item.partition("=")
         if not eq or not Path(path).is_file():
@@ -117,30 +184,26 @@ def main() -> None:
     for c in cells:
         if c not in CELLS:
             ap.error(f"unknown cell {c!r}; known: {', '.join(CELLS)}")
-    jobs = [(GAITS[g], c) for c in cells for g in gaits]
+    jobs = [(GAITS[g], c, seed) for c in cells for g in gaits for seed in range(args.repeats)]
     t0 = time.perf_counter()
-    results: dict[tuple[str, str], dict] = {}
+    results: dict[tuple[str, str, int], dict] = {}
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = {pool.submit(run_cell, path, c, args.steps): (path, c) for path, c in jobs}
+        futures = {pool.submit(run_cell, path, c, args.steps, seed, args.noise): (path, c, seed) for path, c, seed in jobs}
         for n, fut in enumerate(as_completed(futures), 1):
             r = fut.result()
             results[futures[fut]] = r
-            print(f"[{n}/{len(jobs)}] {r['gait']:32s} {r['cell']:22s} {label(r, args.steps)}  ({r['wall_s']:.0f} s)",
-                  flush=True)
+            print(f"[{n}/{len(jobs)}] {r['gait']:32s} {r['cell']:22s} seed {r['seed']}  {label([r], args.steps)}"
+                  f"  ({r['wall_s']:.0f} s)", flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "robustness.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(next(iter(results.values()))))
         w.writeheader()
-        for path, c in jobs:
-            w.writerow(results[(path, c)])
-    lines = ["| | " + " | ".join(f"{g} (`{GAITS[g]}`)" for g in gaits) + " |",
-             "|---|" + "---|" * len(gaits)]
-    for c in cells:
-        lines.append(f"| {c} | " + " | ".join(label(results[(GAITS[g], c)], args.steps) for g in gaits) + " |")
-    table = "\n".join(lines)
-    (out / "robustness.md").write_text(table + "\n")
-    print(table)
+        for job in jobs:
+            w.writerow(results[job])
+    text = table(results, [(g, GAITS[g]) for g in gaits], cells, args.repeats, args.steps)
+    (out / "robustness.md").write_text(text + "\n")
+    print(text)
     print(f"{len(jobs)} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/robustness.{{csv,md}}")
 
 

@@ -157,8 +157,9 @@ def test_the_robust_kneed_gait_walks_on_a_plant_with_10_percent_mass_error(scale
 
 def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     """gaits/robust/springy_shin.json keeps a grounded spring 1 cm from its stop (--spring-margin
-    0.01): on a 10 % lighter plant its stance spring no longer extends to the stop (a strike that
-    would pull the toe, i.e. a hop), which the committed min-COT gait's does in its first step."""
+    0.01): on a 10 % lighter plant its stance spring no longer extends to the stop, which the
+    committed min-COT gait's does in its first step: the strike lifts the toe (a hop) and the
+    robot lands outside the friction cone."""
     from biped.control.tracking import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
@@ -166,7 +167,7 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     s = run_tracking(read_gait(root / "robust" / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
     s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
-    assert s["fell"] and "shin" in s["failure"]["message"]
+    assert s["fell"] and s["hops"] >= 1 and s["failure"]["name"].startswith("impact:land:"), s["failure"]
 
 
 def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
@@ -219,3 +220,4 @@ def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
     frozen = dataclasses.replace(opts, gains=WBCGains(phase_lag_max=math.inf))
     s = run_tracking(gait, frozen, light)["summary"]
     assert not s["fell"] and s["steps_completed"] == 0 and s["speed"] < 0.2
+
