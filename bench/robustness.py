@@ -47,6 +47,7 @@ GAITS = {
     "kneed robust": "gaits/robust/kneed.json",
     "kneed steep": "gaits/robust/kneed_steep.json",
     "semi_compass": "gaits/semi_compass.json",
+    "semi_compass step": "gaits/robust/semi_compass_step.json",
     "springy_shin": "gaits/springy_shin.json",
     "springy_shin robust": "gaits/robust/springy_shin.json",
     "semi_telescopic": "gaits/semi_telescopic.json",

@@ -187,6 +187,7 @@ def _cmd_optimize(args) -> int:
     bm = load_model(args.mechanism, load_params(args.params))
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
                                 swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
+                                straight_clearance=args.straight_clearance,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
@@ -309,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "recomputed by accurate re-integration, is below this (default %(default)s)")
     p.add_argument("--clearance", type=float, default=TranscriptionOptions.swing_clearance,
                    help="m, swing-toe clearance bump over a kneed swing (default %(default)s)")
+    p.add_argument("--straight-clearance", type=float, default=TranscriptionOptions.straight_clearance,
+                   help="m, the same bump over a straight swing (swing knee locked; default %(default)s: off)")
     p.add_argument("--spring-margin", type=float, default=TranscriptionOptions.spring_margin,
                    help="m, a grounded leg's spring stays this far from its stop inside a phase "
                         "(default %(default)s: off)")

@@ -130,6 +130,9 @@ class TranscriptionOptions:
     # hyperextends it (the simulator has no knee-stop mode). 0: the limit itself
     knee_margin: float = 0.0
     swing_clearance: float = 0.015  # m, the swing toe of a kneed swing stays above (4 s (1 - s))^2 x this
+    # m, the same bump over a straight swing (the swing knee locked; semi_compass, semi_telescopic).
+    # 0: off (their toe then skims the ground there, and a raised ground meets it at its edge)
+    straight_clearance: float = 0.0
     # the swing toe touches down at least this steeply: its velocity's -v_z >= this x |v_x| (m/s
     # over m/s; 0: off). On a raised ground it touches down early, at a state the last few ms of
     # a steep approach barely change, so the impulse stays in the cone (README, "Tracking controller")
@@ -317,9 +320,29 @@ class GaitNLP:
 
     def clearance_floor(self, ph: Phase, s):
         """m, the lowest the swing toe may be at phase fraction s: a bump of height swing_clearance
-        over a kneed swing (one toe on the ground, swing knee free, not the short shin return)."""
-        swing = len(ph.contacts) == 1 and not ph.may_be_empty and "knee_right" not in ph.locked
-        return self.opts.swing_clearance * _bump(s) * float(swing)
+        over a kneed swing (one toe on the ground, swing knee free, not the short shin return).
+
+        With straight_clearance > 0, a kneed swing that ends at the knee lock of a straight swing
+        (semi_compass, semi_telescopic) does not come down at its end: past mid-phase its floor
+        falls to straight_clearance only, where the straight swing's floor takes over and falls
+        to 0 at the touch-down, (1 - s^2)^2 x straight_clearance. Otherwise both bumps would meet
+        at 0 at the lock, where the toe, well ahead of the stance toe, then skims the ground."""
+        if len(ph.contacts) != 1 or ph.may_be_empty:
+            return 0.0 * _bump(s)
+        s = np.asarray(s, dtype=float)
+        h_s = self.opts.straight_clearance
+        straight = "knee_right" in ph.locked
+        if h_s <= 0.0:
+            return 0.0 * s if straight else self.opts.swing_clearance * _bump(s)
+        k = self.phases.index(ph)
+        if straight:
+            after_kneed = k > 0 and len(self.phases[k - 1].contacts) == 1 and "knee_right" not in self.phases[k - 1].locked
+            return h_s * (1.0 - s ** 2) ** 2 if after_kneed else h_s * _bump(s)
+        nxt = self.phases[k + 1] if k + 1 < len(self.phases) else None
+        h_k = self.opts.swing_clearance
+        if nxt is not None and len(nxt.contacts) == 1 and "knee_right" in nxt.locked:
+            return np.where(s < 0.5, h_k * _bump(s), h_s + (h_k - h_s) * _bump(s))
+        return h_k * _bump(s)
 
     def spring_floor(self, p: int, joint: str, s):
         """m, the least compression of the free spring ``joint`` in phase p at phase fraction s.

@@ -13,6 +13,11 @@ biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-
 biped optimize --mechanism kneed --impulse-margin 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
     --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --out gaits/robust/kneed_steep.json
 biped optimize --mechanism semi_compass
+# the step-ready semi_compass variant, from it: the swing toe stays >= 1 cm up from the middle of
+# the kneed swing into the straight swing (no dip at the knee lock) and touches down steeply
+# (README, "Tracking controller": it walks a 1 cm step up and down; COT 0.0577)
+biped optimize --mechanism semi_compass --touchdown-steepness 1 --straight-clearance 0.01 \
+    --warm-start gaits/semi_compass.json --out gaits/robust/semi_compass_step.json
 # semi_telescopic: the cold start (COT 0.27) ...
 biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
 # ... its spring stiffness co-optimized (k 2870 N/m, COT 0.0401), which leaves the cold start's basin ...

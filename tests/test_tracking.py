@@ -221,3 +221,19 @@ def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
     s = run_tracking(gait, frozen, light)["summary"]
     assert not s["fell"] and s["steps_completed"] == 0 and s["speed"] < 0.2
 
+
+
+def test_the_step_ready_semi_compass_gait_walks_up_a_1_cm_step_where_the_min_cot_one_scuffs():
+    """gaits/robust/semi_compass_step.json keeps its swing toe >= 1 cm up from mid-swing through
+    the knee lock (--straight-clearance 0.01) and touches down steeply: it walks onto a ground
+    raised 1 cm at x = 0.8 m. The committed min-COT gait's toe skims the ground around its knee
+    lock and meets the step's edge (scuff)."""
+    from biped.control.tracking import Disturbances
+
+    root = Path(__file__).resolve().parents[1] / "gaits"
+    up = Disturbances(ground_step_x=0.8, ground_step_height=0.01)
+    s = run_tracking(read_gait(root / "robust" / "semi_compass_step.json"), TrackOptions(steps=6), up)["summary"]
+    assert s["steps_completed"] == 6 and not s["fell"], s["failure"]
+    assert s["distance"] > 1.1  # m: both feet on the raised ground
+    s = run_tracking(read_gait(root / "semi_compass.json"), TrackOptions(steps=6), up)["summary"]
+    assert s["fell"] and s["failure"]["name"].startswith("scuff"), s["failure"]

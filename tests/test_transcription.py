@@ -566,3 +566,29 @@ def test_a_min_cot_warm_started_from_its_own_gait_file_stays_at_its_optimum():
     assert res.success and res.violation < 1e-8
     assert nlp.cot_on_nodes(z) == pytest.approx(first.cot_on_nodes(z0), rel=1e-3)
     assert max(h["cot"] for h in res.history) < 1.1 * first.cot_on_nodes(z0)  # it never left
+
+
+def test_straight_clearance_keeps_the_swing_toe_up_through_the_knee_lock_only_when_asked():
+    """semi_compass: by default the kneed swing's toe floor is the bump (4 s (1 - s))^2 x 15 mm,
+    0 at the knee lock, and the straight swing has none. With straight_clearance h the kneed
+    swing's floor past mid-phase falls only to h, the straight swing's starts at h and falls to
+    0 at the touch-down, (1 - s^2)^2 h: continuous at the lock. The rows' bounds are these."""
+    bm = load_model("semi_compass")
+    off = GaitNLP(bm, dataclasses.replace(OPTS, segments=4))
+    on = GaitNLP(bm, dataclasses.replace(OPTS, segments=4, straight_clearance=0.01))
+    kneed, straight = off.phases
+    s = np.linspace(0.0, 1.0, 9)
+    assert np.allclose(off.clearance_floor(kneed, s), 0.015 * (4 * s * (1 - s)) ** 2)
+    assert np.allclose(off.clearance_floor(straight, s), 0.0)
+    fk, fs = on.clearance_floor(kneed, s), on.clearance_floor(straight, s)
+    assert np.allclose(fk[s <= 0.5], 0.015 * (4 * s[s <= 0.5] * (1 - s[s <= 0.5])) ** 2)
+    assert fk[-1] == pytest.approx(0.01) and np.all(fk[s >= 0.5] >= 0.01 - 1e-15)
+    assert fs[0] == pytest.approx(0.01) and fs[-1] == 0.0 and np.all(np.diff(fs) <= 0)
+    # the bounds of the toe-height rows at the nodes are the floor
+    for ph, floor in ((kneed, fk), (straight, fs)):
+        for i in range(1, 4):
+            r = on.row_names.index(f"toe_z[{ph.name},{i}].toe_right")
+            assert on.cl[r] == pytest.approx(float(on.clearance_floor(ph, i / 4)))
+    # the kneed mechanisms' swing (no straight swing follows) keeps its bump
+    kn = GaitNLP(load_model("kneed"), dataclasses.replace(OPTS, segments=2, straight_clearance=0.01))
+    assert np.allclose(kn.clearance_floor(kn.phases[0], s), 0.015 * (4 * s * (1 - s)) ** 2)
