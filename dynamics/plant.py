@@ -502,9 +502,11 @@ class Plant:
                 hopped = tuple(c for c in cset.contacts if c not in res.held_toes and c not in self.airborne)
                 nxt = mech.phases[(self.k + 1) % len(mech.phases)]
                 wrap = self.k + 1 == len(mech.phases)
-                lasting = [t for t in hopped if not (nxt.end.kind == "take_off"
-                                                     and nxt.end.target == (swap_name(t) if wrap else t))]
-                if lasting and len(lasting) == len(hopped) and self._negligible_hop(q, res.v_plus, cset, hopped):
+                # a toe the next phase takes off anyway is released (kneed: zero double support);
+                # the others stay airborne unless their hop is negligible
+                taken_off = [t for t in hopped if nxt.end.kind == "take_off"
+                             and nxt.end.target == (swap_name(t) if wrap else t)]
+                if hopped and not taken_off and self._negligible_hop(q, res.v_plus, cset, hopped):
                     res = event_map(bm, self.data, self.k, q, v, impulse_tol=math.inf, airborne=self.airborne)
                     hopped = ()
         except (ImpactError, SingularConstraintError) as exc:
