@@ -21,7 +21,7 @@ Cells run in parallel worker processes (``--workers``, default 2 = this machine'
 the wall time per walk is longer than alone; the table does not depend on it.
 
 Run:  python bench/robustness.py [--workers 2] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
-                                 [--repeats N --noise SIGMA] [--extra NAME=FILE,...]
+                                 [--repeats N --noise SIGMA] [--extra NAME=FILE,...] [--gain NAME=VALUE ...]
 Writes bench/robustness/robustness.{csv,md} (or --out DIR; e.g. bench/robustness/range for --cells range).
 """
 
@@ -36,6 +36,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from biped.control.gaitfile import read_gait
+from biped.control.track_cli import parse_gains
 from biped.control.tracking import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
 
@@ -78,7 +79,7 @@ BAR = tuple(CELLS)
 CELLS.update(RANGE)
 
 
-def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float = 0.0) -> dict:
+def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float = 0.0, gains: tuple = ()) -> dict:
     """One walk; the summary figures the table needs."""
     dist, start = CELLS[cell]
     gait = read_gait(ROOT / gait_path)
@@ -87,7 +88,7 @@ def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float 
     t0 = time.perf_counter()
     row = {"gait": gait_path, "cell": cell, "seed": seed, "noise": noise}
     try:
-        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start),
+        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start, gains=parse_gains(list(gains))),
                            Disturbances(**dist, noise=noise, seed=seed))
     except Exception as exc:  # a bench cell must not lose the others' work: recorded, shown as "error"
         return {**row, "steps": 0, "fell": True, "failure": f"error: {exc}", "cot": None, "power_ratio": None,
@@ -161,6 +162,8 @@ def main() -> None:
                     help="walks per cell, seeds 0..N-1 of the measurement noise (needs --noise > 0; default 1)")
     ap.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
                     help="std of the q measurement noise, m and rad (v: 10 x that per s; default 0)")
+    ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                    help="a controller gain or weight for every walk, as biped track --gain (repeatable)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "robustness"))
     ap.add_argument("--render", metavar="CSV", help="only write the table of an existing robustness.csv (beside it)")
     args = ap.parse_args()
@@ -189,7 +192,9 @@ def main() -> None:
     t0 = time.perf_counter()
     results: dict[tuple[str, str, int], dict] = {}
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = {pool.submit(run_cell, path, c, args.steps, seed, args.noise): (path, c, seed) for path, c, seed in jobs}
+        parse_gains(args.gain)  # a bad gain is an error here, not in every worker
+        futures = {pool.submit(run_cell, path, c, args.steps, seed, args.noise, tuple(args.gain)): (path, c, seed)
+                   for path, c, seed in jobs}
         for n, fut in enumerate(as_completed(futures), 1):
             r = fut.result()
             results[futures[fut]] = r
