@@ -237,3 +237,19 @@ def test_the_step_ready_semi_compass_gait_walks_up_a_1_cm_step_where_the_min_cot
     assert s["distance"] > 1.1  # m: both feet on the raised ground
     s = run_tracking(read_gait(root / "semi_compass.json"), TrackOptions(steps=6), up)["summary"]
     assert s["fell"] and s["failure"]["name"].startswith("scuff"), s["failure"]
+
+
+def test_the_step_ready_semi_compass_gait_walks_a_lighter_plant_with_the_qp_cone_at_0_6_mu():
+    """On a 10 % lighter plant the step-ready semi_compass gait slips right after its first knee
+    lock with the default QP cone (0.7 mu): the swing hip's torque steps to its limit and the
+    stance toe unloads. With friction_margin 0.2 (0.6 mu) the stance hip keeps the toe's force in
+    the cone and it walks on."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
+    light = Disturbances(mass_scale=0.9)
+    s = run_tracking(gait, TrackOptions(steps=3), light)["summary"]
+    assert s["fell"] and s["failure"]["name"].startswith("slip") and s["steps_completed"] == 1, s["failure"]
+    s = run_tracking(gait, TrackOptions(steps=3, gains=WBCGains(friction_margin=0.2)), light)["summary"]
+    assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
+    assert s["max_friction_ratio"] <= s["friction"]
