@@ -181,6 +181,7 @@ def main() -> None:
             ap.error(f"--extra {item!r}: expected NAME=FILE with an existing gait file")
         GAITS[name] = path
     gaits = [g.strip() for g in args.gaits.split(",") if g.strip()] + [i.partition("=")[0] for i in filter(None, args.extra.split(","))]
+    gaits = list(dict.fromkeys(gaits))  # an --extra also named in --gaits is one column
     cells = {"bar": list(BAR), "range": list(RANGE)}.get(args.cells) or [c.strip() for c in args.cells.split(",")]
     for g in gaits:
         if g not in GAITS:

@@ -21,7 +21,8 @@ or returns (torques, :class:`Measurement`, events) is in *physical* names.
 
 Disturbances: a plant model with scaled link masses (:func:`plant_model`, the controller keeps
 the nominal one), a horizontal hip push (:meth:`Plant.push`: a velocity jump that keeps the held
-contacts, M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0; or a force held on the hip for a while,
+contacts, M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0, releasing a toe the ground would have to
+pull, as the impacts do; or a force held on the hip for a while,
 :meth:`Plant.set_hip_force`), and a ground step (:class:`Ground`: toe
 heights are measured from the ground under the toe). A failure (fall, slip, a pulling toe, a toe
 through the ground, a stubbed step edge, an impossible impact) stops the plant with a
@@ -39,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
-from biped.dynamics.impact import ImpactError, event_map, impact_map, lock_map, touch_down_map
+from biped.dynamics.impact import ImpactError, event_map, impact_map, lock_map, release_pulled_toes, touch_down_map
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
 from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
@@ -272,9 +273,13 @@ class Plant:
         """A horizontal impulse on the hip (N s, + forward), keeping the held contacts and locks.
 
         The velocity jumps as a plastic impact with the generalized impulse ``impulse`` on base_x:
-        M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0. A push whose ground impulse would pull a toe
-        or leave the friction cone (by more than ``PlantOptions.impulse_tol``) is a failure (the toe
-        would lift or slide).
+        M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0. Contacts are unilateral (with
+        ``PlantOptions.release_pulling_toe``): a held toe whose ground impulse would pull (by more
+        than ``PlantOptions.impulse_tol``) is released instead, as at a touch-down
+        (:func:`~biped.dynamics.impact.release_pulled_toes`), and hops until it lands (a "hop"
+        event; a single-support push that lifts the stance toe sends the robot into a flight).
+        A held toe whose impulse would leave the friction cone is a failure (``push_slip``: the toe
+        would slide); so is a pull with ``release_pulling_toe=False`` (``push_lift``).
         """
         if self.failed is not None:
             return None
@@ -284,15 +289,23 @@ class Plant:
         dv[self._ix] = impulse
         M = pin.crba(bm.model, self.data, q)
         v_free = v + np.linalg.solve(M, dv)
+        tol = self.opts.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
+        cset = self._mode
+        pull_tol = tol  # a held toe's normal impulse down to -pull_tol is accepted
         try:
-            res = impact_map(bm, self.data, q, v_free, self._mode)
-        except SingularConstraintError as exc:
+            if self.opts.release_pulling_toe:
+                res = release_pulled_toes(bm, self.data, q, v_free, cset, impulse_tol=tol)
+                hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
+                if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
+                    res, hopped, pull_tol = impact_map(bm, self.data, q, v_free, cset), (), math.inf
+            else:
+                res, hopped = impact_map(bm, self.data, q, v_free, cset), ()
+        except (ImpactError, SingularConstraintError) as exc:
             self._fail("push", str(exc))
             return None
-        tol = self.opts.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
-        for toe in self._mode.contacts:
+        for toe in res.held_toes:
             lx, lz = res.toe_impulse(toe)
-            if lz < -tol:
+            if lz < -pull_tol:
                 self._fail("push_lift", f"the push needs a pulling ground impulse {lz:.3g} N s on {self._name(toe)}")
                 return None
             if abs(lx) > bm.friction * max(lz, 0.0) + tol:
@@ -301,7 +314,11 @@ class Plant:
                 return None
         self._x[n: 2 * n] = res.v_plus
         ev = self._record("push", "base_x", self.phase.name, res.impulse, res.rows, res.energy_loss)
-        self._ev_refresh()
+        if hopped:
+            self._hop(hopped)
+            self._set_mode()
+        else:
+            self._ev_refresh()
         return ev
 
     # ---- internals --------------------------------------------------------------------------

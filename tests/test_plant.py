@@ -92,6 +92,40 @@ def test_push_is_a_contact_consistent_velocity_jump():
     assert dp == pytest.approx(0.5 + ev.impulse[0], abs=1e-12)
 
 
+def test_a_push_that_would_pull_the_stance_toe_lifts_it_off():
+    """Unilateral contact: a backward push whose held map needs a pulling ground impulse releases
+    the stance toe instead (a hop): no ground impulse, so the horizontal momentum changes by the
+    push alone and the vertical by nothing; the toe leaves the ground (vz >= 0); the kinetic energy
+    changes by the push's work P (v_x- + v_x+) / 2 (locks do no work). The simulator's rule
+    (``release_pulling_toe=False``) fails it as ``push_lift``."""
+    from states import energy
+
+    for mech in ("kneed", "semi_compass"):
+        bm = model(mech)
+        cset = bm.mechanism.phases[0].constraints
+        q, v = single_support_state(bm, cset)
+        data = bm.create_data()
+        M = pin.crba(bm.model, data, q)
+        plant = Plant(bm, q, v)
+        ev = plant.push(-0.5)
+        assert plant.failed is None and [e.kind for e in plant.events] == ["push", "hop"]
+        assert plant.airborne == ("toe_left",) and plant.measure().contacts == frozenset()
+        assert not any(r.startswith("toe_") for r in ev.rows)
+        v1 = plant.canonical_state()[1]
+        ix, iz = bm.idx("base_x"), bm.idx("base_z")
+        assert (M @ (v1 - v))[ix] == pytest.approx(-0.5, abs=1e-12)
+        assert (M @ (v1 - v))[iz] == pytest.approx(0.0, abs=1e-12)
+        pin.computeJointJacobians(bm.model, data, q)
+        pin.updateFramePlacements(bm.model, data)
+        Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame["toe_left"], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+        assert Jz @ v1 >= 0.0
+        dke = energy(bm, data, q, v1) - energy(bm, data, q, v)  # same q: the potential cancels
+        assert dke == pytest.approx(-0.5 * (v[ix] + v1[ix]) / 2, abs=1e-12)
+
+        strict = Plant(bm, q, v, PlantOptions(release_pulling_toe=False))
+        assert strict.push(-0.5) is None and strict.failed.name == "push_lift"
+
+
 def test_ground_step_everywhere_is_the_flat_walk_shifted_up():
     """A ground raised by H everywhere (step at x = -inf... here x = -100 m) with the state raised by
     H is the flat-ground walk: same events at the same times."""

@@ -253,3 +253,25 @@ def test_the_step_ready_semi_compass_gait_walks_a_lighter_plant_with_the_qp_cone
     s = run_tracking(gait, TrackOptions(steps=3, gains=WBCGains(friction_margin=0.2)), light)["summary"]
     assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
     assert s["max_friction_ratio"] <= s["friction"]
+
+
+def test_the_step_ready_semi_compass_gait_flies_an_impulsive_push_that_lifts_its_stance_toe():
+    """A +0.5 N s impulse on the hip at t = 1.0 s, in the step-ready semi_compass gait's kneed
+    single support, would need the ground to pull its stance toe: the plant's unilateral push
+    releases it (a hop), the robot flies for ~4 ms, lands inside the friction cone and the closed
+    loop walks on. With the simulator's rule (every pull a failure) the same push ends the walk."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
+    push = Disturbances(push_time=1.0, push_impulse=0.5)
+    rec = run_tracking(gait, TrackOptions(steps=4), push)
+    s = rec["summary"]
+    assert s["steps_completed"] == 4 and not s["fell"], s["failure"]
+    kinds = [e["kind"] for e in rec["events"]]
+    i = kinds.index("push")
+    assert kinds[i + 1: i + 3] == ["hop", "land"] and s["hops"] == 1
+    land = rec["events"][i + 2]
+    lx, lz = land["impulse"][:2]
+    assert lz > 0 and abs(lx) <= s["friction"] * lz
+    s = run_tracking(gait, TrackOptions(steps=4, release_pulling_toe=False), push)["summary"]
+    assert s["fell"] and s["failure"]["name"] == "push_lift", s["failure"]
