@@ -190,6 +190,7 @@ def _cmd_optimize(args) -> int:
                                 straight_clearance=args.straight_clearance,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
+                                touchdown_approach=args.touchdown_approach,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
@@ -318,6 +319,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--touchdown-steepness", type=float, default=TranscriptionOptions.touchdown_steepness,
                    help="the swing toe touches down with -v_z >= this x |v_x| (default %(default)s: off); "
                         "a steep approach survives a raised ground")
+    p.add_argument("--touchdown-approach", type=float, default=TranscriptionOptions.touchdown_approach,
+                   metavar="FRACTION",
+                   help="the touch-down steepness holds at every node of this last fraction of the touch-down "
+                        "phase too (default %(default)s: at the touch-down only); a toe that meets a raised "
+                        "ground early is then already coming down steeply")
     p.add_argument("--knee-margin", type=float, default=TranscriptionOptions.knee_margin,
                    help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
     p.add_argument("--strike-pull-tol", type=float, default=TranscriptionOptions.strike_pull_tol,

@@ -137,6 +137,10 @@ class TranscriptionOptions:
     # over m/s; 0: off). On a raised ground it touches down early, at a state the last few ms of
     # a steep approach barely change, so the impulse stays in the cone (README, "Tracking controller")
     touchdown_steepness: float = 0.0
+    # phase fraction: the same steepness holds at every node in this last part of the touch-down
+    # phase, not only at the touch-down (0: only there). A steep end after a shallow descent is not
+    # enough on a raised ground: 1 cm up, the toe meets it where it was still moving forward
+    touchdown_approach: float = 0.0
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
@@ -175,6 +179,11 @@ class GaitNLP:
     def __init__(self, bm: BipedModel, opts: TranscriptionOptions | None = None):
         self.bm = bm
         self.opts = opts or TranscriptionOptions()
+        frac = self.opts.touchdown_approach
+        if not 0.0 <= frac < 1.0:
+            raise ValueError(f"touchdown_approach: a phase fraction in [0, 1), got {frac}")
+        if frac > 0.0 and not self.opts.touchdown_steepness > 0.0:
+            raise ValueError("touchdown_approach: needs touchdown_steepness > 0 (the steepness it extends)")
         self.data = bm.create_data()
         mech = bm.mechanism
         self.phases: tuple[Phase, ...] = mech.phases
@@ -343,6 +352,14 @@ class GaitNLP:
         if nxt is not None and len(nxt.contacts) == 1 and "knee_right" in nxt.locked:
             return np.where(s < 0.5, h_k * _bump(s), h_s + (h_k - h_s) * _bump(s))
         return h_k * _bump(s)
+
+    def approach_node(self, ph: Phase, i: int) -> bool:
+        """Whether node i (0 < i < segments) of phase ``ph`` carries the approach-steepness rows:
+        ``ph`` ends at a touch-down, and i / segments is in its last ``touchdown_approach``
+        (the touch-down node itself has its own event rows)."""
+        S, frac = self.opts.segments, self.opts.touchdown_approach
+        return (frac > 0.0 and self.opts.touchdown_steepness > 0.0 and ph.end.kind == "touch_down"
+                and 0 < i < S and i >= (1.0 - frac) * S - 1e-9)
 
     def spring_floor(self, p: int, joint: str, s):
         """m, the least compression of the free spring ``joint`` in phase p at phase fraction s.
@@ -747,8 +764,11 @@ class GaitNLP:
                              and not (ph.end.kind == "touch_down" and ph.end.target == t and last)
                              and not (i == 0 and t in prev_contacts)]
                 names += [f"toe_z[{ph.name},{i}].{t}" for t in free_toes]
+                approach = self.approach_node(ph, i)
+                if approach:
+                    names += [f"approach+[{ph.name},{i}].{ph.end.target}", f"approach-[{ph.name},{i}].{ph.end.target}"]
 
-                def path(zz, p=p, ph=ph, last=last, free_toes=free_toes, nm=nm):
+                def path(zz, p=p, ph=ph, last=last, free_toes=free_toes, nm=nm, approach=approach):
                     x, u = zz[:nx], zz[nx: nx + nm]
                     out = []
                     if ph.constraints.contacts:
@@ -761,6 +781,9 @@ class GaitNLP:
                             out += [mu * fz - fx, mu * fz + fx]
                     for t in free_toes:
                         out.append(self.toe_state(x, t)[0][1])
+                    if approach:  # -v_z >= steep |v_x|
+                        vel, steep = self.toe_state(x, ph.end.target)[1], self.opts.touchdown_steepness
+                        out += [-vel[1] - steep * vel[0], -vel[1] + steep * vel[0]]
                     return np.asarray(out)
 
                 lo_path = np.array([float(self.clearance_floor(ph, i / S)) if nme.startswith("toe_z[") else 0.0

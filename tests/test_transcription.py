@@ -303,6 +303,40 @@ def test_touchdown_steepness_rows_bound_the_toes_approach_angle_only_when_asked(
     assert c[rows[1]] == pytest.approx(-vel[2] + 2.5 * vel[0], abs=1e-12)
 
 
+def test_touchdown_approach_extends_the_steepness_to_the_last_nodes_of_the_touch_down_phase():
+    """``touchdown_approach`` F puts the same two steepness rows on the landing toe's velocity at
+    every interior node i with i / segments >= 1 - F of a phase that ends at a touch-down (and
+    nowhere else); checked against Pinocchio's frame velocity. A fraction outside [0, 1), or one
+    without a steepness, is an error naming the field."""
+    import pinocchio as pin
+
+    bm = load_model("kneed")
+    base = dataclasses.replace(OPTS, segments=5, touchdown_steepness=1.5)
+    off = GaitNLP(bm, base)
+    nlp = GaitNLP(bm, dataclasses.replace(base, touchdown_approach=0.4))
+    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
+    ph, toe = nlp.phases[p], nlp.phases[p].end.target
+    added = [n for n in nlp.row_names if n.startswith("approach")]
+    assert sorted(added) == sorted(f"approach{sg}[{ph.name},{i}].{toe}" for i in (3, 4) for sg in "+-")
+    assert nlp.m == off.m + 4
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    c = nlp.constraints(z)
+    data = bm.model.createData()
+    for i in (3, 4):
+        x = z[nlp.X_idx[p][i]]
+        pin.forwardKinematics(bm.model, data, x[: bm.nv], x[bm.nv:])
+        vel = pin.getFrameVelocity(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear
+        r = nlp.row_names.index(f"approach+[{ph.name},{i}].{toe}")
+        assert c[r] == pytest.approx(-vel[2] - 1.5 * vel[0], abs=1e-12)
+        r = nlp.row_names.index(f"approach-[{ph.name},{i}].{toe}")
+        assert c[r] == pytest.approx(-vel[2] + 1.5 * vel[0], abs=1e-12)
+        assert nlp.cl[r] == 0.0 and nlp.cu[r] == np.inf
+    for bad, match in ((dataclasses.replace(base, touchdown_approach=1.0), "touchdown_approach"),
+                       (dataclasses.replace(OPTS, touchdown_approach=0.2), "touchdown_steepness")):
+        with pytest.raises(ValueError, match=match):
+            GaitNLP(bm, bad)
+
+
 def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
     from biped.control.optimize import OptimizationResult, optimize, save_checkpoint
 
