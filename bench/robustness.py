@@ -17,6 +17,8 @@ layout), and a walk near its friction limits amplifies that into a different out
 runs and slipped at step 8 in others). ``--repeats N --noise SIGMA`` walks each cell N times
 with measurement noise of std SIGMA (m, rad; seeds 0..N-1) and prints ``k/N`` walked.
 
+Each walk uses the gait file's own ``tracking_gains`` (if any) under ``--gain``'s, as ``biped track``.
+
 Cells run in parallel worker processes (``--workers``, default 2 = this machine's cores), so
 the wall time per walk is longer than alone; the table does not depend on it.
 
@@ -35,7 +37,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from biped.control.gaitfile import read_gait
+from biped.control.gaitfile import read_gait, tracking_gains
 from biped.control.track_cli import parse_gains
 from biped.control.tracking import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
@@ -88,7 +90,7 @@ def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float 
     t0 = time.perf_counter()
     row = {"gait": gait_path, "cell": cell, "seed": seed, "noise": noise}
     try:
-        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start, gains=parse_gains(list(gains))),
+        rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start, gains=parse_gains(list(gains), tracking_gains(gait))),
                            Disturbances(**dist, noise=noise, seed=seed))
     except Exception as exc:  # a bench cell must not lose the others' work: recorded, shown as "error"
         return {**row, "steps": 0, "fell": True, "failure": f"error: {exc}", "cot": None, "power_ratio": None,

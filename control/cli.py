@@ -185,6 +185,7 @@ def _cmd_optimize(args) -> int:
     from biped.control.optimize import select_stages
 
     bm = load_model(args.mechanism, load_params(args.params))
+    tracking = _tracking_gains(args.tracking_gain)
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
                                 swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
                                 straight_clearance=args.straight_clearance,
@@ -246,6 +247,8 @@ def _cmd_optimize(args) -> int:
                            for st in stages],
         "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")},
     })
+    if tracking:
+        gait.extra["tracking_gains"] = tracking
     resim = resimulation_error(bm, gait)
     viol = path_violations(bm, gait)
     gait.extra["resimulation_error"] = {"position": resim.position, "velocity": resim.velocity}
@@ -262,6 +265,15 @@ def _cmd_optimize(args) -> int:
     print("  path constraints on the samples: " + ", ".join(f"{k} {v:.1e}" for k, v in viol.items()))
     print(f"  wrote {out}")
     return 0
+
+
+def _tracking_gains(items: list[str]) -> dict:
+    """``--tracking-gain NAME=VALUE`` items as the gait file's ``tracking_gains`` (checked now,
+    before the solve: a bad name or value is an error naming it)."""
+    from biped.control.wbc import parse_gains
+
+    chosen = parse_gains(items)
+    return {name: getattr(chosen, name) for name in (item.partition("=")[0] for item in items)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -324,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the touch-down steepness holds at every node of this last fraction of the touch-down "
                         "phase too (default %(default)s: at the touch-down only); a toe that meets a raised "
                         "ground early is then already coming down steeply")
+    p.add_argument("--tracking-gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="a controller gain the gait is to be tracked with (a WBCGains field, as biped track "
+                        "--gain), written to the file's tracking_gains; repeatable")
     p.add_argument("--knee-margin", type=float, default=TranscriptionOptions.knee_margin,
                    help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
     p.add_argument("--strike-pull-tol", type=float, default=TranscriptionOptions.strike_pull_tol,

@@ -16,6 +16,11 @@ A gait file is one periodic step (left leg in stance, as the phase schedules) in
                   tau full length (zero on unactuated joints), linearly interpolated between
                   samples; the first sample of a phase is the state after the event that starts it.
 
+Optional fields are kept as they are (``Gait.extra``: solver info, options, ...); one of them is
+read: ``tracking_gains``, {name: number}, controller gains (``WBCGains`` fields) the gait was
+measured with, which ``biped track`` uses unless ``--gain`` overrides them (a step-ready gait
+that needs a stricter QP friction cone says so itself).
+
 ``error`` is measured after the step's closing event map (an impact where the schedule ends with
 one), with the legs swapped by name and base_x shifted back by the stride. Everything a file
 claims can be recomputed from its samples alone (:func:`recompute`): energy by the trapezoid rule
@@ -182,8 +187,24 @@ def gait_from_dict(raw: Any, source: str = "<dict>") -> Gait:
             raise GaitFileError(f"{where}.tau: nonzero torque on an unactuated joint")
         phases.append(GaitPhase(ph["name"], contacts, locked, t, q, v, tau))
     extra = {k: v for k, v in raw.items() if k not in _KNOWN}
+    if "tracking_gains" in extra:
+        _check_tracking_gains(extra["tracking_gains"], source)
     return Gait(raw["mechanism"], raw["urdf"], joints=joints, actuated=actuated, springs=springs,
                 phases=phases, extra=extra, **nums)
+
+
+def _check_tracking_gains(gains: Any, source: str) -> None:
+    if not isinstance(gains, dict):
+        raise GaitFileError(f"{source}: tracking_gains: expected an object of gain name -> number")
+    for name, value in gains.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+            raise GaitFileError(f"{source}: tracking_gains.{name}: expected a number, got {value!r}")
+
+
+def tracking_gains(gait: Gait) -> dict[str, float]:
+    """The controller gains the gait file asks for (``tracking_gains``; {} if none). Their names
+    are checked against the controller's gains where they are used (``track_cli.parse_gains``)."""
+    return dict(gait.extra.get("tracking_gains", {}))
 
 
 def read_gait(path: str | Path) -> Gait:

@@ -55,28 +55,15 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_track)
 
 
-def parse_gains(items: list[str]):
-    """``WBCGains`` from ``NAME=VALUE`` strings (each value converted to the field's type)."""
-    import dataclasses
+def parse_gains(items: list[str], base: dict | None = None):
+    """:func:`biped.control.wbc.parse_gains`, imported when used (the CLI starts without proxsuite)."""
+    from biped.control.wbc import parse_gains as parse
 
-    from biped.control.wbc import WBCGains
-
-    fields = {f.name: f for f in dataclasses.fields(WBCGains)}
-    values = {}
-    for item in items:
-        name, eq, raw = item.partition("=")
-        if not eq or name not in fields:
-            raise ValueError(f"--gain {item!r}: expected NAME=VALUE with NAME one of {', '.join(fields)}")
-        kind = type(getattr(WBCGains(), name))
-        try:
-            values[name] = kind(raw)
-        except ValueError as exc:
-            raise ValueError(f"--gain {item!r}: {name} takes a {kind.__name__}") from exc
-    return WBCGains(**values)
+    return parse(items, base)
 
 
 def cmd_track(args) -> int:
-    from biped.control.gaitfile import read_gait
+    from biped.control.gaitfile import read_gait, tracking_gains
     from biped.control.tracking import Disturbances, TrackOptions, run_tracking, write_record
 
     params = load_params(args.params)
@@ -92,7 +79,8 @@ def cmd_track(args) -> int:
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
-                        release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol, gains=parse_gains(args.gain))
+                        release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
+                        gains=parse_gains(args.gain, tracking_gains(gait)))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))

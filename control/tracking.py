@@ -21,16 +21,16 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from collections.abc import Callable
 
 import numpy as np
 
 from biped.control.controller_process import ControllerProcess
-from biped.control.gaitfile import Gait
+from biped.control.gaitfile import Gait, tracking_gains
 from biped.control.reference import GaitReference
-from biped.control.wbc import WBCGains, WholeBodyController
+from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
@@ -68,7 +68,8 @@ class TrackOptions:
     # where the file's first phase may begin at a take-off whose zero force only the nominal
     # masses keep (the swing toe would start into the ground). The first step is then partial.
     start_phase: str | None = None
-    gains: WBCGains = field(default_factory=WBCGains)
+    # None: the gait file's tracking_gains over the WBCGains defaults (gaitfile.tracking_gains)
+    gains: WBCGains | None = None
 
 
 def push_force(dist: Disturbances, t: float, dt: float) -> float:
@@ -92,6 +93,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
         raise ValueError("noise must be >= 0")
     params = params if params is not None else load_params()
+    if opts.gains is None:
+        opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
     ref = GaitReference(bm, gait)
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
@@ -262,7 +265,7 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
                     "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe, "hop_tol": opts.hop_tol,
                     "controller_process": opts.controller_process, "controller_cpu": opts.controller_cpu,
                     "start_phase": opts.start_phase,
-                    "gains": asdict(opts.gains)},
+                    "gains": asdict(opts.gains), "gait_tracking_gains": tracking_gains(gait)},
         "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
         "summary": summary,
         "events": [asdict(e) for e in plant.events],

@@ -29,6 +29,7 @@ motor limit, counts the failure and keeps the status.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -264,6 +265,29 @@ class _ModeQP:
         self.C[r0:r1, 0] = 1.0
         self.l[r0:r1] = -_INF
         self.u[r0:r1] = _INF
+
+
+def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tracking_gains"):
+    """``WBCGains`` from ``NAME=VALUE`` strings (each value converted to the field's type) over
+    ``base`` (a gait file's ``tracking_gains``, :func:`~biped.control.gaitfile.tracking_gains`;
+    a bad name or value there is an error naming ``base_name``.NAME)."""
+    fields = {f.name: f for f in dataclasses.fields(WBCGains)}
+    default = WBCGains()
+
+    def convert(name, raw, what):
+        if name not in fields:
+            raise ValueError(f"{what}: expected NAME=VALUE with NAME one of {', '.join(fields)}")
+        kind = type(getattr(default, name))
+        try:
+            return kind(raw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{what}: {name} takes a {kind.__name__}") from exc
+
+    values = {name: convert(name, raw, f"{base_name}.{name}") for name, raw in (base or {}).items()}
+    for item in items:
+        name, eq, raw = item.partition("=")
+        values[name] = convert(name if eq else "", raw, f"--gain {item!r}")
+    return WBCGains(**values)
 
 
 class WholeBodyController:

@@ -69,9 +69,25 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
                       (["--stage-substeps", "feasible=three"], "--stage-substeps: expected NAME=VALUE"),
                       (["--accept", "feasible=1e-8"], "--accept: expected NAME=VALUE"),
                       (["--stages", "min_cot", "--stage-substeps", "feasible=3"], "not among the stages run"),
-                      (["--accept", "feasible=0:1e-5"], "must be positive")):
+                      (["--accept", "feasible=0:1e-5"], "must be positive"),
+                      (["--tracking-gain", "frictoin_margin=0.2"], "frictoin_margin"),
+                      (["--tracking-gain", "friction_margin=tight"], "friction_margin takes a float")):
         assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
         assert msg in capsys.readouterr().err
+
+
+def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
+    """--tracking-gain NAME=VALUE lands in the written file's tracking_gains (as the controller's
+    type), where biped track reads it; a warm start from the converged step-ready semi_compass
+    gait with its own options converges in a few iterations."""
+    from biped.control.gaitfile import read_gait, tracking_gains
+
+    out = tmp_path / "g.json"
+    assert main(["optimize", "-m", "semi_compass", "--touchdown-steepness", "1", "--straight-clearance", "0.01",
+                 "--warm-start", "gaits/robust/semi_compass_step.json", "--stages", "min_cot",
+                 "--tracking-gain", "friction_margin=0.2", "--tracking-gain", "lift_below=5",
+                 "--out", str(out), "--checkpoint-dir", str(tmp_path / "ck")]) == 0
+    assert tracking_gains(read_gait(out)) == {"friction_margin": 0.2, "lift_below": 5.0}
 
 
 # (event time s, stride and COT rel.) a replay may drift from its file over the step. springy_shin's
