@@ -53,6 +53,7 @@ GAITS = {
     "semi_compass step": "gaits/robust/semi_compass_step.json",
     "springy_shin": "gaits/springy_shin.json",
     "springy_shin robust": "gaits/robust/springy_shin.json",
+    "springy_shin step": "gaits/robust/springy_shin_step.json",
     "semi_telescopic": "gaits/semi_telescopic.json",
 }
 

@@ -17,7 +17,7 @@ A gait file is one periodic step (left leg in stance, as the phase schedules) in
                   samples; the first sample of a phase is the state after the event that starts it.
 
 Optional fields are kept as they are (``Gait.extra``: solver info, options, ...); one of them is
-read: ``tracking_gains``, {name: number}, controller gains (``WBCGains`` fields) the gait was
+read: ``tracking_gains``, {name: number or name}, controller gains (``WBCGains`` fields) the gait was
 measured with, which ``biped track`` uses unless ``--gain`` overrides them (a step-ready gait
 that needs a stricter QP friction cone says so itself).
 
@@ -197,11 +197,13 @@ def _check_tracking_gains(gains: Any, source: str) -> None:
     if not isinstance(gains, dict):
         raise GaitFileError(f"{source}: tracking_gains: expected an object of gain name -> number")
     for name, value in gains.items():
+        if isinstance(value, str):
+            continue  # a choice (e.g. phase_variable "time"): checked against the gain where used
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-            raise GaitFileError(f"{source}: tracking_gains.{name}: expected a number, got {value!r}")
+            raise GaitFileError(f"{source}: tracking_gains.{name}: expected a number or a name, got {value!r}")
 
 
-def tracking_gains(gait: Gait) -> dict[str, float]:
+def tracking_gains(gait: Gait) -> dict[str, float | str]:
     """The controller gains the gait file asks for (``tracking_gains``; {} if none). Their names
     are checked against the controller's gains where they are used (``track_cli.parse_gains``)."""
     return dict(gait.extra.get("tracking_gains", {}))

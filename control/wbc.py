@@ -283,7 +283,12 @@ def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tr
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{what}: {name} takes a {kind.__name__}") from exc
 
-    values = {name: convert(name, raw, f"{base_name}.{name}") for name, raw in (base or {}).items()}
+    values = {}
+    for name, raw in (base or {}).items():  # a file's values: numbers for numbers, names for names
+        what = f"{base_name}.{name}"
+        if name in fields and isinstance(raw, str) != isinstance(getattr(default, name), str):
+            raise ValueError(f"{what}: {name} takes a {type(getattr(default, name)).__name__}, got {raw!r}")
+        values[name] = convert(name, raw, what)
     for item in items:
         name, eq, raw = item.partition("=")
         values[name] = convert(name if eq else "", raw, f"--gain {item!r}")

@@ -78,7 +78,7 @@ def test_a_tampered_claim_is_caught():
     (lambda d: [d["phases"][0][k].pop(5) for k in ("t", "q", "v", "tau")], "1 ms"),
     (lambda d: d.update(phases=[]), "phases"),
     (lambda d: d.update(tracking_gains=[0.2]), "tracking_gains"),
-    (lambda d: d.update(tracking_gains={"friction_margin": "0.2"}), r"tracking_gains\.friction_margin"),
+    (lambda d: d.update(tracking_gains={"friction_margin": None}), r"tracking_gains\.friction_margin"),
     (lambda d: d.update(tracking_gains={"friction_margin": float("nan")}), r"tracking_gains\.friction_margin"),
 ])
 def test_malformed_files_name_the_field(edit, field):

@@ -303,3 +303,23 @@ def test_the_step_ready_semi_compass_gait_flies_an_impulsive_push_that_lifts_its
     assert lz > 0 and abs(lx) <= s["friction"] * lz
     s = run_tracking(gait, TrackOptions(steps=4, release_pulling_toe=False), push)["summary"]
     assert s["fell"] and s["failure"]["name"] == "push_lift", s["failure"]
+
+
+def test_the_step_ready_springy_shin_gait_walks_up_a_1_cm_step_where_the_robust_one_stubs():
+    """gaits/robust/springy_shin_step.json swings its toe over a 3 cm bump and comes down steeply
+    over the last fifth of the swing (--touchdown-approach), so a ground raised 1 cm at x = 1 m
+    meets the toe inside the cone; its file asks for the time as phase variable. The robust
+    springy_shin gait's toe stubs the step's edge."""
+    from biped.control.gaitfile import tracking_gains
+    from biped.control.tracking import Disturbances
+
+    root = Path(__file__).resolve().parents[1] / "gaits" / "robust"
+    gait = read_gait(root / "springy_shin_step.json")
+    assert tracking_gains(gait) == {"phase_variable": "time"}
+    up = Disturbances(ground_step_x=1.0, ground_step_height=0.01)
+    rec = run_tracking(gait, TrackOptions(steps=6), up)
+    s = rec["summary"]
+    assert s["steps_completed"] == 6 and not s["fell"], s["failure"]
+    assert s["distance"] > 1.3 and rec["options"]["gains"]["phase_variable"] == "time"
+    s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=6), up)["summary"]
+    assert s["fell"] and s["failure"]["name"].startswith("stub"), s["failure"]

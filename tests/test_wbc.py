@@ -285,3 +285,23 @@ def test_phase_ends_need_their_target_seen_not_there_first():
     assert (tr.step, tr.k) == (1, 0)
     tr.update(1.2, frozenset({"toe_right"}), frozenset({"knee_right", "shin_left", "knee_left"}))
     assert (tr.step, tr.k) == (1, 1) and tr.transitions[-1][3] == "latch"
+
+
+def test_gains_come_from_the_file_under_the_command_line_and_bad_ones_are_named():
+    """parse_gains: a gait file's tracking_gains over the defaults, --gain items over those; a
+    file value of the wrong kind (a string for a number, a number for a name) or an unknown
+    name is an error naming tracking_gains.NAME; a bad item names the item."""
+    from biped.control.wbc import parse_gains
+
+    g = parse_gains(["kp=500"], {"friction_margin": 0.2, "phase_variable": "time", "kp": 300})
+    assert (g.friction_margin, g.phase_variable, g.kp, g.kd) == (0.2, "time", 500.0, WBCGains().kd)
+    assert parse_gains([], {"max_iter": 100}).max_iter == 100
+    for base, match in (({"friction_margin": "0.2"}, "tracking_gains.friction_margin"),
+                        ({"phase_variable": 1.0}, "tracking_gains.phase_variable"),
+                        ({"frictoin_margin": 0.2}, "tracking_gains.frictoin_margin")):
+        with pytest.raises(ValueError, match=match):
+            parse_gains([], base)
+    with pytest.raises(ValueError, match="--gain 'kp'"):
+        parse_gains(["kp"])
+    with pytest.raises(ValueError, match="kp takes a float"):
+        parse_gains(["kp=stiff"])
