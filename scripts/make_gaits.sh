@@ -11,7 +11,8 @@ biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-
 # least as fast as forward, so on a raised ground its early touch-down stays in the cone (README,
 # "Tracking controller"; COT 0.2846)
 biped optimize --mechanism kneed --impulse-margin 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
-    --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --out gaits/robust/kneed_steep.json
+    --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --tracking-gain phase_variable=time \
+    --out gaits/robust/kneed_steep.json
 biped optimize --mechanism semi_compass
 # the step-ready semi_compass variant, from it: the swing toe stays >= 1 cm up from the middle of
 # the kneed swing into the straight swing (no dip at the knee lock) and touches down steeply

@@ -205,7 +205,8 @@ def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
     """The step-robust kneed gait on a 10 % lighter plant: with the hip phase variable unbounded
     the hip stops over the stance toe after the first take-off, the reference freezes there (its
     hip error is zero by construction), and the robot stands balanced on one toe: no fall, no
-    step. With the phase time at most 50 ms behind the clock (the default) it walks on."""
+    step. With the phase time at most 50 ms behind the clock (the default) it walks on. (Its file
+    asks for the time as phase variable, tracking_gains; this is about the hip one.)"""
     import dataclasses
     import math
 
@@ -213,8 +214,8 @@ def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_steep.json")
     light = Disturbances(mass_scale=0.9)
-    opts = TrackOptions(steps=2, start_phase="double_support")
-    assert WBCGains().phase_lag_max == 0.05
+    opts = TrackOptions(steps=2, start_phase="double_support", gains=WBCGains())
+    assert WBCGains().phase_lag_max == 0.05 and WBCGains().phase_variable == "hip"
     s = run_tracking(gait, opts, light)["summary"]
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
     frozen = dataclasses.replace(opts, gains=WBCGains(phase_lag_max=math.inf))
