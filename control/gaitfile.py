@@ -195,7 +195,7 @@ def gait_from_dict(raw: Any, source: str = "<dict>") -> Gait:
 
 def _check_tracking_gains(gains: Any, source: str) -> None:
     if not isinstance(gains, dict):
-        raise GaitFileError(f"{source}: tracking_gains: expected an object of gain name -> number")
+        raise GaitFileError(f"{source}: tracking_gains: expected an object of gain name -> number or name")
     for name, value in gains.items():
         if isinstance(value, str):
             continue  # a choice (e.g. phase_variable "time"): checked against the gain where used
@@ -205,7 +205,7 @@ def _check_tracking_gains(gains: Any, source: str) -> None:
 
 def tracking_gains(gait: Gait) -> dict[str, float | str]:
     """The controller gains the gait file asks for (``tracking_gains``; {} if none). Their names
-    are checked against the controller's gains where they are used (``track_cli.parse_gains``)."""
+    are checked against the controller's gains where they are used (:func:`biped.control.wbc.parse_gains`)."""
     return dict(gait.extra.get("tracking_gains", {}))
 
 

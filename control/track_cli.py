@@ -82,6 +82,9 @@ def cmd_track(args) -> int:
                         release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
                         gains=parse_gains(args.gain, tracking_gains(gait)))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
+    if tracking_gains(gait):
+        print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in tracking_gains(gait).items())
+              + (f" (--gain: {', '.join(args.gain)})" if args.gain else ""), flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
     wall = time.perf_counter() - wall
