@@ -76,14 +76,15 @@ def cmd_track(args) -> int:
                         push_duration=args.push_duration,
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
+    file_gains = tracking_gains(gait)
     opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
-                        gains=parse_gains(args.gain, tracking_gains(gait)))
+                        gains=parse_gains(args.gain, file_gains))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
-    if tracking_gains(gait):
-        print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in tracking_gains(gait).items())
+    if file_gains:
+        print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in file_gains.items())
               + (f" (--gain: {', '.join(args.gain)})" if args.gain else ""), flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
