@@ -291,18 +291,18 @@ class Plant:
         v_free = v + np.linalg.solve(M, dv)
         tol = self.opts.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
         cset = self._mode
-        pull_tol = tol  # a held toe's normal impulse down to -pull_tol is accepted
         try:
             if self.opts.release_pulling_toe:
-                res = release_pulled_toes(bm, self.data, q, v_free, cset, impulse_tol=tol)
-                hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
-                if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
-                    res, hopped, pull_tol = impact_map(bm, self.data, q, v_free, cset), (), math.inf
+                res, hopped = self._unilateral(q, cset, lambda: release_pulled_toes(bm, self.data, q, v_free, cset,
+                                                                                    impulse_tol=tol),
+                                               lambda: impact_map(bm, self.data, q, v_free, cset))
             else:
                 res, hopped = impact_map(bm, self.data, q, v_free, cset), ()
         except (ImpactError, SingularConstraintError) as exc:
             self._fail("push", str(exc))
             return None
+        # released toes were pulled; a held one is pulled only where its hop is negligible (accepted)
+        pull_tol = math.inf if self.opts.release_pulling_toe else tol
         for toe in res.held_toes:
             lx, lz = res.toe_impulse(toe)
             if lz < -pull_tol:
@@ -537,6 +537,16 @@ class Plant:
             self._record(phase.end.kind, phase.end.target, after, res.impulse, res.rows, res.energy_loss)
         self._enter_next_phase(self.airborne, hopped)
 
+    def _unilateral(self, q: np.ndarray, cset: ConstraintSet, released, held) -> tuple:
+        """(impact, toes it released, canonical): ``released()``, the impact onto ``cset`` that
+        releases pulled toes, unless those toes' hop would be negligible (:meth:`_negligible_hop`):
+        then ``held()``, the impact holding every toe of ``cset`` with its small pull, and ()."""
+        res = released()
+        hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
+        if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
+            return held(), ()
+        return res, hopped
+
     def _negligible_hop(self, q: np.ndarray, v_plus: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...]) -> bool:
         """Whether each toe an impact released (canonical) would rise and slide less than
         ``PlantOptions.hop_tol`` (m) before it lands again: its ballistic flight from the post-impact
@@ -600,18 +610,17 @@ class Plant:
         if hit.kind == "stop":
             cset = ConstraintSet(self._mode.contacts, self._mode.locked + (joint,))
             try:
-                res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol,
-                               release_pulled=self.opts.release_pulling_toe)
-                hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
-                if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
-                    res = lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=math.inf)
+                res, hopped = self._unilateral(
+                    q, cset, lambda: lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol,
+                                              release_pulled=self.opts.release_pulling_toe),
+                    lambda: lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=math.inf))
             except (ImpactError, SingularConstraintError) as exc:
                 self._fail_canonical(f"impact:stop:{joint}", str(exc))
                 return
             self._x[n: 2 * n] = res.v_plus
             self.held = self.held + (joint,)
             self._record("stop_strike", joint, self.phase.name, res.impulse, res.rows, res.energy_loss)
-            self._hop(tuple(c for c in cset.contacts if c not in res.held_toes))
+            self._hop(hopped)
         else:
             self.held = tuple(j for j in self.held if j != joint)
             self._record("stop_release", joint, self.phase.name, [], [], 0.0)
