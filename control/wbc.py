@@ -267,6 +267,11 @@ class _ModeQP:
         self.u[r0:r1] = _INF
 
 
+def _a(kind: type) -> str:
+    """'a float', 'an int', 'a str' (for error messages)."""
+    return f"{'an' if kind.__name__[0] in 'aeiou' else 'a'} {kind.__name__}"
+
+
 def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tracking_gains"):
     """``WBCGains`` from ``NAME=VALUE`` strings (each value converted to the field's type) over
     ``base`` (a gait file's ``tracking_gains``, :func:`~biped.control.gaitfile.tracking_gains`;
@@ -279,15 +284,18 @@ def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tr
             raise ValueError(f"{what}: expected NAME=VALUE with NAME one of {', '.join(fields)}")
         kind = type(getattr(default, name))
         try:
-            return kind(raw)
+            value = kind(raw)
+            if kind is int and float(raw) != value:  # int(100.5) would silently truncate
+                raise ValueError
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{what}: {name} takes a {kind.__name__}") from exc
+            raise ValueError(f"{what}: {name} takes {_a(kind)}, got {raw!r}") from exc
+        return value
 
     values = {}
     for name, raw in (base or {}).items():  # a file's values: numbers for numbers, names for names
         what = f"{base_name}.{name}"
         if name in fields and isinstance(raw, str) != isinstance(getattr(default, name), str):
-            raise ValueError(f"{what}: {name} takes a {type(getattr(default, name)).__name__}, got {raw!r}")
+            raise ValueError(f"{what}: {name} takes {_a(type(getattr(default, name)))}, got {raw!r}")
         values[name] = convert(name, raw, what)
     for item in items:
         name, eq, raw = item.partition("=")

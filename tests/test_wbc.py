@@ -305,3 +305,9 @@ def test_gains_come_from_the_file_under_the_command_line_and_bad_ones_are_named(
         parse_gains(["kp"])
     with pytest.raises(ValueError, match="kp takes a float"):
         parse_gains(["kp=stiff"])
+    # an integer gain is not truncated from a fraction, in a file or on the command line
+    assert parse_gains([], {"max_iter": 100.0}).max_iter == 100
+    with pytest.raises(ValueError, match="tracking_gains.max_iter: max_iter takes an int, got 100.5"):
+        parse_gains([], {"max_iter": 100.5})
+    with pytest.raises(ValueError, match="max_iter takes an int"):
+        parse_gains(["max_iter=100.5"])
