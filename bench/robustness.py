@@ -83,8 +83,16 @@ CELLS.update(RANGE)
 
 
 def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float = 0.0, gains: tuple = ()) -> dict:
-    """One walk; the summary figures the table needs."""
+    """One walk of a named cell; the summary figures the table needs."""
     dist, start = CELLS[cell]
+    return run_walk(gait_path, cell, dist, start, steps, seed, noise, gains)
+
+
+def run_walk(gait_path: str, cell: str, dist: dict, start: str | None, steps: int, seed: int = 0,
+             noise: float = 0.0, gains: tuple = ()) -> dict:
+    """One walk of ``gait_path`` under the disturbances ``dist`` (:class:`Disturbances` fields),
+    from phase ``start`` where the schedule has a take-off (see the module docstring); ``cell``
+    names it in the returned row."""
     gait = read_gait(ROOT / gait_path)
     phases = load_model(gait.mechanism).mechanism.phases
     start = start if any(p.end.kind == "take_off" for p in phases) else None
