@@ -11,6 +11,7 @@ motor torques (N m, full length, physical names). It solves
          f_z >= f_min,  |f_x| <= (mu - margin) f_z        (each held toe; f_min = 0 for the unloading toe)
          |tau| <= tau_max
          qdd_knee in [-2 a v - a^2 q, -2 a v + a^2 (q_max - q)]   (knee range barrier, free knees)
+         x_dd = -r x_d                                    (a stance toe whose switch is open: a hop)
 
 with a*_j = a_ref + kp (q_ref - q) + kd (v_ref - v) from the re-timed gait reference
 (:mod:`biped.control.reference`; the hip position is tracked relative to the stance toe, so a
@@ -19,8 +20,8 @@ passive springs enter only through the dynamics equality, so the torques are con
 them; nothing is assumed fully actuated.
 
 Allocation: one ``proxsuite.proxqp.dense.QP`` per *mode* (phase of the schedule x subset of free
-springy shins held at their stop), built with fixed dimensions when the controller is built and
-initialized once; each tick updates g, A, b, l, u in place, keeps the Hessian and the
+springy shins held at their stop x subset of its contacts off the ground), built with fixed
+dimensions when the controller is built and initialized once; each tick updates g, A, b, l, u in place, keeps the Hessian and the
 preconditioner, and warm-starts from that mode's previous solution. A QP that does not report
 ``PROXQP_SOLVED`` (or returns non-finite numbers, or torques over the limit) is never applied:
 the controller falls back to a PD law on the reference plus its feed-forward, clipped to the
@@ -92,6 +93,12 @@ class WBCGains:
     # still: the step-robust kneed gait on a 10 % lighter plant balanced on its stance toe for 20 s
     # (README, "Tracking controller")
     phase_lag_max: float = 0.05
+    # 1/s: a stance toe the plant reports off the ground (its switch open: a hop) gets x_dd = -rate x_d,
+    # its sliding velocity driven to zero before it lands (a landing that slides needs an impulse
+    # outside the cone); the QP then holds only the toes on the ground. 0: off (the QP assumes the
+    # phase's contacts whatever the switches say; the robust kneed gait's -0.5 N s hop then lands
+    # sliding, README "Tracking controller")
+    landing_rate: float = 100.0
 
 
 @dataclass
@@ -128,18 +135,23 @@ def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndar
 class _ModeQP:
     """The fixed-size QP of one mode, with its preallocated matrices."""
 
-    def __init__(self, bm: BipedModel, k: int, held: tuple[str, ...], gains: WBCGains, ref_rows: int | None = None):
-        """``ref_rows``: the reference's constraint forces of phase k (default: the phase's constraint rows)."""
+    def __init__(self, bm: BipedModel, k: int, held: tuple[str, ...], gains: WBCGains, ref_rows: int | None = None,
+                 airborne: tuple[str, ...] = ()):
+        """``ref_rows``: the reference's constraint forces of phase k (default: the phase's constraint rows).
+        ``airborne``: contacts of the phase that are off the ground (a hop): not held, each with a
+        landing row (``WBCGains.landing_rate``); such a mode has no force reference and no event rows."""
         phase = bm.mechanism.phases[k]
-        self.phase, self.held = phase, held
-        self.cset = ConstraintSet(phase.contacts, phase.locked + held)
+        self.phase, self.held, self.airborne = phase, held, airborne
+        self.contact_set = frozenset(phase.contacts)
+        contacts = tuple(c for c in phase.contacts if c not in airborne)
+        self.cset = ConstraintSet(contacts, phase.locked + held)
         nv = bm.nv
         self.nv, self.nm, self.nf = nv, len(phase.motors), self.cset.rows
-        self.nc = len(phase.contacts)
+        self.nc = len(contacts)
         n = nv + self.nm + self.nf
         self.n, self.neq = n, nv + self.nf
         self.motor_idx = np.array([bm.idx(m) for m in phase.motors], dtype=int)
-        self.toe_fids = [bm.toe_frame[t] for t in phase.contacts]
+        self.toe_fids = [bm.toe_frame[t] for t in contacts]
         self.motor_idx_odd = np.argsort(bm.swap_permutation)[self.motor_idx]  # where the motors land in tau[P]
         end = phase.end
         self.free_knees = [bm.idx(j) for j in bm.joint_names if j.startswith("knee_") and j not in self.cset.locked
@@ -152,7 +164,7 @@ class _ModeQP:
         # toe itself), and its motors among this phase's: three cone rows per toe on the torques,
         # active in a tick that the event is predicted to fall in
         mech = bm.mechanism
-        if end.kind != "take_off":
+        if end.kind != "take_off" and not airborne:
             last = k + 1 == len(mech.phases)
             nxt = mech.phases[(k + 1) % len(mech.phases)]
             nxt_motors = {swap_name(m) for m in nxt.motors} if last else set(nxt.motors)
@@ -164,12 +176,14 @@ class _ModeQP:
             self.post_set, n_post = None, 0
         # a touch-down's plastic impulse, predicted from the toe velocity at the contact: three cone
         # rows for the new toe, a no-pull row for each toe the impact holds
-        if end.kind == "touch_down":
+        if end.kind == "touch_down" and not airborne:
             self.new_toe = self.impact_set.contacts.index(end.target)
             n_imp = 3 + len(self.impact_set.contacts) - 1
         else:
             self.new_toe, n_imp = None, 0
-        n_in = 3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes) + n_post + n_imp
+        self.air_fids = [bm.toe_frame[t] for t in airborne]
+        n_in = (3 * self.nc + self.nm + len(self.free_knees) + 2 * len(self.swing_toes) + n_post + n_imp
+                + len(airborne))
         self.n_in = n_in
         # equality A x = b; the -S^T block and the lock rows are constant
         self.A = np.zeros((self.neq, n))
@@ -186,11 +200,11 @@ class _ModeQP:
         self.l = np.full(n_in, -_INF)
         self.u = np.full(n_in, _INF)
         mu = bm.friction - gains.friction_margin
-        unloading = end.target if end.kind == "take_off" else None
-        self.unloading = phase.contacts.index(unloading) if unloading else None
-        self.f_floor = np.array([0.0 if toe == unloading else gains.f_min for toe in phase.contacts])
+        unloading = end.target if end.kind == "take_off" and end.target in contacts else None
+        self.unloading = contacts.index(unloading) if unloading else None
+        self.f_floor = np.array([0.0 if toe == unloading else gains.f_min for toe in contacts])
         self.qf_cols = np.r_[0:nv, f0:n]
-        for c, toe in enumerate(phase.contacts):
+        for c, toe in enumerate(contacts):
             ix, iz = f0 + 2 * c, f0 + 2 * c + 1
             r = 3 * c
             self.C[r, iz] = 1.0
@@ -215,6 +229,7 @@ class _ModeQP:
         self.event_on = False  # post-event rows set at the last update
         self.impulse_rows = self.event_rows + n_post
         self.impulse_on = False  # touch-down impulse rows set at the last update
+        self.landing_rows = self.impulse_rows + n_imp  # one per airborne contact, set every tick
         self.rows_off(self.lift_rows, n_in)
 
         # cost: constant diagonal Hessian
@@ -319,6 +334,17 @@ class WholeBodyController:
             for r in range(len(free) + 1):
                 for held in itertools.combinations(free, r):
                     self.modes[(k, held)] = _ModeQP(bm, k, held, self.gains, reference.rows[k])
+        # the same modes with stance toes off the ground (hops), when the gains ask for landing rows
+        self._land_rate = float(self.gains.landing_rate)  # 1/s
+        if not (math.isfinite(self._land_rate) and self._land_rate >= 0.0):
+            raise ValueError(f"landing_rate must be a finite rate >= 0 (1/s), got {self.gains.landing_rate}")
+        self.air_modes: dict[tuple[int, tuple[str, ...], tuple[str, ...]], _ModeQP] = {}
+        if self._land_rate:
+            for (k, held) in list(self.modes):
+                contacts = bm.mechanism.phases[k].contacts
+                for r in range(1, len(contacts) + 1):
+                    for air in itertools.combinations(contacts, r):
+                        self.air_modes[(k, held, air)] = _ModeQP(bm, k, held, self.gains, 0, air)
         self._mode_of: dict[tuple[int, frozenset[str]], _ModeQP] = {}
         self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held} for k in range(len(bm.mechanism.phases))}
         g = self.gains
@@ -418,6 +444,8 @@ class WholeBodyController:
         if mode is None:  # memoized: the sensor sets are few
             held = tuple(sorted(j for j in l_sensed if j in self._free[k]))
             mode = self._mode_of[(k, l_sensed)] = self.modes[(k, held)]
+        if self._land_rate and not mode.contact_set <= c_sensed:  # a stance toe's switch is open: a hop
+            mode = self.air_modes[(k, mode.held, tuple(c for c in mode.phase.contacts if c not in c_sensed))]
         nv = self.nv
         # finite iff every entry is (|q|, |v| < 1e154); q.dot(q) costs ~0.3 us less than q @ q
         if not math.isfinite(q.dot(q) + v.dot(v)):
@@ -469,6 +497,9 @@ class WholeBodyController:
             if on or mode.event_on:
                 self._set_event_rows(mode, q, v, M, on)
                 c_changed = True
+        if mode.airborne:
+            self._set_landing_rows(mode, margins >= 1)
+            c_changed = True
         if mode.new_toe is not None:
             on = margins == 3 and t_event <= self.gains.impulse_horizon
             if on or mode.impulse_on:
@@ -609,6 +640,22 @@ class WholeBodyController:
             fid = mode.swing_fids[j]
             mode.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
             mode.l[r + 1] = self.gains.lift_acceleration - pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+
+    def _set_landing_rows(self, mode: _ModeQP, on: bool) -> None:
+        """Each airborne contact's horizontal acceleration x_dd = -landing_rate x_d (m/s^2): it stops
+        sliding before it lands, so its plastic landing stays in the friction cone (or the rows off)."""
+        r0, nv, rate = mode.landing_rows, self.nv, self._land_rate
+        model, data = self.bm.model, self.data
+        for j, fid in enumerate(mode.air_fids):
+            r = r0 + j
+            if not on:
+                mode.rows_off(r, r + 1)
+                continue
+            vx = pin.getFrameVelocity(model, data, fid, _LWA).linear.item(0)
+            drift = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear.item(0)  # Jdot v (qdd = 0)
+            mode.C[r] = 0.0
+            mode.C[r, :nv] = pin.getFrameJacobian(model, data, fid, _LWA)[0]
+            mode.l[r] = mode.u[r] = -rate * vx - drift
 
     def _event_time(self, mode: _ModeQP, q: list[float], v: list[float]) -> float:
         """s until the phase's ending event at the current rates: the target joint reaching its stop,

@@ -158,8 +158,9 @@ def test_the_robust_kneed_gait_walks_on_a_plant_with_10_percent_mass_error(scale
 def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     """gaits/robust/springy_shin.json keeps a grounded spring 1 cm from its stop (--spring-margin
     0.01): on a 10 % lighter plant its stance spring no longer extends to the stop, which the
-    committed min-COT gait's does in its first step: the strike lifts the toe (a hop) and the
-    robot lands outside the friction cone."""
+    committed min-COT gait's does in its first step: the strike lifts the toe (a hop), which is
+    still in the air when the swing toe touches down, and the double support's rear stop strike
+    fails (the rear shin, at its stop, is already leaving it: ``impact:joint_stop``)."""
     from biped.control.tracking import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
@@ -167,7 +168,7 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     s = run_tracking(read_gait(root / "robust" / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
     s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
-    assert s["fell"] and s["hops"] >= 1 and s["failure"]["name"].startswith("impact:land:"), s["failure"]
+    assert s["fell"] and s["hops"] >= 1 and s["failure"]["name"] == "impact:joint_stop", s["failure"]
 
 
 def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
@@ -284,6 +285,15 @@ def test_track_command_takes_the_gait_file_s_gains_under_its_own(tmp_path, capsy
     assert "tracking_gains.frictoin_margin" in err and "Traceback" not in err
 
 
+def _hop_after_push(rec: dict) -> tuple[dict, dict]:
+    """The run's push event and the landing that follows it: the push released one toe (a hop)
+    and that toe came down again, the next two events."""
+    kinds = [e["kind"] for e in rec["events"]]
+    i = kinds.index("push")
+    assert kinds[i + 1: i + 3] == ["hop", "land"] and rec["summary"]["hops"] == 1
+    return rec["events"][i], rec["events"][i + 2]
+
+
 def test_the_step_ready_semi_compass_gait_flies_an_impulsive_push_that_lifts_its_stance_toe():
     """A +0.5 N s impulse on the hip at t = 1.0 s, in the step-ready semi_compass gait's kneed
     single support, would need the ground to pull its stance toe: the plant's unilateral push
@@ -296,14 +306,30 @@ def test_the_step_ready_semi_compass_gait_flies_an_impulsive_push_that_lifts_its
     rec = run_tracking(gait, TrackOptions(steps=4), push)
     s = rec["summary"]
     assert s["steps_completed"] == 4 and not s["fell"], s["failure"]
-    kinds = [e["kind"] for e in rec["events"]]
-    i = kinds.index("push")
-    assert kinds[i + 1: i + 3] == ["hop", "land"] and s["hops"] == 1
-    land = rec["events"][i + 2]
+    pushed, land = _hop_after_push(rec)
     lx, lz = land["impulse"][:2]
     assert lz > 0 and abs(lx) <= s["friction"] * lz
     s = run_tracking(gait, TrackOptions(steps=4, release_pulling_toe=False), push)["summary"]
     assert s["fell"] and s["failure"]["name"] == "push_lift", s["failure"]
+
+
+def test_a_hopping_stance_toe_stops_sliding_and_lands_in_the_cone():
+    """A -0.5 N s impulse on the hip of the robust kneed gait at t = 1.0 s lifts its stance toe
+    (the plant's unilateral push). With ``landing_rate`` the QP drops the open contact and stops
+    the toe's slide: it lands inside the friction cone a few ms later and the walk goes on. Without
+    it the QP still holds the toe, which slides back, and its landing needs a pulling impulse."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed.json")
+    push = Disturbances(push_time=1.0, push_impulse=-0.5)
+    rec = run_tracking(gait, TrackOptions(steps=4, gains=WBCGains(landing_rate=100.0)), push)
+    s = rec["summary"]
+    assert s["steps_completed"] == 4 and not s["fell"], s["failure"]
+    pushed, land = _hop_after_push(rec)
+    lx, lz = land["impulse"][:2]
+    assert land["t"] - pushed["t"] > 1e-3 and lz > 0 and abs(lx) <= s["friction"] * lz
+    s = run_tracking(gait, TrackOptions(steps=4, gains=WBCGains(landing_rate=0.0)), push)["summary"]
+    assert s["fell"] and s["failure"]["name"] == "impact:land:toe_left", s["failure"]
 
 
 def test_the_step_ready_springy_shin_gait_walks_up_a_1_cm_step_where_the_robust_one_stubs():

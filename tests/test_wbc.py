@@ -311,3 +311,48 @@ def test_gains_come_from_the_file_under_the_command_line_and_bad_ones_are_named(
         parse_gains([], {"max_iter": 100.5})
     with pytest.raises(ValueError, match="max_iter takes an int"):
         parse_gains(["max_iter=100.5"])
+
+
+@pytest.mark.parametrize("item", PHASES, ids=phase_id)
+def test_a_stance_toe_off_the_ground_is_not_held_and_stops_sliding(item):
+    """A hop: the switch of one of the phase's contacts is open. With ``landing_rate`` the QP drops
+    that contact (the equations of motion hold without its force, and the plant's dynamics with
+    the toe free are the QP's) and gives the toe x_dd = -rate x_d, so it lands without sliding;
+    without it the QP keeps the phase's mode."""
+    name, k = item
+    bm = model(name)
+    phase = bm.mechanism.phases[k]
+    rate = 100.0
+    ctrl = controller_in_phase(name, k, WBCGains(landing_rate=rate))
+    rng = np.random.default_rng(200 + k)
+    data = bm.create_data()
+    # (a take-off's toe leaving is the take-off: the tracker moves on to the next phase)
+    hops = [t for t in phase.contacts if not (phase.end.kind == "take_off" and phase.end.target == t)]
+    for toe in hops:
+        q, v = random_state(bm, k, rng)
+        sensed = frozenset(c for c in phase.contacts if c != toe)
+        free = type(phase.constraints)(tuple(sorted(sensed, key=phase.contacts.index)), phase.constraints.locked)
+        tau = ctrl.compute(0.0, q, v, sensed, frozenset(phase.locked))
+        assert ctrl.info.ok, ctrl.info.status
+        mode = ctrl._prev[0]
+        assert mode.airborne == (toe,) and mode.cset == free
+        qdd = mode.qp.results.x[: bm.nv]
+        acc = forward_dynamics(bm, data, q, v, tau, free)
+        assert acc.qdd == pytest.approx(qdd, abs=1e-6)
+        pin.forwardKinematics(bm.model, data, q, v, np.zeros(bm.nv))
+        pin.computeJointJacobians(bm.model, data, q)
+        pin.updateFramePlacements(bm.model, data)
+        fid = bm.toe_frame[toe]
+        vx = pin.getFrameVelocity(bm.model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear[0]
+        ax = pin.getFrameJacobian(bm.model, data, fid, pin.LOCAL_WORLD_ALIGNED)[0] @ qdd \
+            + pin.getFrameClassicalAcceleration(bm.model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear[0]
+        assert ax == pytest.approx(-rate * vx, abs=1e-6)
+    off = controller_in_phase(name, k, WBCGains(landing_rate=0.0))
+    q, v = random_state(bm, k, rng)
+    off.compute(0.0, q, v, frozenset(c for c in phase.contacts if c != hops[0]), frozenset(phase.locked))
+    assert not off.air_modes and off.info.ok and off._prev[0] is off.modes[(k, ())]
+
+
+def test_a_bad_landing_rate_is_named():
+    with pytest.raises(ValueError, match="landing_rate"):
+        controller_in_phase("kneed", 0, WBCGains(landing_rate=-1.0))
