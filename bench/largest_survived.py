@@ -88,6 +88,51 @@ def run_search(gait_path: str, kind: str, steps: int, bisections: int) -> dict:
             "wall_s": time.perf_counter() - t0}
 
 
+def result_from_rows(gait_path: str, kind: str, rows: list[dict], steps: int, bisections: int) -> dict:
+    """The search's result for (gait, kind) re-derived from its recorded walks (a CSV's rows,
+    ``magnitude``, ``steps``, ``fell``, ``failure``): the search is replayed with each walk's
+    outcome looked up; a magnitude the rows do not hold is a ValueError."""
+    unit, bar, cap, _, _ = KINDS[kind]
+    by_m = {round(float(r["magnitude"]), 12): r for r in rows}
+
+    def walks(m: float) -> bool:
+        r = by_m.get(round(m, 12))
+        if r is None:
+            raise ValueError(f"{gait_path} {kind}: no recorded walk at magnitude {m:g}")
+        return walked(r, steps)
+
+    lo, hi, tried = search(walks, bar, cap, bisections)
+    fail = by_m.get(round(hi, 12)) if hi is not None else None
+    return {"gait": gait_path, "kind": kind, "unit": unit, "walked": lo, "failed": hi,
+            "failure": f"{fail['steps']} {fail['failure']}" if fail else "",
+            "walks": [by_m[round(m, 12)] for m, _ in tried], "wall_s": 0.0}
+
+
+def table(gaits: list[str], kinds: list[str], results: dict) -> str:
+    lines = ["| | " + " | ".join(k for k in kinds) + " |", "|---|" + "---|" * len(kinds)]
+    for g in gaits:
+        lines.append(f"| {g} (`{GAITS[g]}`) | " + " | ".join(cell_text(results[(GAITS[g], k)]) for k in kinds) + " |")
+    return "\n".join(lines)
+
+
+def render(csv_path: Path, steps: int, bisections: int) -> str:
+    """The table of an existing largest.csv (every gait and kind it holds, in GAITS / KINDS
+    order), written beside it as largest.md."""
+    with open(csv_path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r["steps"], r["fell"] = int(r["steps"]), r["fell"] == "True"
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["gait"], r["kind"]), []).append(r)
+    gaits = [g for g, path in GAITS.items() if any(p == path for p, _ in groups)]
+    kinds = [k for k in KINDS if any(kk == k for _, kk in groups)]
+    results = {(p, k): result_from_rows(p, k, rs, steps, bisections) for (p, k), rs in groups.items()}
+    text = table(gaits, kinds, results)
+    Path(csv_path).with_name("largest.md").write_text(text + "\n")
+    return text
+
+
 def cell_text(r: dict) -> str:
     """``**0.75 N s** (fails 0.875 N s: 3 slip:toe_left)``; a mass error as the plant's scale (x0.9)."""
     def fmt(m):
@@ -108,7 +153,13 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated, of: {', '.join(KINDS)}")
     ap.add_argument("--bisections", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "bench" / "largest_survived"))
+    ap.add_argument("--render", default=None, metavar="CSV",
+                    help="only write the table of an existing largest.csv (beside it), its searches replayed "
+                         "from the recorded walks (with --steps and --bisections)")
     args = ap.parse_args()
+    if args.render:
+        print(render(Path(args.render), args.steps, args.bisections))
+        return
     gaits = [g.strip() for g in args.gaits.split(",") if g.strip()]
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
     for g in gaits:
@@ -139,10 +190,7 @@ def main() -> None:
         for job in jobs:
             for row in results[job]["walks"]:
                 w.writerow({**row, "kind": job[1]})
-    lines = ["| | " + " | ".join(k for k in kinds) + " |", "|---|" + "---|" * len(kinds)]
-    for g in gaits:
-        lines.append(f"| {g} (`{GAITS[g]}`) | " + " | ".join(cell_text(results[(GAITS[g], k)]) for k in kinds) + " |")
-    text = "\n".join(lines)
+    text = table(gaits, kinds, results)
     (out / "largest.md").write_text(text + "\n")
     print(text)
     walks = sum(len(r["walks"]) for r in results.values())

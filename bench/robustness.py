@@ -49,6 +49,7 @@ GAITS = {
     "kneed": "gaits/kneed.json",
     "kneed robust": "gaits/robust/kneed.json",
     "kneed steep": "gaits/robust/kneed_steep.json",
+    "kneed push-ready": "gaits/robust/kneed_push_ready.json",
     "semi_compass": "gaits/semi_compass.json",
     "semi_compass step": "gaits/robust/semi_compass_step.json",
     "springy_shin": "gaits/springy_shin.json",

@@ -191,7 +191,7 @@ def _cmd_optimize(args) -> int:
                                 straight_clearance=args.straight_clearance,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
-                                touchdown_approach=args.touchdown_approach,
+                                touchdown_approach=args.touchdown_approach, push_ready=args.push_ready,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
@@ -336,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the touch-down steepness holds at every node of this last fraction of the touch-down "
                         "phase too (default %(default)s: at the touch-down only); a toe that meets a raised "
                         "ground early is then already coming down steeply")
+    p.add_argument("--push-ready", type=float, default=None, metavar="MARGIN",
+                   help="at every single-support node a horizontal hip impulse of any size is admissible: a "
+                        "forward one holds the stance toe inside mu (1 - MARGIN), a backward one lifts it "
+                        "(default: off; rigid stance legs only)")
     p.add_argument("--tracking-gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain the gait is to be tracked with (a WBCGains field, as biped track "
                         "--gain), written to the file's tracking_gains; repeatable")

@@ -48,7 +48,8 @@ def register(subparsers) -> None:
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
     p.add_argument("--strict-impacts", action="store_true",
-                   help="an impact that would pull a held toe is a failure (the simulator's rule) instead of releasing it (a hop)")
+                   help="an impact that would pull a held toe, or a held toe's force reaching zero inside a phase, is a "
+                        "failure (the simulator's rule) instead of releasing it (a hop)")
     p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
                    help="m: a toe an impact releases that would rise and slide less than this before landing "
                         "again is held instead, with its small pull (default 1e-6; 0: every such toe hops)")
@@ -107,7 +108,7 @@ def cmd_track(args) -> int:
     if s["instant_support_transfers"]:
         print(f"  {s['instant_support_transfers']} touch-downs released the old toe at once (no double support)")
     if s["hops"] or s["max_held_pull"] > 0:
-        print(f"  {s['hops']} hops (toes an impact released off the ground); held toes pulled up to "
+        print(f"  {s['hops']} hops (held toes let go: by an impact or a zero ground force); held toes pulled up to "
               f"{s['max_held_pull']:.2g} N s at impacts")
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")

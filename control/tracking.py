@@ -248,7 +248,7 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "speed": distance / duration if duration > 0 else 0.0,
         "gait_speed": float(gait.velocity),
         "instant_support_transfers": int(transfers),
-        "hops": sum(1 for e in plant.events if e.kind == "hop"),  # toes an impact released off the ground (PlantOptions.hop_tol)
+        "hops": sum(1 for e in plant.events if e.kind == "hop"),  # held toes let go (impact or zero force)
         "max_held_pull": float(held_pull),
         "max_err_joint": float(np.max(ticks["err_joint"])) if ticks["err_joint"] else None,
         "deadline_misses": int(misses) if opts.realtime else None,

@@ -56,7 +56,7 @@ import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.derivatives import forward_dynamics_derivatives
-from biped.dynamics.impact import impact_map
+from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics
 from biped.robots.mechanisms import Phase, swap_name as _swap
@@ -141,6 +141,14 @@ class TranscriptionOptions:
     # phase, not only at the touch-down (0: only there). A steep end after a shallow descent is not
     # enough on a raised ground: 1 cm up, the toe meets it where it was still moving forward
     touchdown_approach: float = 0.0
+    # friction margin of the push rows (None: off): at every node of a single-support phase a
+    # horizontal hip impulse of either sign has an admissible response whatever its size (it is
+    # linear in the impulse): a forward one holds the stance toe with a ground impulse inside
+    # mu (1 - this), a backward one lifts it (the toe rises when let go). See
+    # :func:`biped.dynamics.impact.push_response`; rigid stance legs only (a free spring passes
+    # no impulse along its shin, so the toe's is nearly horizontal, outside every cone; README,
+    # "Tracking controller")
+    push_ready: float | None = None
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
@@ -184,6 +192,12 @@ class GaitNLP:
             raise ValueError(f"touchdown_approach: a phase fraction in [0, 1), got {frac}")
         if frac > 0.0 and not self.opts.touchdown_steepness > 0.0:
             raise ValueError("touchdown_approach: needs touchdown_steepness > 0 (the steepness it extends)")
+        if self.opts.push_ready is not None:
+            if not 0.0 <= self.opts.push_ready < 1.0:
+                raise ValueError(f"push_ready: a friction margin in [0, 1), got {self.opts.push_ready}")
+            if bm.springs:
+                raise ValueError(f"push_ready: {bm.name}'s stance spring is free, and a free spring passes no "
+                                 "impulse along its shin (the toe's impulse leaves every cone); rigid stance legs only")
         self.data = bm.create_data()
         mech = bm.mechanism
         self.phases: tuple[Phase, ...] = mech.phases
@@ -789,6 +803,17 @@ class GaitNLP:
                 lo_path = np.array([float(self.clearance_floor(ph, i / S)) if nme.startswith("toe_z[") else 0.0
                                     for nme in names])
                 add(names, cols, path, lo_path, np.inf)
+                if self.opts.push_ready is not None and len(cs.contacts) == 1:
+                    toe = cs.contacts[0]
+                    mu_p = bm.friction * (1.0 - self.opts.push_ready)
+
+                    def push_rows(qq, cs=cs, toe=toe, mu_p=mu_p):
+                        r = push_response(bm, self.data, qq, cs, toe)
+                        ax, az = r.held
+                        return np.array([mu_p * az - ax, mu_p * az + ax, -r.free_vz])
+
+                    add([f"push_cone+[{ph.name},{i}].{toe}", f"push_cone-[{ph.name},{i}].{toe}",
+                         f"push_lift[{ph.name},{i}].{toe}"], X[i][:nv], push_rows, 0.0, np.inf)
             # a knee released at the phase start (locked before, free now, at its limit with zero
             # rate) must accelerate into flexion, or it would lock again at once
             q_prev = self.previous(p)

@@ -80,6 +80,40 @@ def impact_map(bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarra
     return ImpactResult(v_plus, impulse, tuple(row_names(cset)), ke0, ke1)
 
 
+@dataclass(frozen=True)
+class PushResponse:
+    """What a horizontal hip impulse does to one held toe, per N s of impulse (+ forward).
+
+    ``held``: the ground impulse on the toe (world x, z; N s per N s) if the toe is held through
+    the push (the plastic impact with the push on base_x, :meth:`biped.dynamics.plant.Plant.push`);
+    ``free_vz``: the toe's vertical velocity change (m/s per N s) if the ground did nothing.
+    Both are linear in the impulse and depend on the configuration only. A forward push is
+    admissible held when ``held`` lies in the friction cone; a backward one then needs the ground
+    to pull (-``held``), so the toe lets go, which is admissible when it rises: ``free_vz <= 0``.
+    """
+
+    held: np.ndarray
+    free_vz: float
+
+    def friction_ratio(self) -> float:
+        """|L_x| / L_z of the forward push's held impulse (inf when it would pull)."""
+        return float(abs(self.held[0]) / self.held[1]) if self.held[1] > 0 else float("inf")
+
+
+def push_response(bm: BipedModel, data: pin.Data, q: np.ndarray, cset: ConstraintSet, toe: str) -> PushResponse:
+    """The response of held ``toe`` (one of ``cset.contacts``) to a unit forward impulse on base_x
+    at configuration q, with ``cset`` (contacts and locks) held: see :class:`PushResponse`."""
+    if toe not in cset.contacts:
+        raise ValueError(f"push_response: {toe} is not held by {cset.contacts}")
+    M = pin.crba(bm.model, data, q)
+    e = np.zeros(bm.nv)
+    e[bm.idx("base_x")] = 1.0
+    dv = np.linalg.solve(M, e)
+    held = impact_map(bm, data, q, dv, cset).toe_impulse(toe).copy()  # runs the kinematics at q
+    Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+    return PushResponse(held, float(Jz @ dv))
+
+
 def touch_down_map(
     bm: BipedModel,
     data: pin.Data,

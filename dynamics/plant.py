@@ -75,7 +75,9 @@ class PlantOptions:
     # impact.release_pulled_toes): it leaves the ground, and lands again by a touch-down of its own
     # (a "hop"; e.g. semi_telescopic's front lower shin at the rear spring's stop strike), or it
     # was about to take off anyway (a kneed touch-down that lifts the old toe: double support
-    # lasts zero time). False = the simulator's rule (an ImpactError, a failure).
+    # lasts zero time). Likewise inside a phase: a held toe whose normal force reaches zero, other
+    # than the phase's own take-off, lets go and hops (e.g. the front toe of a double support after
+    # a forward push). False = the simulator's rule (an ImpactError or ``toe_lift``, a failure).
     release_pulling_toe: bool = True
     # N s: a held toe's impulse (touch-down or stop strike) down to -impulse_tol counts as zero, as
     # in SimOptions (a lower shin's hop the model neglects). Behind a springy leg a touch-down's is
@@ -194,6 +196,7 @@ class Plant:
         self.k = start_phase
         self.held: tuple[str, ...] = ()
         self.airborne: tuple[str, ...] = ()  # toes of the phase's contacts off the ground after a hop (canonical)
+        self._lifted: tuple[str, float, int] | None = None  # the last toe let go inside a phase, when (s), how often then
         self.failed: PlantFlag | None = None
         self.events: list[PlantEvent] = []
         self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
@@ -454,7 +457,9 @@ class Plant:
             if abs(z) > 1e-6:  # the height jumped through zero: the toe met the step's edge, not its top
                 self._fail(f"stub:{self._name(end.target)}", f"{self._name(end.target)} hit the edge of the ground step")
                 return True
-        if hit.kind == "flag":
+        if hit.kind == "flag" and hit.name.startswith("toe_lift:") and self.opts.release_pulling_toe:
+            self._lift(hit.name.split(":", 1)[1], hit.message)
+        elif hit.kind == "flag":
             self._fail_canonical(hit.name, hit.message)
         elif hit.kind == "end":
             self._end_phase()
@@ -476,7 +481,10 @@ class Plant:
 
     def _track_friction(self) -> None:
         mu_ratio = 0.0
+        lifting = self.opts.release_pulling_toe  # a toe whose force pulls lets go next (_lift): no grip demand
         for fx, fz in self._ev.forces.values():
+            if lifting and fz <= 0.0:
+                continue
             r = abs(fx) / fz if fz > 1e-9 else (0.0 if abs(fx) < 1e-9 else math.inf)
             mu_ratio = max(mu_ratio, r)
         end = self.phase.end
@@ -637,6 +645,33 @@ class Plant:
             self._record("take_off", end.target, self.bm.mechanism.phases[(self.k + 1) % len(self.bm.mechanism.phases)].name,
                          [], [], 0.0)
             self._enter_next_phase(self.airborne)
+
+    def _lift(self, toe: str, message: str) -> None:
+        """A held toe (canonical) whose ground force reached zero inside a phase, not the phase's
+        own take-off: contacts are unilateral, so it lets go, at rest, and is airborne until it
+        lands (a "hop"). It must rise: let go, its vertical acceleration (the phase's mode without
+        it) is >= -1e-6 m/s^2 (~0 where its force crossed zero smoothly, > 0 where a torque step
+        made it pull), else ``toe_lift``; so does a toe let go three times at the same instant (it
+        lands again at once; once may be a substep too short to see it rise)."""
+        bm, n = self.bm, self._n
+        q, v = self._x[:n], self._x[n: 2 * n]
+        free = ConstraintSet(tuple(c for c in self._mode.contacts if c != toe), self._mode.locked)
+        tau = self._tau * self._mask
+        tau[self._ix] += self.hip_force  # a push over a duration acts on the released robot too
+        qdd = forward_dynamics(bm, self.data, q, v, tau, free).qdd
+        pin.forwardKinematics(bm.model, self.data, q, v, qdd)
+        pin.updateFramePlacements(bm.model, self.data)
+        acc_z = pin.getFrameClassicalAcceleration(bm.model, self.data, bm.toe_frame[toe],
+                                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear[2]
+        last, t0, count = self._lifted or ("", -math.inf, 0)
+        count = count + 1 if last == toe and self.t - t0 <= 10 * self.opts.event_tol else 1
+        if acc_z < -1e-6 or count >= 3:
+            why = f"let go it would go down ({acc_z:.3g} m/s^2)" if acc_z < -1e-6 else "let go it lands at once"
+            self._fail_canonical(f"toe_lift:{toe}", f"{message}, and {why}: it does not rise")
+            return
+        self._lifted = (toe, self.t, count)
+        self._hop((toe,))
+        self._set_mode()
 
     def _land(self, toe: str) -> None:
         """An airborne toe (canonical) reaches the ground again: a plastic touch-down onto the

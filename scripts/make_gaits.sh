@@ -13,6 +13,15 @@ biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-
 biped optimize --mechanism kneed --impulse-margin 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
     --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --tracking-gain phase_variable=time \
     --out gaits/robust/kneed_steep.json
+# the push-ready kneed variant: at every single-support node a horizontal hip impulse of either
+# sign is admissible (a forward one holds the stance toe inside 0.95 mu, a backward one lifts it),
+# from the robust one (COT 0.1455) ...
+biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --push-ready 0.05 \
+    --warm-start gaits/robust/kneed.json --out gaits/seeds/kneed_push_ready.json
+# ... then touching down with -v_z >= 0.5 |v_x| (README, "Tracking controller": the whole bar; COT 0.2001)
+biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --push-ready 0.05 \
+    --touchdown-steepness 0.5 --warm-start gaits/seeds/kneed_push_ready.json --stages min_cot,refine \
+    --stage-substeps refine=16 --out gaits/robust/kneed_push_ready.json
 biped optimize --mechanism semi_compass
 # the step-ready semi_compass variant, from it: the swing toe stays >= 1 cm up from the middle of
 # the kneed swing into the straight swing (no dip at the knee lock) and touches down steeply

@@ -100,6 +100,7 @@ REPLAY_DRIFT = {"springy_shin": (3e-3, 1.5e-2, 2e-2)}
 # every committed gait file: the optimum of each mechanism, and the robust variants
 GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/robust/kneed.json"),
                                                              ("kneed", "gaits/robust/kneed_steep.json"),
+                                                             ("kneed", "gaits/robust/kneed_push_ready.json"),
                                                              ("springy_shin", "gaits/robust/springy_shin.json"),
                                                              ("springy_shin", "gaits/robust/springy_shin_step.json"),
                                                              ("semi_compass", "gaits/robust/semi_compass_step.json")]

@@ -312,3 +312,77 @@ def test_release_pulled_toes_solves_the_unilateral_impact(mech, impulse_tol):
     # the strict map of the same set is an error, as before
     with pytest.raises(ImpactError, match="pulling"):
         lock_map(bm, data, q, v, both, phase.end.target)
+
+
+@pytest.mark.parametrize("mech", ["kneed", "semi_compass"])
+def test_push_response_is_the_held_push_per_newton_second_by_an_independent_derivation(mech):
+    """The held impulse is the Schur-complement solution -(J M^-1 J^T)^-1 J M^-1 e_x (not the
+    KKT solve the map uses), restricted to the toe's rows, and the free toe's vertical velocity is
+    Pinocchio's frame velocity at v = M^-1 e_x; the plant's push of P N s puts P times the held
+    impulse on the toe."""
+    from states import single_support_state
+
+    from biped.dynamics.impact import push_response
+    from biped.dynamics.plant import Plant
+
+    bm = model(mech)
+    cset = bm.mechanism.phases[0].constraints
+    q, v = single_support_state(bm, cset)
+    data = bm.create_data()
+    r = push_response(bm, data, q, cset, "toe_left")
+    M = pin.crba(bm.model, data, q)
+    e = np.zeros(bm.nv)
+    e[bm.idx("base_x")] = 1.0
+    J = jacobian_at(bm, data, q, cset)
+    Minv_e = np.linalg.solve(M, e)
+    lam = -np.linalg.solve(J @ np.linalg.solve(M, J.T), J @ Minv_e)
+    rows = row_names(cset)
+    i = rows.index("toe_left.x")
+    assert r.held == pytest.approx(lam[i: i + 2], abs=1e-12)
+    pin.forwardKinematics(bm.model, data, q, Minv_e)
+    pin.updateFramePlacements(bm.model, data)
+    vel = pin.getFrameVelocity(bm.model, data, bm.toe_frame["toe_left"], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    assert r.free_vz == pytest.approx(vel.linear[2], abs=1e-12)
+    plant = Plant(bm, q, v)
+    ev = plant.push(0.3)
+    if r.held[1] > 0 and r.friction_ratio() <= bm.friction:
+        assert plant.failed is None
+        assert ev.impulse[i: i + 2] == pytest.approx(0.3 * r.held, abs=1e-12)
+    with pytest.raises(ValueError, match="toe_right"):
+        push_response(bm, data, q, cset, "toe_right")
+
+
+def test_push_response_predicts_the_plants_verdict_on_impulsive_pushes_through_a_stance():
+    """On single-support samples of two committed kneed gaits, the configuration-only response
+    says what the plant's push of +-0.5 N s does: a forward push holds the toe iff its held impulse
+    is inside the cone (else ``push_slip``), and a backward one (which would pull) hops iff the
+    free toe rises (else the release drives it into the ground: ``push``). The robust gait is
+    push-ready through its stance; the step-robust one is not past its first tenth."""
+    from pathlib import Path
+
+    from biped.control.gaitfile import read_gait
+    from biped.dynamics.impact import push_response
+    from biped.dynamics.plant import Plant
+
+    root = Path(__file__).resolve().parents[1] / "gaits" / "robust"
+    bm = model("kneed")
+    data = bm.create_data()
+    seen = set()
+    for name in ("kneed.json", "kneed_steep.json"):
+        ph = read_gait(root / name).phases[0]
+        assert ph.name == "single_support" and ph.contacts == ("toe_left",)
+        cset = bm.mechanism.phases[0].constraints
+        for k in np.linspace(5, len(ph.t) - 40, 8).astype(int):
+            q, v = ph.q[k], ph.v[k]
+            r = push_response(bm, data, q, cset, "toe_left")
+            assert r.held[1] > 0  # a forward push loads a stance toe below the hip
+            fwd = Plant(bm, q, v)
+            fwd.push(0.5)
+            holds = r.friction_ratio() <= bm.friction
+            assert (fwd.failed is None) == holds and (holds or fwd.failed.name == "push_slip")
+            back = Plant(bm, q, v)
+            back.push(-0.5)
+            lifts = r.free_vz <= 0.0
+            assert (back.failed is None) == lifts and (lifts or back.failed.name == "push")
+            seen.add((name, holds, lifts))
+    assert ("kneed.json", True, True) in seen and ("kneed_steep.json", False, False) in seen

@@ -48,3 +48,30 @@ def test_the_search_never_reports_a_magnitude_above_a_tried_failure(bench):
     assert (walked, failed) == (2.75, 3.0)
     assert outcome(walked) and not outcome(failed) and (failed, False) in tried
     assert all(ok for m, ok in tried if m <= walked) and not outcome(1.3)
+
+
+def test_a_table_is_re_derived_from_the_recorded_walks(bench, tmp_path):
+    """``--render``: each (gait, kind) search is replayed from its CSV rows, so the table of a
+    merged CSV is the one the searches would print: here a push survived up to 1.3 N s (walks
+    recorded as the search made them) gives the same result as the live search; a CSV missing a
+    walk the replay needs is an error naming it."""
+    import csv
+
+    kind = "push + / 50 ms"
+    unit, bar, cap, _, _ = bench.KINDS[kind]
+    live = bench.search(lambda m: m <= 1.3, bar, cap, 3)
+    rows = [{"gait": "gaits/kneed.json", "kind": kind, "magnitude": m, "steps": 20 if ok else 3, "fell": not ok,
+             "failure": "" if ok else "slip:toe_left", "cot": 0.1, "power_ratio": 1.0, "max_friction_ratio": 0.5,
+             "hops": 0, "wall_s": 1.0} for m, ok in live[2]]
+    path = tmp_path / "largest.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    text = bench.render(path, 20, 3)
+    assert (tmp_path / "largest.md").read_text() == text + "\n"
+    r = bench.result_from_rows("gaits/kneed.json", kind, [dict(x) for x in rows], 20, 3)
+    assert (r["walked"], r["failed"]) == live[:2] and r["failure"] == "3 slip:toe_left"
+    assert bench.cell_text(r) in text
+    with pytest.raises(ValueError, match="no recorded walk"):
+        bench.result_from_rows("gaits/kneed.json", kind, rows[:-1], 20, 3)

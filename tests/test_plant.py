@@ -287,3 +287,43 @@ def test_a_bad_hop_tolerance_is_a_clear_error(bad):
     bm, q, v = _hop_strike()
     with pytest.raises(ValueError, match="hop_tol"):
         Plant(bm, q, v, PlantOptions(hop_tol=bad), start_phase=2)
+
+
+def test_a_toe_whose_force_reaches_zero_inside_a_phase_lets_go_and_rises():
+    """Unilateral contact inside a phase: the robust kneed gait's stance toe, under a knee torque
+    raised tick by tick, would need a pulling force at the tick the strict plant fails it
+    (``toe_lift``); the unilateral plant instead lets it go there, in the same state (no velocity
+    jump, no impulse: a lift is not an impact) and it rises, airborne, with no ground force. A
+    lift from which the toe does not rise (it would land at once) still fails ``toe_lift``."""
+    bm = model("kneed")
+    ph = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed.json").phases[0]
+    q, v = ph.q[172], ph.v[172]
+    ik = bm.idx("knee_left")
+
+    def run(opts, ticks, last=DT):
+        p = Plant(bm, q, v, opts)
+        for k in range(ticks):
+            tau = ph.tau[172].copy()
+            tau[ik] += 0.5 * min(k, 7)
+            p.advance(tau, DT if k < ticks - 1 else last)
+            if p.failed:
+                break
+        return p
+
+    strict = run(PlantOptions(release_pulling_toe=False), 30)
+    assert strict.failed is not None and strict.failed.name == "toe_lift:toe_left"
+    t_lift = strict.failed.t
+    p = run(PlantOptions(), 1 + round(t_lift / DT), last=1e-4)  # one plant step past the lift
+    hop = [e for e in p.events if e.kind == "hop"]
+    assert p.failed is None and len(hop) == 1 and hop[0].target == "toe_left"
+    assert hop[0].t == pytest.approx(t_lift, abs=1e-12)
+    assert len(hop[0].impulse) == 0 and hop[0].energy_loss == 0.0  # not an impact: v unchanged
+    p = run(PlantOptions(), 1 + round(t_lift / DT) + 5)
+    assert p.failed is None and p.airborne == ("toe_left",) and "toe_left" not in p.toe_forces()
+    assert bm.toe_position(bm.create_data(), p.q, "toe_left")[1] > 0.0
+
+    mid = ph.tau[172].copy()
+    mid[bm.idx("hip_left")] += 8.0  # a stance toe that, let go, would go down: it lands at once
+    p = Plant(bm, q, v)
+    p.advance(mid, DT)
+    assert p.failed is not None and p.failed.name == "toe_lift:toe_left" and "does not rise" in p.failed.message

@@ -185,6 +185,25 @@ def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
     assert s["distance"] > 2.0  # m: past the edge, both feet on the raised ground
 
 
+def test_the_push_ready_kneed_gait_lets_its_front_toe_go_after_a_forward_push():
+    """gaits/robust/kneed_push_ready.json after +0.5 N s at 1.0 s: at the next touch-down the
+    faster robot's new front toe would need a pulling force at once; the plant lets it go (a hop
+    at the touch-down, no impulse), it lands 0.5 ms later and the walk goes on. With the
+    simulator's strict rule (a pull inside a phase is ``toe_lift``) it ends there."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_push_ready.json")
+    push = Disturbances(push_time=1.0, push_impulse=0.5)
+    run = run_tracking(gait, TrackOptions(steps=5), push)
+    s = run["summary"]
+    assert s["steps_completed"] == 5 and not s["fell"], s["failure"]
+    kinds = [(e["kind"], e["target"]) for e in run["events"] if 1.0 < e["t"] < 1.2]
+    i = kinds.index(("touch_down", "toe_left"))
+    assert kinds[i + 1: i + 3] == [("hop", "toe_left"), ("land", "toe_left")]
+    strict = run_tracking(gait, TrackOptions(steps=5, release_pulling_toe=False), push)["summary"]
+    assert strict["fell"] and strict["failure"]["name"] == "toe_lift:toe_left"
+
+
 def test_semi_telescopic_walks_a_10_percent_heavier_plant_holding_the_front_toe_through_the_rear_strike():
     """On a 10 % heavier plant the rear spring's stop strike pulls the front toe (behind its own
     free spring) by ~2e-4 N s, past the plant's impulse_tol, at every step. Released, its lower

@@ -626,3 +626,36 @@ def test_straight_clearance_keeps_the_swing_toe_up_through_the_knee_lock_only_wh
     # the kneed mechanisms' swing (no straight swing follows) keeps its bump
     kn = GaitNLP(load_model("kneed"), dataclasses.replace(OPTS, segments=2, straight_clearance=0.01))
     assert np.allclose(kn.clearance_floor(kn.phases[0], s), 0.015 * (4 * s * (1 - s)) ** 2)
+
+
+def test_push_ready_rows_hold_the_push_response_at_every_single_support_node_only_when_asked():
+    """``push_ready`` m adds, at every node of each single-support phase, mu (1 - m) L_z -+ L_x >= 0
+    on the stance toe's held impulse per N s of forward hip impulse and -v_z >= 0 on the free
+    toe's response (:func:`~biped.dynamics.impact.push_response`); none in double support. A
+    springy mechanism, or a margin outside [0, 1), is an error naming the field."""
+    from biped.dynamics.impact import push_response
+
+    bm = load_model("semi_compass")
+    base = dataclasses.replace(OPTS, segments=3)
+    off = GaitNLP(bm, base)
+    assert not any(n.startswith("push_") for n in off.row_names)
+    nlp = GaitNLP(bm, dataclasses.replace(base, push_ready=0.1))
+    added = [n for n in nlp.row_names if n.startswith("push_")]
+    single = [p for p, ph in enumerate(nlp.phases) if len(ph.contacts) == 1 and not nlp.instant[p]]
+    assert single and len(added) == 3 * 4 * len(single) and nlp.m == off.m + len(added)
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    c = nlp.constraints(z)
+    data = bm.create_data()
+    mu = bm.friction * 0.9
+    for p in single:
+        ph = nlp.phases[p]
+        toe = ph.contacts[0]
+        for i in range(4):
+            r = push_response(bm, data, z[nlp.X_idx[p][i]][: bm.nv], ph.constraints, toe)
+            got = [c[nlp.row_names.index(f"{kind}[{ph.name},{i}].{toe}")] for kind in ("push_cone+", "push_cone-", "push_lift")]
+            assert got == pytest.approx([mu * r.held[1] - r.held[0], mu * r.held[1] + r.held[0], -r.free_vz], abs=1e-12)
+    for bad, match in ((dataclasses.replace(base, push_ready=1.0), "push_ready"),):
+        with pytest.raises(ValueError, match=match):
+            GaitNLP(bm, bad)
+    with pytest.raises(ValueError, match="push_ready.*spring"):
+        GaitNLP(load_model("springy_shin"), dataclasses.replace(base, push_ready=0.1))
