@@ -393,11 +393,15 @@ class Plant:
         """Step length s in [0, h] at which guard i reaches zero (Illinois regula falsi)."""
         a = 0.0
         if g0 <= 0.0:
-            if self._guards[i].kind != "land":
+            kind = self._guards[i].kind
+            if kind == "flag" or (kind != "land" and g0 < -_ENTRY_TOL):
                 return 0.0
             # a toe that just hopped starts on the ground (z = 0) and rises for a few microseconds
             # before its spring presses it down again: its landing is the return through zero
-            # after the first sample above it (none: it never rose, it lands at once)
+            # after the first sample above it (none: it never rose, it lands at once). The same
+            # for a joint that starts a phase on its stop moving off it, which its acceleration
+            # brings back within the step (a shin at its stop in the air, jerked by a touch-down):
+            # it strikes when it returns, not at once, moving out of the stop
             for k in range(1, 40):
                 a = h * 0.5 ** k
                 g0 = self._guard_at(x0, k1, a, i)

@@ -159,16 +159,24 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     """gaits/robust/springy_shin.json keeps a grounded spring 1 cm from its stop (--spring-margin
     0.01): on a 10 % lighter plant its stance spring no longer extends to the stop, which the
     committed min-COT gait's does in its first step: the strike lifts the toe (a hop), which is
-    still in the air when the swing toe touches down, and the double support's rear stop strike
-    fails (the rear shin, at its stop, is already leaving it: ``impact:joint_stop``)."""
+    still in the air when the swing toe touches down. That touch-down jerks the airborne rear
+    shin off its stop (1.8e-4 m/s) and its acceleration brings it back: it strikes ~70 us later,
+    pushing into the stop (before, it was struck at once, moving out of it, ``impact:joint_stop``),
+    and the walk goes on into the next step, where it slips."""
     from biped.control.tracking import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
     light = Disturbances(mass_scale=0.9)
     s = run_tracking(read_gait(root / "robust" / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
-    s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)["summary"]
-    assert s["fell"] and s["hops"] >= 1 and s["failure"]["name"] == "impact:joint_stop", s["failure"]
+    run = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)
+    s, ev = run["summary"], run["events"]
+    assert s["fell"] and s["hops"] >= 1 and s["steps_completed"] == 1 and s["failure"]["name"].startswith("slip:")
+    hop = next(k for k, e in enumerate(ev) if e["kind"] == "hop")
+    td, stop = ev[hop + 1], ev[hop + 2]
+    assert td["kind"] == "touch_down" and stop["kind"] == "joint_stop" and 1e-5 < stop["t"] - td["t"] < 1e-3
+    lock = dict(zip(stop["rows"], stop["impulse"]))[stop["target"]]
+    assert lock >= 0.0  # it strikes pushing into its stop
 
 
 def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
