@@ -386,3 +386,25 @@ def test_push_response_predicts_the_plants_verdict_on_impulsive_pushes_through_a
             assert (back.failed is None) == lifts and (lifts or back.failed.name == "push")
             seen.add((name, holds, lifts))
     assert ("kneed.json", True, True) in seen and ("kneed_steep.json", False, False) in seen
+
+
+def test_the_committed_push_ready_gait_is_push_ready_at_every_single_support_sample():
+    """gaits/robust/kneed_push_ready.json (``--push-ready 0.05``: the rows hold at the nodes
+    inside 0.95 mu) stays push-ready between the nodes too: at every 1 ms sample of its single
+    support a forward hip impulse is held inside the plant's cone mu and a backward one lifts the
+    toe (the free toe rises)."""
+    from pathlib import Path
+
+    from biped.control.gaitfile import read_gait
+    from biped.dynamics.impact import push_response
+
+    bm = model("kneed")
+    data = bm.create_data()
+    g = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_push_ready.json")
+    assert g.extra["options"]["push_ready"] == 0.05
+    ph = g.phases[0]
+    cset = bm.mechanism.phases[0].constraints
+    assert ph.contacts == cset.contacts == ("toe_left",) and len(ph.q) > 200
+    for q in ph.q:
+        r = push_response(bm, data, q, cset, "toe_left")
+        assert r.friction_ratio() < bm.friction and r.free_vz < 0.0
