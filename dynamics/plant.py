@@ -559,19 +559,24 @@ class Plant:
             return held(), ()
         return res, hopped
 
+    def _released_toe_motion(self, q: np.ndarray, v: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...],
+                             tau: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(velocity, classical acceleration) of each of ``toes`` (world x, y, z; m/s, m/s^2) at
+        (q, v) under the generalized force ``tau``, in the mode ``cset`` without those toes."""
+        bm, model, data = self.bm, self.bm.model, self.data
+        free = ConstraintSet(tuple(c for c in cset.contacts if c not in toes), cset.locked)
+        qdd = forward_dynamics(bm, data, q, v, tau, free).qdd
+        pin.forwardKinematics(model, data, q, v, qdd)
+        pin.updateFramePlacements(model, data)
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        return [(np.array(pin.getFrameVelocity(model, data, bm.toe_frame[t], frame).linear),
+                 np.array(pin.getFrameClassicalAcceleration(model, data, bm.toe_frame[t], frame).linear)) for t in toes]
+
     def _negligible_hop(self, q: np.ndarray, v_plus: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...]) -> bool:
         """Whether each toe an impact released (canonical) would rise and slide less than
         ``PlantOptions.hop_tol`` (m) before it lands again: its ballistic flight from the post-impact
         velocity ``v_plus`` and the acceleration of the mode ``cset`` without those toes."""
-        bm, model, data = self.bm, self.bm.model, self.data
-        free = ConstraintSet(tuple(c for c in cset.contacts if c not in toes), cset.locked)
-        qdd = forward_dynamics(bm, data, q, v_plus, self._tau * self._mask, free).qdd
-        pin.forwardKinematics(model, data, q, v_plus, qdd)
-        pin.updateFramePlacements(model, data)
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for toe in toes:
-            vel = pin.getFrameVelocity(model, data, bm.toe_frame[toe], frame).linear
-            acc = pin.getFrameClassicalAcceleration(model, data, bm.toe_frame[toe], frame).linear
+        for vel, acc in self._released_toe_motion(q, v_plus, cset, toes, self._tau * self._mask):
             if acc[2] >= 0.0:
                 return False  # nothing brings it down
             t_flight = 2.0 * max(vel[2], 0.0) / -acc[2]
@@ -657,16 +662,10 @@ class Plant:
         it) is >= -1e-6 m/s^2 (~0 where its force crossed zero smoothly, > 0 where a torque step
         made it pull), else ``toe_lift``; so does a toe let go three times at the same instant (it
         lands again at once; once may be a substep too short to see it rise)."""
-        bm, n = self.bm, self._n
-        q, v = self._x[:n], self._x[n: 2 * n]
-        free = ConstraintSet(tuple(c for c in self._mode.contacts if c != toe), self._mode.locked)
+        n = self._n
         tau = self._tau * self._mask
         tau[self._ix] += self.hip_force  # a push over a duration acts on the released robot too
-        qdd = forward_dynamics(bm, self.data, q, v, tau, free).qdd
-        pin.forwardKinematics(bm.model, self.data, q, v, qdd)
-        pin.updateFramePlacements(bm.model, self.data)
-        acc_z = pin.getFrameClassicalAcceleration(bm.model, self.data, bm.toe_frame[toe],
-                                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear[2]
+        acc_z = float(self._released_toe_motion(self._x[:n], self._x[n: 2 * n], self._mode, (toe,), tau)[0][1][2])
         last, t0, count = self._lifted or ("", -math.inf, 0)
         count = count + 1 if last == toe and self.t - t0 <= 10 * self.opts.event_tol else 1
         if acc_z < -1e-6 or count >= 3:
