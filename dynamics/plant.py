@@ -353,9 +353,7 @@ class Plant:
         """(xdot, guard evaluation) at the augmented state x under the held torque."""
         bm, n = self.bm, self._n
         q, v = x[:n], x[n: 2 * n]
-        tau = self._tau * self._mask
-        if self.hip_force:
-            tau[self._ix] += self.hip_force  # a generalized force on base_x, not motor work
+        tau = self._held_force()  # the hip force is a generalized force on base_x, not motor work
         acc = forward_dynamics(bm, self.data, q, v, tau, self._mode)
         if self._mode.rows == 0:  # no constraint: the dynamics did not place the frames
             pin.framesForwardKinematics(bm.model, self.data, q)
@@ -559,6 +557,14 @@ class Plant:
             return held(), ()
         return res, hopped
 
+    def _held_force(self) -> np.ndarray:
+        """The generalized force the dynamics sees now: the held torque on the mode's motors and a
+        push's hip force (N m, N), as in :meth:`_evaluate`."""
+        tau = self._tau * self._mask
+        if self.hip_force:
+            tau[self._ix] += self.hip_force
+        return tau
+
     def _released_toe_motion(self, q: np.ndarray, v: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...],
                              tau: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(velocity, classical acceleration) of each of ``toes`` (world x, y, z; m/s, m/s^2) at
@@ -576,7 +582,7 @@ class Plant:
         """Whether each toe an impact released (canonical) would rise and slide less than
         ``PlantOptions.hop_tol`` (m) before it lands again: its ballistic flight from the post-impact
         velocity ``v_plus`` and the acceleration of the mode ``cset`` without those toes."""
-        for vel, acc in self._released_toe_motion(q, v_plus, cset, toes, self._tau * self._mask):
+        for vel, acc in self._released_toe_motion(q, v_plus, cset, toes, self._held_force()):
             if acc[2] >= 0.0:
                 return False  # nothing brings it down
             t_flight = 2.0 * max(vel[2], 0.0) / -acc[2]
@@ -663,9 +669,8 @@ class Plant:
         made it pull), else ``toe_lift``; so does a toe let go three times at the same instant (it
         lands again at once; once may be a substep too short to see it rise)."""
         n = self._n
-        tau = self._tau * self._mask
-        tau[self._ix] += self.hip_force  # a push over a duration acts on the released robot too
-        acc_z = float(self._released_toe_motion(self._x[:n], self._x[n: 2 * n], self._mode, (toe,), tau)[0][1][2])
+        motion = self._released_toe_motion(self._x[:n], self._x[n: 2 * n], self._mode, (toe,), self._held_force())
+        acc_z = float(motion[0][1][2])
         last, t0, count = self._lifted or ("", -math.inf, 0)
         count = count + 1 if last == toe and self.t - t0 <= 10 * self.opts.event_tol else 1
         if acc_z < -1e-6 or count >= 3:
