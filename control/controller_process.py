@@ -68,8 +68,8 @@ class _Layout:
         self.q, self.v = take(nv), take(nv)
         self.contacts, self.latched = take(n_toes), take(n_joints)
         self.tau = take(nv)
-        # k, step, ok, status, update_us, solve_us, iterations, margins, tick_us, n_forces
-        self.scalars = take(10)
+        # k, step, ok, status, update_us, solve_us, iterations, margins, tick_us, n_forces, mass_scale
+        self.scalars = take(11)
         self.q_ref = take(nv)
         self.forces = take(n_forces)
         self.size = o
@@ -128,12 +128,13 @@ def _child_main() -> None:
             info = ctrl.info
             nf = len(info.forces)
             buf[L.scalars] = (info.k, info.step, info.ok, status_code[info.status], info.update_us, info.solve_us,
-                              info.iterations, info.margins, (t1 - t0) * 1e6, nf)
+                              info.iterations, info.margins, (t1 - t0) * 1e6, nf, info.mass_scale)
             buf[L.q_ref] = info.q_ref
             buf[L.forces.start: L.forces.start + nf] = info.forces
             buf[L.seq_out] = seq
         _send(out, "done", {"failures": ctrl.failures, "statuses": dict(ctrl.statuses),
-                            "transitions": list(ctrl.tracker.transitions)})
+                            "transitions": list(ctrl.tracker.transitions),
+                            "mass_scale": ctrl.mass_scale})
     except Exception as exc:  # report it: the parent raises ControllerProcessError, never hangs
         _send(out, "error", f"{type(exc).__name__}: {exc}")
     finally:
@@ -172,6 +173,7 @@ class ControllerProcess:
         self.last_tick_us = float("nan")  # compute time measured in the child, us
         self.last_roundtrip_us = float("nan")  # the parent's wait for the torque, us
         self.failures, self.statuses, self.transitions = 0, {}, []
+        self.mass_scale = 1.0  # the child controller's mass-scale estimate, fetched at close
         self._closed = False
         self._expect("ready")
 
@@ -242,10 +244,11 @@ class ControllerProcess:
                     self._abort(f"the controller process did not answer tick {int(seq)} within {self.timeout} s")
         self.last_roundtrip_us = (time.perf_counter() - t_in) * 1e6
         s = buf[L.scalars]
-        k, step, ok, code, upd, solve, it, margins, tick_us, nf = s
+        k, step, ok, code, upd, solve, it, margins, tick_us, nf, mass = s
         self.last_tick_us = float(tick_us)
         self.info = TickInfo(int(k), int(step), bool(ok), STATUSES[int(code)], float(upd), float(solve), int(it),
-                             buf[L.q_ref].copy(), buf[L.forces.start: L.forces.start + int(nf)].copy(), int(margins))
+                             buf[L.q_ref].copy(), buf[L.forces.start: L.forces.start + int(nf)].copy(), int(margins),
+                             float(mass))
         return buf[L.tau].copy()
 
     def __call__(self, meas) -> np.ndarray:
@@ -260,6 +263,7 @@ class ControllerProcess:
         out = self._expect("done")
         self.failures, self.statuses = int(out["failures"]), dict(out["statuses"])
         self.transitions = list(out["transitions"])
+        self.mass_scale = float(out["mass_scale"])
         self._proc.wait(5.0)
         self._proc.stdout.close()
         self._closed = True

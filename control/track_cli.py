@@ -87,6 +87,9 @@ def cmd_track(args) -> int:
     if file_gains:
         print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in file_gains.items())
               + (f" (--gain: {', '.join(args.gain)})" if args.gain else ""), flush=True)
+    if gait.springs and {float(sp["stiffness"]) for sp in gait.springs} != {params.springy_shin.stiffness}:
+        print(f"  the file's springs: k = {gait.springs[0]['stiffness']:g} N/m (the parameters' "
+              f"{params.springy_shin.stiffness:g} N/m): the robot walked is the file's", flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
     wall = time.perf_counter() - wall

@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from biped.control.controller_process import ControllerProcess
-from biped.control.gaitfile import Gait, tracking_gains
+from biped.control.gaitfile import Gait, GaitFileError, tracking_gains
 from biped.control.reference import GaitReference
 from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
@@ -79,6 +79,22 @@ def push_force(dist: Disturbances, t: float, dt: float) -> float:
     return dist.push_impulse / (round(dist.push_duration / dt) * dt) if inside else 0.0
 
 
+def _params_for_gait(gait: Gait, params: RobotParams) -> RobotParams:
+    """The robot the gait was optimized for: ``params`` with the file's spring stiffness (N/m; a
+    co-optimized k is a robot with that spring, for the controller's model and the plant alike).
+    :class:`GaitFileError`, naming the field, when the file's springs differ in anything else."""
+    from biped.control.gaitfile import file_stiffness, spring_mismatch
+    from biped.control.study import with_stiffness
+
+    if not gait.springs:
+        return params
+    out = with_stiffness(params, file_stiffness(gait))
+    bad = spring_mismatch(load_model(gait.mechanism, out), gait)
+    if bad is not None:
+        raise GaitFileError(bad)
+    return out
+
+
 def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: Disturbances | None = None,
                  params: RobotParams | None = None, progress: Callable[[str], None] | None = None) -> dict:
     """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
@@ -92,7 +108,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         raise ValueError(f"push duration must be 0 (an impulse) or at least one tick, got {dist.push_duration} s")
     if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
         raise ValueError("noise must be >= 0")
-    params = params if params is not None else load_params()
+    params = _params_for_gait(gait, params if params is not None else load_params())
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
@@ -133,7 +149,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
     toes = list(bm.toe_frame)
     remote = isinstance(ctrl, ControllerProcess)
     ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "tick_roundtrip_us", "qp_update_us", "qp_solve_us",
-                                              "qp_iter", "qp_ok", "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
+                                              "qp_iter", "mass_scale", "qp_ok", "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
                                               "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
@@ -175,6 +191,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         ticks["qp_update_us"].append(info.update_us)
         ticks["qp_solve_us"].append(info.solve_us)
         ticks["qp_iter"].append(info.iterations)
+        ticks["mass_scale"].append(info.mass_scale)
         ticks["qp_ok"].append(info.ok)
         ticks["phase"].append(info.k)
         ticks["step"].append(info.step)
@@ -254,6 +271,10 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "deadline_misses": int(misses) if opts.realtime else None,
         "plant_overruns": int(overruns) if opts.realtime else None,
         "plant_mass": float(pbm.total_mass),
+        # N/m, the springs the walk had (the file's: a co-optimized k is the robot's); None: no springs
+        "spring_stiffness": float(bm.springs[0].stiffness) if bm.springs else None,
+        # the plant's mass scale the controller estimated by the end (WBCGains.mass_rate; None: off)
+        "mass_scale_estimate": float(ctrl.mass_scale) if opts.gains.mass_rate else None,
     }
     return {
         "schema": SCHEMA,

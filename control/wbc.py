@@ -41,6 +41,7 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg.lapack import dgesv as _dgesv  # LAPACK directly: numpy's solve costs ~10 us more per call
 
+from biped.control.mass_estimate import MassScaleEstimator
 from biped.control.reference import GaitReference, PhaseTracker
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian
 from biped.dynamics.impact import impact_map
@@ -99,6 +100,10 @@ class WBCGains:
     # phase's contacts whatever the switches say; the robust kneed gait's -0.5 N s hop then lands
     # sliding, README "Tracking controller")
     landing_rate: float = 100.0
+    # 1/s: the controller estimates the plant's mass scale online from each single-support tick's
+    # measured velocity change (control/mass_estimate.py, forgetting time constant 1 / rate) and
+    # scales its model's M and h by it. 0: off (the model's masses as they are)
+    mass_rate: float = 0.0
 
 
 @dataclass
@@ -115,6 +120,7 @@ class TickInfo:
     q_ref: np.ndarray  # canonical reference with the stance-toe offset applied
     forces: np.ndarray  # QP constraint forces of the mode (N, N m); empty on a fallback
     margins: int = 3  # margins the solution kept: 3 all, 2 not the impulse cone, 1 nor the next mode's cone, 0 none
+    mass_scale: float = 1.0  # the plant's mass scale the model used (WBCGains.mass_rate; 1 when off)
 
 
 def held_force_map(M: np.ndarray, J: np.ndarray, gamma: np.ndarray, rhs: np.ndarray,
@@ -379,6 +385,17 @@ class WholeBodyController:
         self.control_dt = float(control_dt)  # s, the tick: the torque is held that long
         self.data2 = bm.create_data()  # for the post-event dynamics
         self._prev: tuple | None = None  # (mode, step, tau_m, f) of the last solved tick
+        rate = float(self.gains.mass_rate)
+        if not (math.isfinite(rate) and rate >= 0.0):
+            raise ValueError(f"mass_rate must be a finite rate >= 0 (1/s), got {self.gains.mass_rate}")
+        self._mass = MassScaleEstimator(self.ix, self.iz, rate, self.control_dt) if rate else None
+        self._mass_free: dict[_ModeQP, np.ndarray] = {}  # per mode: the free joints (not the base, not locked)
+        self._mass_tick: tuple | None = None  # the last solved tick's nominal M, h and canonical v
+
+    @property
+    def mass_scale(self) -> float:
+        """The plant's mass scale the controller's model uses (1 without ``mass_rate``)."""
+        return self._mass.s if self._mass is not None else 1.0
 
     @property
     def transitions(self) -> list[tuple[float, int, str, str]]:
@@ -392,6 +409,9 @@ class WholeBodyController:
         t_in = time.perf_counter()
         tr = self.tracker
         tr.update(t, contacts, latched)
+        est = self._mass
+        if est is not None:
+            est.update((tr.k, tr.step, contacts, latched), v[self.P] if tr.step % 2 else v)
         out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
         if self._nearly_unloaded(tr) and self.info.status != NON_FINITE_MEASUREMENT:
             # the unloading toe is (nearly) unloaded, or cannot stay in the cone through the tick while
@@ -407,7 +427,29 @@ class WholeBodyController:
                 break
             self._uncount(self.info.status)
             out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
+        if est is not None:
+            self._hold_mass_tick(est, (tr.k, tr.step, contacts, latched), out)
         return out
+
+    def _hold_mass_tick(self, est: MassScaleEstimator, key: tuple, out: np.ndarray) -> None:
+        """Give the estimator this tick's regressor, if the tick is a solved single support."""
+        tick, self._mass_tick = self._mass_tick, None
+        if not self.info.ok or tick is None:
+            est.drop()
+            return
+        mode, M, h, v, qdd = tick
+        if mode.nc != 1 or mode.airborne:
+            est.drop()
+            return
+        free = self._mass_free.get(mode)
+        if free is None:
+            locked = set(mode.cset.locked)
+            free = self._mass_free[mode] = np.array(
+                [i for i, j in enumerate(self.bm.joint_names) if not j.startswith("base_") and j not in locked], dtype=int)
+        tau = out[self.P] if key[1] % 2 else out  # canonical, as applied (clipped)
+        s = est.s
+        spring = mode.b_q + s * h  # b_q = f_spring - s h
+        est.hold(key, M, h, mode.toe_rows[0][1], free, tau, spring, v, qdd)
 
     def _nearly_unloaded(self, tr: PhaseTracker) -> bool:
         """In a take-off phase, the unloading toe's normal force is at most ``lift_below`` N: in this
@@ -455,6 +497,11 @@ class WholeBodyController:
         model, data = self.bm.model, self.data
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
+        if self._mass is not None:
+            M_nom, h_nom = M.copy(), h.copy()
+            s_mass = self._mass.s
+            if s_mass != 1.0:
+                M, h = M * s_mass, h * s_mass
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.updateFramePlacements(model, data)
@@ -480,6 +527,8 @@ class WholeBodyController:
         gvec = mode.g
         np.multiply(mode.neg_wq, e, out=mode.g_q)  # -w a*
         np.multiply(mode.g_coef, ref.take(mode.ref_cols), out=mode.g_tf)  # -w_tau tau_ff, -w_force f_ref
+        if self._mass is not None and s_mass != 1.0:
+            mode.g_tf *= s_mass  # a robot s times heavier needs s times the torques and forces for the same motion
         self._knee_bounds(mode, ql, vl, margins >= 1)
         drift = self._force_drift(mode, step)
         t_event = self._event_time(mode, ql, vl) if mode.post_set is not None else _INF
@@ -539,6 +588,8 @@ class WholeBodyController:
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
         self._prev = (mode, step, tau_m.copy(), x[f0:].copy())
+        if self._mass is not None:
+            self._mass_tick = (mode, M_nom, h_nom, v.copy(), x[:nv].copy())
         # the torque in physical names in one scatter (tau[motor_idx] = tau_m, then tau[P] on odd steps)
         out = np.zeros(nv)
         lim = self._lim
@@ -548,7 +599,7 @@ class WholeBodyController:
         out[mode.motor_idx_odd if odd else mode.motor_idx] = tau_m
         self.last_tau = out
         self.info = TickInfo(k, step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
-                             int(res_info.iter), q_ref, x[f0:].copy(), margins)
+                             int(res_info.iter), q_ref, x[f0:].copy(), margins, self.mass_scale)
         return out
 
     def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:
@@ -694,7 +745,7 @@ class WholeBodyController:
         pin.forwardKinematics(bm.model, d2, q, v_plus, self._zero)
         pin.computeJointJacobians(bm.model, d2, q)
         pin.updateFramePlacements(bm.model, d2)
-        rhs = bm.spring_force(q, v_plus) - pin.nonLinearEffects(bm.model, d2, q, v_plus)
+        rhs = bm.spring_force(q, v_plus) - self.mass_scale * pin.nonLinearEffects(bm.model, d2, q, v_plus)
         post = mode.post_set
         F, f0 = held_force_map(M, constraint_jacobian(bm, d2, post), constraint_drift(bm, d2, post), rhs,
                                mode.motor_idx[mode.post_cols])
@@ -761,5 +812,5 @@ class WholeBodyController:
         self.statuses[reason] = self.statuses.get(reason, 0) + 1
         self.last_tau = out
         self.info = TickInfo(k, step, False, reason, upd_us if upd_us else (time.perf_counter() - t_in) * 1e6,
-                             solve_us, it, q_ref, np.zeros(0))
+                             solve_us, it, q_ref, np.zeros(0), mass_scale=self.mass_scale)
         return out

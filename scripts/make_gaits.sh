@@ -45,10 +45,12 @@ biped optimize --mechanism springy_shin --substeps 6 --stages feasible,min_cot -
     --error-tol 1e-9 --spring-margin 0.01 --out gaits/robust/springy_shin.json
 # the step-ready springy_shin variant, from it: a 3 cm swing bump, a steep approach over the last
 # fifth of the swing (its early toe lands inside the cone), forces inside 0.8 mu, and tracked with
-# the time as phase variable (README, "Tracking controller": 1 cm steps up and down; COT 0.0340)
+# the time as phase variable and the online mass estimate (README, "Tracking controller": the bar but
+# for the impulses behind its springs; COT 0.0343)
 biped optimize --mechanism springy_shin --substeps 6 --stages min_cot --error-tol 1e-9 --spring-margin 0.01 \
-    --clearance 0.03 --touchdown-steepness 1.6 --touchdown-approach 0.2 --friction-margin 0.2 \
-    --warm-start gaits/robust/springy_shin.json --tracking-gain phase_variable=time --out gaits/robust/springy_shin_step.json
+    --clearance 0.03 --touchdown-steepness 1.6 --touchdown-approach 0.2 --friction-margin 0.2 --knee-margin 0.02 \
+    --warm-start gaits/robust/springy_shin.json --tracking-gain phase_variable=time --tracking-gain mass_rate=2 \
+    --out gaits/robust/springy_shin_step.json
 # the springy_shin stiffness optimum (README, "Design studies"; not a committed gait)
 biped optimize --mechanism springy_shin --warm-start gaits/springy_shin.json --substeps 6 --stages min_cot \
     --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/springy_shin_stiffness.json

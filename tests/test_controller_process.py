@@ -60,6 +60,23 @@ def test_a_tracked_walk_with_the_controller_process_matches_the_in_loop_one():
     assert all(r >= t for r, t in zip(b["ticks"]["tick_roundtrip_us"], b["ticks"]["tick_us"]))
 
 
+def test_the_process_controllers_mass_estimate_is_the_in_loop_ones():
+    """With the mass estimate on (a 10 % heavier plant), the process's per-tick estimate, final
+    estimate and torques are the in-loop controller's."""
+    from biped.control.tracking import Disturbances
+
+    gait = read_gait(GAIT)
+    heavy = Disturbances(mass_scale=1.1)
+    kw = dict(steps=2, gains=WBCGains(mass_rate=2.0), start_phase="double_support")
+    a = run_tracking(gait, TrackOptions(**kw), heavy)
+    b = run_tracking(gait, TrackOptions(**kw, controller_process=True), heavy)
+    assert a["summary"]["steps_completed"] == 2
+    assert a["ticks"]["tau"] == b["ticks"]["tau"]
+    assert a["ticks"]["mass_scale"] == b["ticks"]["mass_scale"]
+    assert a["summary"]["mass_scale_estimate"] == b["summary"]["mass_scale_estimate"] != 1.0
+    assert abs(a["summary"]["mass_scale_estimate"] - 1.1) < 0.01
+
+
 def test_a_dead_controller_process_raises_instead_of_hanging():
     gait = read_gait(GAIT)
     bm = load_model(gait.mechanism)

@@ -362,14 +362,15 @@ def test_a_hopping_stance_toe_stops_sliding_and_lands_in_the_cone():
 def test_the_step_ready_springy_shin_gait_walks_up_a_1_cm_step_where_the_robust_one_stubs():
     """gaits/robust/springy_shin_step.json swings its toe over a 3 cm bump and comes down steeply
     over the last fifth of the swing (--touchdown-approach), so a ground raised 1 cm at x = 1 m
-    meets the toe inside the cone; its file asks for the time as phase variable. The robust
+    meets the toe inside the cone; its file asks for the time as phase variable (and the mass
+    estimate, below). The robust
     springy_shin gait's toe stubs the step's edge."""
     from biped.control.gaitfile import tracking_gains
     from biped.control.tracking import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits" / "robust"
     gait = read_gait(root / "springy_shin_step.json")
-    assert tracking_gains(gait) == {"phase_variable": "time"}
+    assert tracking_gains(gait) == {"phase_variable": "time", "mass_rate": 2.0}
     up = Disturbances(ground_step_x=1.0, ground_step_height=0.01)
     rec = run_tracking(gait, TrackOptions(steps=6), up)
     s = rec["summary"]
@@ -377,3 +378,49 @@ def test_the_step_ready_springy_shin_gait_walks_up_a_1_cm_step_where_the_robust_
     assert s["distance"] > 1.3 and rec["options"]["gains"]["phase_variable"] == "time"
     s = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=6), up)["summary"]
     assert s["fell"] and s["failure"]["name"].startswith("stub"), s["failure"]
+
+
+STIFF_SEED = Path(__file__).resolve().parents[1] / "gaits" / "seeds" / "semi_telescopic_stiffness.json"
+
+
+def test_a_gait_with_a_co_optimized_stiffness_is_walked_on_the_robot_with_the_files_springs():
+    """The file's k (2870 N/m) is the robot's, for the controller and the plant (not the
+    parameters' 2000 N/m): the first 20 ms follow the file's samples as closely as the committed
+    2000 N/m gait's do on its robot."""
+    gait = read_gait(STIFF_SEED)
+    k = float(gait.springs[0]["stiffness"])
+    assert abs(k - 2000.0) > 500.0
+    rec = run_tracking(gait, TrackOptions(steps=1, max_time=0.02))
+    s = rec["summary"]
+    assert s["spring_stiffness"] == k and s["failure"] is None
+    ref = run_tracking(read_gait(GAIT.parent / "semi_telescopic.json"), TrackOptions(steps=1, max_time=0.02))
+    assert ref["summary"]["spring_stiffness"] == 2000.0
+    assert s["max_err_joint"] <= 2.0 * ref["summary"]["max_err_joint"] + 1e-4
+
+
+def test_a_gait_file_whose_springs_differ_in_more_than_stiffness_is_refused_naming_the_field():
+    from biped.control.gaitfile import GaitFileError
+
+    gait = read_gait(GAIT.parent / "semi_telescopic.json")
+    gait.springs[1]["damping"] = 0.5
+    with pytest.raises(GaitFileError, match=r"springs\[1\]\.damping"):
+        run_tracking(gait, TrackOptions(steps=1, max_time=0.01))
+
+
+def test_the_mass_estimate_walks_the_step_ready_springy_shin_gait_on_a_lighter_plant_where_the_model_slips():
+    """10 % lighter plant, 10 um measurement noise: with the controller's model at the nominal
+    masses the rear toe slips by step 4; estimating the mass scale online (``mass_rate``, which
+    the file asks for) it walks on, and the estimate is the plant's to 1 %."""
+    from biped.control.gaitfile import tracking_gains
+    from biped.control.tracking import Disturbances
+    from biped.control.wbc import parse_gains
+
+    gait = read_gait(GAIT.parent / "robust" / "springy_shin_step.json")
+    dist = Disturbances(mass_scale=0.9, noise=1e-5, seed=0)
+    assert tracking_gains(gait)["mass_rate"] == 2.0
+    off = run_tracking(gait, TrackOptions(steps=6, gains=parse_gains(["mass_rate=0"], tracking_gains(gait))), dist)
+    off = off["summary"]
+    assert off["fell"] and off["failure"]["name"].startswith("slip") and off["mass_scale_estimate"] is None
+    on = run_tracking(gait, TrackOptions(steps=6), dist)["summary"]  # the file's gains
+    assert on["steps_completed"] == 6 and not on["fell"]
+    assert on["mass_scale_estimate"] == pytest.approx(0.9, rel=0.01)
