@@ -113,6 +113,9 @@ def cmd_track(args) -> int:
     if s["hops"] or s["max_held_pull"] > 0:
         print(f"  {s['hops']} hops (held toes let go: by an impact or a zero ground force); held toes pulled up to "
               f"{s['max_held_pull']:.2g} N s at impacts")
+    if s["mass_scale_estimate"] is not None:
+        print(f"  the controller's mass-scale estimate at the end {s['mass_scale_estimate']:.4f} "
+              f"(the plant's masses x{args.mass_scale:g})")
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
     print(f"  wrote {out}")

@@ -391,6 +391,7 @@ class WholeBodyController:
         self._mass = MassScaleEstimator(self.ix, self.iz, rate, self.control_dt) if rate else None
         self._mass_free: dict[_ModeQP, np.ndarray] = {}  # per mode: the free joints (not the base, not locked)
         self._mass_tick: tuple | None = None  # the last solved tick's nominal M, h and canonical v
+        self._mass_sample = False  # this tick is one the estimate samples
 
     @property
     def mass_scale(self) -> float:
@@ -412,6 +413,7 @@ class WholeBodyController:
         est = self._mass
         if est is not None:
             est.update((tr.k, tr.step, contacts, latched), v[self.P] if tr.step % 2 else v)
+            self._mass_sample = est.wants()
         out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
         if self._nearly_unloaded(tr) and self.info.status != NON_FINITE_MEASUREMENT:
             # the unloading toe is (nearly) unloaded, or cannot stay in the cone through the tick while
@@ -427,7 +429,7 @@ class WholeBodyController:
                 break
             self._uncount(self.info.status)
             out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
-        if est is not None:
+        if self._mass_sample:
             self._hold_mass_tick(est, (tr.k, tr.step, contacts, latched), out)
         return out
 
@@ -497,11 +499,9 @@ class WholeBodyController:
         model, data = self.bm.model, self.data
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
-        if self._mass is not None:
-            M_nom, h_nom = M.copy(), h.copy()
-            s_mass = self._mass.s
-            if s_mass != 1.0:
-                M, h = M * s_mass, h * s_mass
+        s_mass = self._mass.s if self._mass is not None else 1.0
+        if self._mass_sample:
+            M_nom, h_nom = M, h  # Pinocchio's data.M, data.nle: unscaled, read by the estimator at this tick's end
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.updateFramePlacements(model, data)
@@ -522,12 +522,14 @@ class WholeBodyController:
         e, e2 = self._e, self._e2
         np.add(a_ref, np.multiply(self.kp, np.subtract(q_ref, q, out=e), out=e), out=e)
         np.add(e, np.multiply(self.kd, np.subtract(v_ref, v, out=e2), out=e2), out=e)
-        self._dynamics_rows(mode, q, v, M, h)
+        self._dynamics_rows(mode, q, v, M, h, s_mass)
+        if s_mass != 1.0:
+            M = mode.A_M  # s M, for the rows below
         f0 = nv + mode.nm
         gvec = mode.g
         np.multiply(mode.neg_wq, e, out=mode.g_q)  # -w a*
         np.multiply(mode.g_coef, ref.take(mode.ref_cols), out=mode.g_tf)  # -w_tau tau_ff, -w_force f_ref
-        if self._mass is not None and s_mass != 1.0:
+        if s_mass != 1.0:
             mode.g_tf *= s_mass  # a robot s times heavier needs s times the torques and forces for the same motion
         self._knee_bounds(mode, ql, vl, margins >= 1)
         drift = self._force_drift(mode, step)
@@ -588,8 +590,8 @@ class WholeBodyController:
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
         self._prev = (mode, step, tau_m.copy(), x[f0:].copy())
-        if self._mass is not None:
-            self._mass_tick = (mode, M_nom, h_nom, v.copy(), x[:nv].copy())
+        if self._mass_sample:
+            self._mass_tick = (mode, M_nom, h_nom, v, x)
         # the torque in physical names in one scatter (tau[motor_idx] = tau_m, then tau[P] on odd steps)
         out = np.zeros(nv)
         lim = self._lim
@@ -602,10 +604,16 @@ class WholeBodyController:
                              int(res_info.iter), q_ref, x[f0:].copy(), margins, self.mass_scale)
         return out
 
-    def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray) -> None:
-        """The equality rows at the state (canonical): M qdd - S^T tau - J^T f = f_spring - h, J qdd = -Jdot v."""
+    def _dynamics_rows(self, mode: _ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray,
+                       s: float = 1.0) -> None:
+        """The equality rows at the state (canonical): s M qdd - S^T tau - J^T f = f_spring - s h,
+        J qdd = -Jdot v (s: the mass scale, WBCGains.mass_rate)."""
         model, data = self.bm.model, self.data
-        mode.A_M[...] = M
+        if s == 1.0:
+            mode.A_M[...] = M
+        else:
+            np.multiply(M, s, out=mode.A_M)
+            h = h * s
         # without springs bm.spring_force is a zero vector: the preallocated one saves ~0.5 us
         np.subtract(self.bm.spring_force(q, v) if self._springs else self._zero, h, out=mode.b_q)
         for fid, a_j, a_jt, b_j in mode.toe_rows:

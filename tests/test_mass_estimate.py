@@ -59,7 +59,8 @@ def test_the_estimate_waits_for_a_tenth_of_its_time_constant_ignores_a_changed_k
     qdd = forward_dynamics(light, light.create_data(), q, v, tau, cset).qdd
     M, h, J, free = _regressor(bm, cset, q, v)
     spring = bm.spring_force(q, v)
-    est = MassScaleEstimator(bm.idx("base_x"), bm.idx("base_z"), rate=2.0, dt=DT)  # 0.5 s: it moves after 50 ticks
+    # 0.5 s, every tick sampled: it moves after 50 samples (with every=4, 12.5)
+    est = MassScaleEstimator(bm.idx("base_x"), bm.idx("base_z"), rate=2.0, dt=DT, every=1)
     for i in range(49):
         est.hold("k", M, h, J, free, tau, spring, v)
         assert est.update("k", v + DT * qdd) == 1.0
@@ -73,7 +74,19 @@ def test_the_estimate_waits_for_a_tenth_of_its_time_constant_ignores_a_changed_k
     assert s == 0.5
 
 
+def test_one_tick_in_every_is_sampled():
+    est = MassScaleEstimator(0, 1, rate=2.0, dt=DT, every=4)
+    assert [est.wants() for _ in range(9)] == [False, False, False, True] * 2 + [False]
+    assert est.min_weight == pytest.approx(12.5)  # samples: a tenth of 0.5 s at 250 Hz
+
+
 @pytest.mark.parametrize("rate", [0.0, -1.0, float("nan"), float("inf")])
 def test_a_bad_rate_is_refused(rate):
     with pytest.raises(ValueError, match="mass_rate"):
         MassScaleEstimator(0, 1, rate=rate, dt=DT)
+
+
+@pytest.mark.parametrize("every", [0, 2.5])
+def test_a_bad_sampling_is_refused(every):
+    with pytest.raises(ValueError, match="one tick in every"):
+        MassScaleEstimator(0, 1, rate=2.0, dt=DT, every=every)
