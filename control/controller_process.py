@@ -132,6 +132,7 @@ def _child_main() -> None:
             buf[L.q_ref] = info.q_ref
             buf[L.forces.start: L.forces.start + nf] = info.forces
             buf[L.seq_out] = seq
+            ctrl.after_tick()  # the torque is out: the estimator's work, while the parent steps the plant
         _send(out, "done", {"failures": ctrl.failures, "statuses": dict(ctrl.statuses),
                             "transitions": list(ctrl.tracker.transitions),
                             "mass_scale": ctrl.mass_scale})
@@ -250,6 +251,9 @@ class ControllerProcess:
                              buf[L.q_ref].copy(), buf[L.forces.start: L.forces.start + int(nf)].copy(), int(margins),
                              float(mass))
         return buf[L.tau].copy()
+
+    def after_tick(self) -> None:
+        """Nothing here: the child runs its controller's after-tick work once it has answered."""
 
     def __call__(self, meas) -> np.ndarray:
         """``compute`` on a :class:`biped.dynamics.plant.Measurement`."""

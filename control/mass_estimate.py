@@ -50,7 +50,7 @@ class MassScaleEstimator:
         self.ix, self.iz = ix, iz
         self.dt = float(dt)
         if not (isinstance(every, int) and every >= 1):
-            raise ValueError(f"the mass estimate samples one tick in every N >= 1, got {every!r}")
+            raise ValueError(f"mass_sample_every: the mass estimate samples one tick in every N >= 1, got {every!r}")
         self.every = every
         self._count = 0
         self.forget = math.exp(-rate * dt * every)  # per sample

@@ -177,6 +177,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         t_in = time.perf_counter()
         tau = ctrl.compute(meas.t, meas.q, meas.v, meas.contacts, meas.latched)
         t_out = time.perf_counter()
+        ctrl.after_tick()  # the torque is out: the estimator's work (not in the tick's time)
         if opts.realtime and t_out > release + dt:
             misses += 1
         info = ctrl.info

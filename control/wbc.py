@@ -104,6 +104,7 @@ class WBCGains:
     # measured velocity change (control/mass_estimate.py, forgetting time constant 1 / rate) and
     # scales its model's M and h by it. 0: off (the model's masses as they are)
     mass_rate: float = 0.0
+    mass_sample_every: int = 2  # the estimate samples one tick in this many (README: 10 walked fewer)
 
 
 @dataclass
@@ -388,10 +389,12 @@ class WholeBodyController:
         rate = float(self.gains.mass_rate)
         if not (math.isfinite(rate) and rate >= 0.0):
             raise ValueError(f"mass_rate must be a finite rate >= 0 (1/s), got {self.gains.mass_rate}")
-        self._mass = MassScaleEstimator(self.ix, self.iz, rate, self.control_dt) if rate else None
+        self._mass = (MassScaleEstimator(self.ix, self.iz, rate, self.control_dt, every=self.gains.mass_sample_every)
+                      if rate else None)
         self._mass_free: dict[_ModeQP, np.ndarray] = {}  # per mode: the free joints (not the base, not locked)
         self._mass_tick: tuple | None = None  # the last solved tick's nominal M, h and canonical v
         self._mass_sample = False  # this tick is one the estimate samples
+        self._after: tuple | None = None  # (key, v, tau) of the last tick, for after_tick
 
     @property
     def mass_scale(self) -> float:
@@ -408,11 +411,12 @@ class WholeBodyController:
                 latched: frozenset[str]) -> np.ndarray:
         """Motor torques (N m, full length, physical names) for the measured state at time t (s)."""
         t_in = time.perf_counter()
+        if self._after is not None:  # the last tick's after-work, if the loop did not call after_tick
+            self.after_tick()
         tr = self.tracker
         tr.update(t, contacts, latched)
         est = self._mass
         if est is not None:
-            est.update((tr.k, tr.step, contacts, latched), v[self.P] if tr.step % 2 else v)
             self._mass_sample = est.wants()
         out = self._tick(t_in, t, q, v, contacts, latched, margins=3)
         if self._nearly_unloaded(tr) and self.info.status != NON_FINITE_MEASUREMENT:
@@ -429,9 +433,24 @@ class WholeBodyController:
                 break
             self._uncount(self.info.status)
             out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
-        if self._mass_sample:
-            self._hold_mass_tick(est, (tr.k, tr.step, contacts, latched), out)
+        if est is not None:
+            self._after = ((tr.k, tr.step, contacts, latched), v, out)
         return out
+
+    def after_tick(self) -> None:
+        """The work a tick leaves for after its torque is out, in the loop's slack before the next
+        measurement (a real robot's loop would run it there too): the mass estimate's update with
+        this tick's velocity and its regressor (``WBCGains.mass_rate``; nothing without it). The
+        next :meth:`compute` runs it first if the loop did not. The model at a tick uses the
+        estimate as of the tick before (the mass scale is slow)."""
+        after, self._after = self._after, None
+        if after is None:
+            return
+        key, v, out = after
+        est = self._mass
+        est.update(key, v[self.P] if key[1] % 2 else v)
+        if self._mass_sample:
+            self._hold_mass_tick(est, key, out)
 
     def _hold_mass_tick(self, est: MassScaleEstimator, key: tuple, out: np.ndarray) -> None:
         """Give the estimator this tick's regressor, if the tick is a solved single support."""

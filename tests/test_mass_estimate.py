@@ -90,3 +90,18 @@ def test_a_bad_rate_is_refused(rate):
 def test_a_bad_sampling_is_refused(every):
     with pytest.raises(ValueError, match="one tick in every"):
         MassScaleEstimator(0, 1, rate=2.0, dt=DT, every=every)
+
+
+def test_the_controller_refuses_a_bad_sampling_gain_naming_it():
+    from pathlib import Path
+
+    from biped.control.gaitfile import read_gait
+    from biped.control.reference import GaitReference
+    from biped.control.wbc import WBCGains, WholeBodyController
+
+    bm = load_model("kneed")
+    ref = GaitReference(bm, read_gait(Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"))
+    with pytest.raises(ValueError, match="mass_sample_every"):
+        WholeBodyController(bm, ref, WBCGains(mass_rate=2.0, mass_sample_every=0))
+    with pytest.raises(ValueError, match="mass_rate"):
+        WholeBodyController(bm, ref, WBCGains(mass_rate=-1.0))
