@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from biped.control.controller_process import ControllerProcess
-from biped.control.gaitfile import Gait, GaitFileError, tracking_gains
+from biped.control.gaitfile import Gait, model_for_gait, tracking_gains
 from biped.control.reference import GaitReference
 from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
@@ -82,17 +82,11 @@ def push_force(dist: Disturbances, t: float, dt: float) -> float:
 def _params_for_gait(gait: Gait, params: RobotParams) -> RobotParams:
     """The robot the gait was optimized for: ``params`` with the file's spring stiffness (N/m; a
     co-optimized k is a robot with that spring, for the controller's model and the plant alike).
-    :class:`GaitFileError`, naming the field, when the file's springs differ in anything else."""
-    from biped.control.gaitfile import file_stiffness, spring_mismatch
-    from biped.control.study import with_stiffness
-
+    :class:`GaitFileError`, naming the field, when the file's springs differ in anything else
+    (:func:`biped.control.gaitfile.model_for_gait`)."""
     if not gait.springs:
         return params
-    out = with_stiffness(params, file_stiffness(gait))
-    bad = spring_mismatch(load_model(gait.mechanism, out), gait)
-    if bad is not None:
-        raise GaitFileError(bad)
-    return out
+    return model_for_gait(load_model(gait.mechanism, params), gait).params
 
 
 def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: Disturbances | None = None,

@@ -468,8 +468,7 @@ class WholeBodyController:
             free = self._mass_free[mode] = np.array(
                 [i for i, j in enumerate(self.bm.joint_names) if not j.startswith("base_") and j not in locked], dtype=int)
         tau = out[self.P] if key[1] % 2 else out  # canonical, as applied (clipped)
-        s = est.s
-        spring = mode.b_q + s * h  # b_q = f_spring - s h
+        spring = mode.b_q + self.info.mass_scale * h  # b_q = f_spring - s h, s the tick's (not the updated one)
         est.hold(key, M, h, mode.toe_rows[0][1], free, tau, spring, v, qdd)
 
     def _nearly_unloaded(self, tr: PhaseTracker) -> bool:
