@@ -60,7 +60,6 @@ class MassScaleEstimator:
         if not gate > 0.0:
             raise ValueError(f"the mass estimate's gate must be > 0 m/s^2, got {gate}")
         self.gate = float(gate)
-        self.rejected = 0  # ticks over the gate
         self.s = 1.0
         self.saa = self.sab = 0.0
         self.weight = 0.0  # ticks seen, forgotten at the same rate
@@ -111,7 +110,6 @@ class MassScaleEstimator:
         qdd = np.subtract(v, v0, out=v0)
         qdd *= self.inv_dt
         if plan is not None and max(abs(qdd.item(self.ix) - plan[0]), abs(qdd.item(self.iz) - plan[1])) > self.gate:
-            self.rejected += 1
             return self.s
         nv = len(qdd)
         a = W[:, :nv] @ qdd

@@ -64,7 +64,7 @@ def parse_gains(items: list[str], base: dict | None = None):
 
 
 def cmd_track(args) -> int:
-    from biped.control.gaitfile import read_gait, tracking_gains
+    from biped.control.gaitfile import file_stiffness, read_gait, tracking_gains
     from biped.control.tracking import Disturbances, TrackOptions, run_tracking, write_record
 
     params = load_params(args.params)
@@ -87,8 +87,9 @@ def cmd_track(args) -> int:
     if file_gains:
         print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in file_gains.items())
               + (f" (--gain: {', '.join(args.gain)})" if args.gain else ""), flush=True)
-    if gait.springs and {float(sp["stiffness"]) for sp in gait.springs} != {params.springy_shin.stiffness}:
-        print(f"  the file's springs: k = {gait.springs[0]['stiffness']:g} N/m (the parameters' "
+    k_file = file_stiffness(gait)
+    if k_file is not None and k_file != params.springy_shin.stiffness:
+        print(f"  the file's springs: k = {k_file:g} N/m (the parameters' "
               f"{params.springy_shin.stiffness:g} N/m): the robot walked is the file's", flush=True)
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
