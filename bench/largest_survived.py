@@ -14,7 +14,8 @@ and pass at 0.75): the search reports the largest magnitude it walked whose ever
 with its failure); magnitudes it did not try may fail. Each tried magnitude is in the CSV.
 
 Run:  python bench/largest_survived.py [--workers 2] [--gaits NAME,...] [--kinds NAME,...] [--bisections 3]
-Writes bench/largest_survived/largest.{csv,md} (or --out DIR).
+Writes bench/largest_survived/largest.{csv,md,png} (or --out DIR; the .png is the table as a
+coloured grid, each cell's largest magnitude walked over the bar value).
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
 from robustness import GAITS, ROOT, run_walk, walked
+
+from biped.viz.robustness_figure import robustness_figure
 
 # kind -> (unit, bar value, cap, magnitude -> Disturbances fields, start phase of a take-off schedule)
 KINDS: dict[str, tuple[str, float, float, Callable[[float], dict], str | None]] = {
@@ -130,15 +134,38 @@ def render(csv_path: Path, steps: int, bisections: int) -> str:
     results = {(p, k): result_from_rows(p, k, rs, steps, bisections) for (p, k), rs in groups.items()}
     text = table(gaits, kinds, results)
     Path(csv_path).with_name("largest.md").write_text(text + "\n")
+    figure(gaits, kinds, results, Path(csv_path).with_name("largest.png"))
     return text
+
+
+def magnitude_text(r: dict, m: float) -> str:
+    """A magnitude of r's kind: ``x0.9`` (the plant's mass scale), ``0.75 N s``, ``1.25 cm``."""
+    if r["unit"] == "x":
+        return f"x{1.0 - m if r['kind'] == 'lighter' else 1.0 + m:.4g}"
+    return f"{m * 100:.3g} cm" if r["unit"] == "m" else f"{m:.3g} {r['unit']}"
+
+
+def figure(gaits: list[str], kinds: list[str], results: dict, path: Path) -> Path:
+    """largest.png: kinds down, gaits across, each cell coloured by the largest magnitude walked
+    over the kind's bar value (green: the bar or more) and labelled with it."""
+    frac = np.full((len(kinds), len(gaits)), np.nan)
+    labels = [["" for _ in gaits] for _ in kinds]
+    for i, k in enumerate(kinds):
+        bar = KINDS[k][1]
+        for j, g in enumerate(gaits):
+            r = results.get((GAITS[g], k))
+            if r is None:
+                continue
+            frac[i, j] = min(r["walked"] / bar, 1.0)
+            text = magnitude_text(r, r["walked"]) if r["walked"] > 0 else "none"
+            labels[i][j] = f">= {text}" if r["failed"] is None else text
+    return robustness_figure(frac, labels, kinds, gaits, path, "largest disturbance walked (green: the bar or more)")
 
 
 def cell_text(r: dict) -> str:
     """``**0.75 N s** (fails 0.875 N s: 3 slip:toe_left)``; a mass error as the plant's scale (x0.9)."""
     def fmt(m):
-        if r["unit"] == "x":  # a mass error as the plant's mass scale
-            return f"x{1.0 - m if r['kind'] == 'lighter' else 1.0 + m:.4g}"
-        return f"{m * 100:.3g} cm" if r["unit"] == "m" else f"{m:.3g} {r['unit']}"
+        return magnitude_text(r, m)
     if r["failed"] is None:
         return f"**>= {fmt(r['walked'])}** (the cap)"
     text = f"**{fmt(r['walked'])}**" if r["walked"] > 0 else "**none**"
@@ -192,9 +219,10 @@ def main() -> None:
                 w.writerow({**row, "kind": job[1]})
     text = table(gaits, kinds, results)
     (out / "largest.md").write_text(text + "\n")
+    figure(gaits, kinds, results, out / "largest.png")
     print(text)
     walks = sum(len(r["walks"]) for r in results.values())
-    print(f"{walks} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/largest.{{csv,md}}")
+    print(f"{walks} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/largest.{{csv,md,png}}")
 
 
 if __name__ == "__main__":

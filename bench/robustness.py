@@ -24,7 +24,10 @@ the wall time per walk is longer than alone; the table does not depend on it.
 
 Run:  python bench/robustness.py [--workers 2] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
                                  [--repeats N --noise SIGMA] [--extra NAME=FILE,...] [--gain NAME=VALUE ...]
-Writes bench/robustness/robustness.{csv,md} (or --out DIR; e.g. bench/robustness/range for --cells range).
+Writes bench/robustness/robustness.{csv,md} (or --out DIR; e.g. bench/robustness/range for --cells range):
+the .md has the cells table, then a per-gait summary (its nominal walks: tracked COT, mean |power|
+over the gait's, largest |f_x|/f_z; the cells walked every time); the .png the grid coloured by
+the fraction of each cell's walks that walked.
 """
 
 from __future__ import annotations
@@ -37,10 +40,13 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
+
 from biped.control.gaitfile import read_gait, tracking_gains
 from biped.control.track_cli import parse_gains
 from biped.control.tracking import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
+from biped.viz.robustness_figure import robustness_figure
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -144,6 +150,93 @@ def table(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats
     return "\n".join(lines)
 
 
+def _median(values: list) -> float | None:
+    values = [float(v) for v in values if v not in (None, "")]
+    return statistics.median(values) if values else None
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "–" if value is None else format(value, spec)
+
+
+def summary_table(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats: int, steps: int,
+                  gait_cot: dict[str, float] | None = None) -> str:
+    """One row per gait: its own COT (``gait_cot``, by file), its nominal walks (how many walked,
+    their median tracked COT, median mean |power| over the gait's, the largest |f_x|/f_z any of
+    them reached), and how many of the table's cells it walked in every repeat and how many walks
+    walked in all. Cells without a nominal row leave those columns as "–"."""
+    gait_cot = gait_cot or {}
+    lines = ["| gait | gait COT | nominal walked | tracked COT | mean \\|power\\| / gait's | max \\|f_x\\|/f_z "
+             "| cells walked every time | walks walked |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, path in gaits:
+        runs = {c: [results[(path, c, seed)] for seed in range(repeats)] for c in cells}
+        nominal = [r for r in runs.get("nominal", []) if walked(r, steps)]
+        nom = f"{len(nominal)}/{len(runs['nominal'])}" if "nominal" in runs else "–"
+        ratios = [float(r["max_friction_ratio"]) for r in nominal if r["max_friction_ratio"] not in (None, "")]
+        met = sum(all(walked(r, steps) for r in rs) for rs in runs.values())
+        n_ok = sum(walked(r, steps) for rs in runs.values() for r in rs)
+        lines.append(f"| {name} (`{path}`) | {_fmt(gait_cot.get(path), '.4g')} | {nom} "
+                     f"| {_fmt(_median([r['cot'] for r in nominal]), '.3g')} "
+                     f"| {_fmt(_median([r['power_ratio'] for r in nominal]), '.3f')} "
+                     f"| {_fmt(max(ratios) if ratios else None, '.3f')} | {met}/{len(cells)} "
+                     f"| {n_ok}/{len(cells) * repeats} |")
+    return "\n".join(lines)
+
+
+def gait_cots(gaits: list[tuple[str, str]]) -> dict[str, float]:
+    """Each gait file's own COT (Eq. 12), for the files that exist (relative paths from the repository)."""
+    out = {}
+    for _, path in gaits:
+        p = Path(path) if Path(path).is_absolute() else ROOT / path
+        if p.is_file():
+            out[path] = read_gait(p).cot
+    return out
+
+
+def render(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats: int, steps: int) -> str:
+    """robustness.md: the cells table, then the per-gait summary."""
+    return (table(results, gaits, cells, repeats, steps) + "\n\n"
+            + summary_table(results, gaits, cells, repeats, steps, gait_cots(gaits)))
+
+
+def failure_kind(name: str) -> str:
+    """A failure's kind for a figure label: ``slip:toe_left`` -> ``slip``, ``impact:touch_down`` ->
+    ``touch_down``, ``impact:land:toe_right`` -> ``land``."""
+    parts = name.split(":")
+    return parts[1] if parts[0] == "impact" and len(parts) > 1 else parts[0]
+
+
+def figure_grid(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats: int,
+                steps: int) -> tuple[np.ndarray, list[list[str]]]:
+    """The fraction of each cell's walks that walked (cells x gaits) and each cell's label:
+    ``k/N``, and below it the most common failure's kind when some walk failed."""
+    frac = np.full((len(cells), len(gaits)), np.nan)
+    labels = [["" for _ in gaits] for _ in cells]
+    for i, c in enumerate(cells):
+        for j, (_, path) in enumerate(gaits):
+            runs = [results[(path, c, seed)] for seed in range(repeats) if (path, c, seed) in results]
+            if not runs:
+                continue
+            ok = sum(walked(r, steps) for r in runs)
+            frac[i, j] = ok / len(runs)
+            fails = Counter(failure_kind(r["failure"]) for r in runs if not walked(r, steps))
+            labels[i][j] = f"{ok}/{len(runs)}" + (f"\n{fails.most_common(1)[0][0]}" if fails else "")
+    return frac, labels
+
+
+def write_outputs(out: Path, results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats: int,
+                  steps: int) -> str:
+    """robustness.md (:func:`render`) and robustness.png (the grid as a picture) in ``out``; returns the md."""
+    text = render(results, gaits, cells, repeats, steps)
+    (out / "robustness.md").write_text(text + "\n")
+    frac, labels = figure_grid(results, gaits, cells, repeats, steps)
+    walks = f"{repeats} walks" if repeats > 1 else "one walk"
+    robustness_figure(frac, labels, cells, [name for name, _ in gaits], out / "robustness.png",
+                      f"walked {steps} steps ({walks} per cell)")
+    return text
+
+
 def read_results(path: Path) -> tuple[dict, list[tuple[str, str]], list[str], int]:
     """A written robustness.csv back as (results, gaits, cells, repeats), for --render."""
     results, gaits, cells = {}, [], []
@@ -181,8 +274,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.render:
         results, cols, cells, repeats = read_results(Path(args.render))
-        text = table(results, cols, cells, repeats, args.steps)
-        (Path(args.render).parent / "robustness.md").write_text(text + "\n")
+        text = write_outputs(Path(args.render).parent, results, cols, cells, repeats, args.steps)
         print(text)
         return
     if args.repeats < 1 or (args.repeats > 1 and not args.noise > 0):
@@ -220,8 +312,7 @@ def main() -> None:
         w.writeheader()
         for job in jobs:
             w.writerow(results[job])
-    text = table(results, [(g, GAITS[g]) for g in gaits], cells, args.repeats, args.steps)
-    (out / "robustness.md").write_text(text + "\n")
+    text = write_outputs(out, results, [(g, GAITS[g]) for g in gaits], cells, args.repeats, args.steps)
     print(text)
     print(f"{len(jobs)} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/robustness.{{csv,md}}")
 

@@ -1,24 +1,13 @@
 """bench/largest_survived.py: the bracketing search on walks with a known outcome."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
-
-BENCH = Path(__file__).resolve().parent.parent / "bench"
+from bench_module import bench_module
 
 
 @pytest.fixture(scope="module")
 def bench():
-    sys.path.insert(0, str(BENCH))  # it imports its sibling robustness.py
-    try:
-        spec = importlib.util.spec_from_file_location("largest_survived", BENCH / "largest_survived.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
+    with bench_module("largest_survived", "largest_survived") as mod:
         yield mod
-    finally:
-        sys.path.remove(str(BENCH))
 
 
 def test_the_search_brackets_a_threshold_to_the_requested_width(bench):
@@ -75,3 +64,19 @@ def test_a_table_is_re_derived_from_the_recorded_walks(bench, tmp_path):
     assert bench.cell_text(r) in text
     with pytest.raises(ValueError, match="no recorded walk"):
         bench.result_from_rows("gaits/kneed.json", kind, rows[:-1], 20, 3)
+
+
+def test_magnitudes_read_as_the_plants_mass_scale_newton_seconds_and_centimetres(bench):
+    text = bench.magnitude_text
+    assert text({"unit": "x", "kind": "lighter"}, 0.125) == "x0.875"
+    assert text({"unit": "x", "kind": "heavier"}, 0.35) == "x1.35"
+    assert text({"unit": "N s", "kind": "push + / 50 ms"}, 3.25) == "3.25 N s"
+    assert text({"unit": "m", "kind": "step up"}, 0.0125) == "1.25 cm"
+
+
+def test_the_figure_is_written_for_the_gaits_and_kinds_searched(bench, tmp_path):
+    name, path = next(iter(bench.GAITS.items()))
+    results = {(path, "lighter"): {"unit": "x", "kind": "lighter", "walked": 0.05, "failed": 0.0625},
+               (path, "step up"): {"unit": "m", "kind": "step up", "walked": 0.08, "failed": None}}
+    out = bench.figure([name], ["lighter", "step up"], results, tmp_path / "largest.png")
+    assert out.is_file() and out.read_bytes()[:4] == b"\x89PNG"

@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 
 from biped.control.table1 import COLUMNS, REFERENCES, table
-from biped.viz.report import build_report, find_track_record
+from biped.viz.report import ROBUSTNESS_FIGURES, build_report, find_track_record
 
 ROOT = Path(__file__).resolve().parents[1]
 GAITS = ROOT / "gaits"
 BASELINE = ROOT / "bench" / "baseline"
+BENCH = ROOT / "bench"
 
 
 def links(index: Path) -> list[str]:
@@ -43,7 +44,7 @@ def kneed_report(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("report")
     rc = main(["report", "--out", str(out), "--mechanisms", "kneed", "--no-snapshots", "--track-steps", "1",
-               "--gaits", str(GAITS), "--baseline-dir", str(BASELINE)])
+               "--gaits", str(GAITS), "--baseline-dir", str(BASELINE), "--bench", str(BENCH)])
     assert rc == 0
     return out
 
@@ -81,6 +82,17 @@ def test_kneed_section_has_the_figures_animation_and_tracked_walk(kneed_report):
     assert "measured vs reference joints</b>: not available" not in text  # the record has ticks.q
 
 
+def test_the_robustness_section_shows_the_committed_grids_and_links_their_tables(kneed_report):
+    urls = links(kneed_report / "index.html")
+    for key in ROBUSTNESS_FIGURES:
+        name = key.replace("/", "_")
+        assert f"robustness/{name}.png" in urls and f"robustness/{name}.md" in urls
+        img = mpimg.imread(kneed_report / "robustness" / f"{name}.png")
+        assert img.ndim == 3 and min(img.shape[:2]) > 200
+        assert (kneed_report / "robustness" / f"{name}.md").read_text() == (BENCH / f"{key}.md").read_text()
+    assert '<h2 id="robustness">robustness</h2>' in (kneed_report / "index.html").read_text()
+
+
 def test_missing_inputs_are_listed_with_their_reasons(tmp_path):
     lines = []
     runs = tmp_path / "runs"
@@ -90,7 +102,8 @@ def test_missing_inputs_are_listed_with_their_reasons(tmp_path):
                                  "ticks": {"t": [0.0]}}))
     (runs / "semi_compass_track.json").write_text(json.dumps(bad))
     rep = build_report(tmp_path / "out", mechanisms=["springy_shin", "semi_compass"], gaits=tmp_path / "no_gaits",
-                       baseline_dir=tmp_path / "no_baseline", runs=runs, progress=lines.append)
+                       baseline_dir=tmp_path / "no_baseline", runs=runs, bench=tmp_path / "no_bench",
+                       progress=lines.append)
     index = tmp_path / "out" / "index.html"
     assert_offline(index)
     text = index.read_text()
@@ -99,8 +112,10 @@ def test_missing_inputs_are_listed_with_their_reasons(tmp_path):
         assert f"no {tmp_path / 'no_baseline' / m}_progress.json" in text
     assert "no biped-track/1 record of springy_shin" in text
     assert "semi_compass_track.json: ticks.tick_us: required field is missing" in text  # bad file: the field named
-    assert len(rep.missing) == 2 * 5 and not any(s.artefacts for s in rep.sections)
-    assert sum("] not available: " in s for s in lines) == 10 and lines[-1].endswith("(0 artefacts, 10 not available)")
+    for key, (_, command) in ROBUSTNESS_FIGURES.items():  # the robustness grids: what writes each
+        assert f"no {tmp_path / 'no_bench' / key}.png (write it with: {command})" in text
+    assert len(rep.missing) == 2 * 5 + 3 and not any(s.artefacts for s in rep.sections)
+    assert sum("] not available: " in s for s in lines) == 13 and lines[-1].endswith("(0 artefacts, 13 not available)")
     assert "not yet" in text  # Table 1 without inputs
 
 

@@ -13,7 +13,10 @@
   (:meth:`biped.viz.meshcat_view.RobotScene.write_html`) and a PNG snapshot of mid-step
   (:func:`biped.viz.snapshot.snapshot`, headless Chromium), the paper's Fig. 9 from the
   baseline's ``<mechanism>_progress.json`` (:mod:`biped.viz.progress_figure`), and the figures of a
-  tracked walk (:mod:`biped.viz.tracking_figures`) with a copy of its run record.
+  tracked walk (:mod:`biped.viz.tracking_figures`) with a copy of its run record;
+- ``robustness/``: copies of the robustness benches' committed grids and tables
+  (:data:`ROBUSTNESS_FIGURES`, from ``bench/``: ``bench/robustness.py``, ``bench/largest_survived.py``),
+  shown as the page's last section.
 
 Inputs, per mechanism: ``<gaits>/<mechanism>.json``, ``<baseline_dir>/<mechanism>_progress.json``
 and a ``biped-track/1`` run record: run here with ``track_steps`` steps (needs the gait), else
@@ -52,6 +55,17 @@ TRACK_FIGURES = {  # file suffix of biped.viz.tracking_figures.write_all -> titl
     "track_errors": "Tracked walk: tracking errors",
     "track_ground_forces": "Tracked walk: ground forces against the friction cone",
     "track_compute": "Tracked walk: per-tick compute time (targets: median 100 us, p99 300 us)",
+}
+
+# the robustness benches' committed grids, relative to the bench folder -> (title, the command that writes it)
+ROBUSTNESS_FIGURES = {
+    "robustness/repeats/robustness": ("Robustness: every gait under the bar's disturbances, 3 walks per cell with "
+                                      "10 um measurement noise", "python bench/robustness.py --repeats 3 --noise 1e-5 "
+                                      "--out bench/robustness/repeats"),
+    "robustness/range/robustness": ("Robustness beyond the bar: larger mass errors and pushes, one walk per cell",
+                                    "python bench/robustness.py --cells range --out bench/robustness/range"),
+    "largest_survived/largest": ("The largest disturbance each gait walks (green: the bar or more)",
+                                 "python bench/largest_survived.py"),
 }
 
 
@@ -212,6 +226,21 @@ class _Builder:
                 return
             self.add(sec, f"Snapshot at mid-step, t = {t:.3f} s (headless Chromium)", png)
 
+    # ---- the robustness benches' grids
+    def robustness(self, sec: Section, bench: Path) -> None:
+        """Copy each committed robustness grid (PNG) and its table (markdown) into ``robustness/``."""
+        folder = self.out / "robustness"
+        for key, (title, command) in ROBUSTNESS_FIGURES.items():
+            png, md = bench / f"{key}.png", bench / f"{key}.md"
+            if not png.is_file():
+                self.miss(sec, title, f"no {png} (write it with: {command})")
+                continue
+            name = key.replace("/", "_")
+            folder.mkdir(parents=True, exist_ok=True)
+            self.add(sec, title, Path(shutil.copyfile(png, folder / f"{name}.png")))
+            if md.is_file():
+                self.add(sec, f"{title}: the table", Path(shutil.copyfile(md, folder / f"{name}.md")), "data")
+
     # ---- baseline: Fig. 9
     def progress_figure(self, sec: Section, path: Path, folder: Path) -> None:
         from biped.viz.progress_figure import write_progress_png
@@ -315,13 +344,15 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
 
 def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path = "gaits",
                  baseline_dir: str | Path = "bench/baseline", runs: str | Path | None = "runs",
+                 bench: str | Path | None = "bench",
                  track_steps: int | None = None, snapshots: bool = True, params: str | Path | None = None, fps: float = 60.0,
                  progress: Callable[[str], None] = print) -> Report:
     """Build the report folder ``out`` (see the module docstring) and return what it holds.
 
     ``runs`` is searched for tracking records (None: do not look); ``track_steps`` runs a fresh
-    ``biped track`` of that many steps per mechanism instead (in a child process). ``params`` is a
-    robot parameter file (default TARMER). Writes ``out/index.html`` last.
+    ``biped track`` of that many steps per mechanism instead (in a child process). ``bench`` is the
+    folder whose robustness grids (:data:`ROBUSTNESS_FIGURES`) make the last section (None: no such
+    section). ``params`` is a robot parameter file (default TARMER). Writes ``out/index.html`` last.
     """
     from biped.viz.report_html import render
 
@@ -363,8 +394,13 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
                       f"--out {runs / (m + '_track.json')}; or give --track-steps N)")
         b.tracking(sec, record, reason, folder)
         sections.append(sec)
+    if bench is not None:
+        sec = Section("robustness")
+        b.robustness(sec, Path(bench))
+        sections.append(sec)
     report = Report(out, rows, sections, {"gaits": str(gaits), "baseline": str(baseline_dir),
-                                          "runs": "(ran biped track here)" if track_steps else str(runs)},
+                                          "runs": "(ran biped track here)" if track_steps else str(runs),
+                                          "bench": str(bench)},
                     machine=_machine())
     index = out / "index.html"
     index.write_text(render(report))

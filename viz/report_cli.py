@@ -1,7 +1,7 @@
 """``biped report``: build the report folder with its index page (see :mod:`biped.viz.report`).
 
     biped report --out DIR [--mechanisms M ...] [--no-snapshots] [--gaits DIR] [--baseline-dir DIR]
-                 [--runs DIR | --track-steps N] [--params FILE]
+                 [--runs DIR | --track-steps N] [--bench DIR] [--params FILE]
 
 Prints one line per artefact (and per input that is not available, with the reason); exit 0
 when ``DIR/index.html`` is written, 2 on bad input.
@@ -28,6 +28,8 @@ def register(subparsers) -> None:
                    help="folder searched for biped-track/1 run records (default runs, if it exists)")
     p.add_argument("--track-steps", type=int, default=None, metavar="N",
                    help="run biped track for N steps per mechanism instead of looking for records")
+    p.add_argument("--bench", default="bench", metavar="DIR",
+                   help="folder of the robustness benches' committed grids (default bench)")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of the HTML animations (default 60)")
     p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
     p.set_defaults(func=cmd_report)
@@ -42,6 +44,7 @@ def cmd_report(args) -> int:
         raise ValueError(f"--runs {args.runs}: no such folder")
     report = build_report(args.out, mechanisms=args.mechanisms, gaits=args.gaits, baseline_dir=args.baseline_dir,
                           runs=args.runs if args.runs is not None else "runs", track_steps=args.track_steps,
+                          bench=args.bench,
                           snapshots=not args.no_snapshots, params=args.params, fps=args.fps,
                           progress=lambda s: print(s, flush=True))
     print(f"open {Path(report.out) / 'index.html'}")

@@ -1,0 +1,62 @@
+"""The robustness grids as pictures: gaits across, disturbances down, each cell coloured by a
+value from 0 (red) to 1 (green) and labelled: in ``bench/robustness.py``'s the fraction of the
+cell's walks that walked (``k/N`` and the most common failure), in
+``bench/largest_survived.py``'s the largest magnitude walked as a fraction of the bar (capped at 1).
+
+Two layers, as :mod:`biped.viz.figures`:
+
+- :func:`draw_robustness` draws on a matplotlib axes from a plain grid of fractions and labels;
+- :func:`robustness_figure` writes the PNG.
+
+Each bench writes its PNG beside its markdown table (from the walks of its CSV).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import LinearSegmentedColormap  # noqa: E402
+
+from biped.viz.figures import _save  # noqa: E402
+
+#: fraction walked 0 -> 1
+CMAP = LinearSegmentedColormap.from_list("walked", ["#d7301f", "#fdd49e", "#41ab5d"])
+
+
+def draw_robustness(ax, walked: np.ndarray, labels: Sequence[Sequence[str]], rows: Sequence[str],
+                    cols: Sequence[str], title: str = "") -> None:
+    """``walked[i, j]``: the value (0 to 1) of cell (row i, column j), e.g. the fraction of its
+    walks that walked, NaN for a cell not run (grey); ``labels[i][j]``: its text."""
+    walked = np.asarray(walked, dtype=float)
+    if walked.shape != (len(rows), len(cols)):
+        raise ValueError(f"robustness grid: walked is {walked.shape}, expected {(len(rows), len(cols))} (rows x columns)")
+    if any(len(r) != len(cols) for r in labels) or len(labels) != len(rows):
+        raise ValueError("robustness grid: labels must have one text per cell")
+    shown = np.ma.masked_invalid(walked)
+    cmap = CMAP.with_extremes(bad="#dddddd")
+    ax.imshow(shown, cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(rows)):
+        for j in range(len(cols)):
+            ax.text(j, i, labels[i][j], ha="center", va="center", fontsize=7.5)
+    ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set_xticks(np.arange(len(cols) + 1) - 0.5, minor=True)
+    ax.set_yticks(np.arange(len(rows) + 1) - 0.5, minor=True)
+    ax.grid(which="minor", color="white", linewidth=1.5)
+    ax.tick_params(which="minor", length=0)
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def robustness_figure(walked: np.ndarray, labels: Sequence[Sequence[str]], rows: Sequence[str],
+                      cols: Sequence[str], path: str | Path, title: str = "") -> Path:
+    """Write the grid of :func:`draw_robustness` to ``path`` (PNG); returns the path."""
+    fig, ax = plt.subplots(figsize=(1.2 + 1.05 * len(cols), 1.3 + 0.5 * len(rows)), constrained_layout=True)
+    draw_robustness(ax, walked, labels, rows, cols, title)
+    return _save(fig, path)
