@@ -163,24 +163,28 @@ def summary_table(results: dict, gaits: list[tuple[str, str]], cells: list[str],
                   gait_cot: dict[str, float] | None = None) -> str:
     """One row per gait: its own COT (``gait_cot``, by file), its nominal walks (how many walked,
     their median tracked COT, median mean |power| over the gait's, the largest |f_x|/f_z any of
-    them reached), and how many of the table's cells it walked in every repeat and how many walks
-    walked in all. Cells without a nominal row leave those columns as "–"."""
+    them reached; these four columns only when ``cells`` has the nominal row), and how many of the
+    table's cells it walked in every repeat and how many walks walked in all."""
     gait_cot = gait_cot or {}
-    lines = ["| gait | gait COT | nominal walked | tracked COT | mean \\|power\\| / gait's | max \\|f_x\\|/f_z "
-             "| cells walked every time | walks walked |",
-             "|---|---|---|---|---|---|---|---|"]
+    nominal_cols = "nominal" in cells
+    head = ["gait", "gait COT"]
+    if nominal_cols:
+        head += ["nominal walked", "tracked COT", "mean \\|power\\| / gait's", "max \\|f_x\\|/f_z"]
+    head += ["cells walked every time", "walks walked"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, path in gaits:
         runs = {c: [results[(path, c, seed)] for seed in range(repeats)] for c in cells}
-        nominal = [r for r in runs.get("nominal", []) if walked(r, steps)]
-        nom = f"{len(nominal)}/{len(runs['nominal'])}" if "nominal" in runs else "–"
-        ratios = [float(r["max_friction_ratio"]) for r in nominal if r["max_friction_ratio"] not in (None, "")]
+        row = [f"{name} (`{path}`)", _fmt(gait_cot.get(path), ".4g")]
+        if nominal_cols:
+            nominal = [r for r in runs["nominal"] if walked(r, steps)]
+            ratios = [float(r["max_friction_ratio"]) for r in nominal if r["max_friction_ratio"] not in (None, "")]
+            row += [f"{len(nominal)}/{repeats}", _fmt(_median([r["cot"] for r in nominal]), ".3g"),
+                    _fmt(_median([r["power_ratio"] for r in nominal]), ".3f"),
+                    _fmt(max(ratios) if ratios else None, ".3f")]
         met = sum(all(walked(r, steps) for r in rs) for rs in runs.values())
         n_ok = sum(walked(r, steps) for rs in runs.values() for r in rs)
-        lines.append(f"| {name} (`{path}`) | {_fmt(gait_cot.get(path), '.4g')} | {nom} "
-                     f"| {_fmt(_median([r['cot'] for r in nominal]), '.3g')} "
-                     f"| {_fmt(_median([r['power_ratio'] for r in nominal]), '.3f')} "
-                     f"| {_fmt(max(ratios) if ratios else None, '.3f')} | {met}/{len(cells)} "
-                     f"| {n_ok}/{len(cells) * repeats} |")
+        row += [f"{met}/{len(cells)}", f"{n_ok}/{len(cells) * repeats}"]
+        lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
 

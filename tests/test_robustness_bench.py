@@ -45,10 +45,11 @@ def test_the_summary_counts_cells_walked_every_time_and_takes_medians_of_the_nom
     assert b[1:] == ["–", "2/3", "0.06", "1.060", "0.900", "1/2", "5/6 |"]
 
 
-def test_a_table_without_a_nominal_row_leaves_the_nominal_columns_empty(bench):
+def test_a_table_without_a_nominal_row_has_no_nominal_columns(bench):
     results = {k: v for k, v in _results().items() if k[1] != "nominal"}
-    text = bench.summary_table(results, [("a", "a.json")], ["mass x0.9"], 3, 20)
-    assert text.splitlines()[2].split(" | ")[1:] == ["–", "–", "–", "–", "–", "0/1", "2/3 |"]
+    lines = bench.summary_table(results, [("a", "a.json")], ["mass x0.9"], 3, 20).splitlines()
+    assert lines[0] == "| gait | gait COT | cells walked every time | walks walked |"
+    assert lines[2].split(" | ")[1:] == ["–", "0/1", "2/3 |"]
 
 
 def test_the_cell_label_gives_walked_repeats_median_cot_and_failures(bench):
