@@ -164,12 +164,10 @@ def figure(gaits: list[str], kinds: list[str], results: dict, path: Path) -> Pat
 
 def cell_text(r: dict) -> str:
     """``**0.75 N s** (fails 0.875 N s: 3 slip:toe_left)``; a mass error as the plant's scale (x0.9)."""
-    def fmt(m):
-        return magnitude_text(r, m)
     if r["failed"] is None:
-        return f"**>= {fmt(r['walked'])}** (the cap)"
-    text = f"**{fmt(r['walked'])}**" if r["walked"] > 0 else "**none**"
-    return text + f" (fails {fmt(r['failed'])}: {r['failure']})"
+        return f"**>= {magnitude_text(r, r['walked'])}** (the cap)"
+    text = f"**{magnitude_text(r, r['walked'])}**" if r["walked"] > 0 else "**none**"
+    return text + f" (fails {magnitude_text(r, r['failed'])}: {r['failure']})"
 
 
 def main() -> None:

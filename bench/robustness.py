@@ -318,7 +318,7 @@ def main() -> None:
             w.writerow(results[job])
     text = write_outputs(out, results, [(g, GAITS[g]) for g in gaits], cells, args.repeats, args.steps)
     print(text)
-    print(f"{len(jobs)} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/robustness.{{csv,md}}")
+    print(f"{len(jobs)} walks in {time.perf_counter() - t0:.0f} s on {args.workers} workers; wrote {out}/robustness.{{csv,md,png}}")
 
 
 if __name__ == "__main__":
