@@ -240,6 +240,8 @@ class _Builder:
             self.add(sec, title, Path(shutil.copyfile(png, folder / f"{name}.png")))
             if md.is_file():
                 self.add(sec, f"{title}: the table", Path(shutil.copyfile(md, folder / f"{name}.md")), "data")
+            else:
+                self.miss(sec, f"{title}: the table", f"no {md} (write it with: {command})")
 
     # ---- baseline: Fig. 9
     def progress_figure(self, sec: Section, path: Path, folder: Path) -> None:
