@@ -62,6 +62,7 @@ GAITS = {
     "springy_shin robust": "gaits/robust/springy_shin.json",
     "springy_shin step": "gaits/robust/springy_shin_step.json",
     "semi_telescopic": "gaits/semi_telescopic.json",
+    "semi_telescopic mass": "gaits/robust/semi_telescopic_mass.json",
 }
 
 # row name -> (disturbances, start phase)

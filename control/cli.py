@@ -198,6 +198,14 @@ def _cmd_optimize(args) -> int:
                            stage_substeps=per_stage_option(args.stage_substeps, "--stage-substeps", int),
                            accept=per_stage_option(args.accept, "--accept", accept_point))
     names = [st.name for st in stages]
+    make_nlp = None
+    if args.mass_scales:
+        from biped.control.multi_plant import multi_plant_factory, parse_mass_scales
+
+        scales = parse_mass_scales(args.mass_scales)
+        make_nlp = multi_plant_factory(bm, scales, shared=args.mass_shared)
+        print(f"{bm.name}: one gait for the link-mass scales {', '.join(f'x{s:g}' for s in scales)} "
+              "(shared phase times and actuated joints; the x1 member is the gait written)")
     z0 = None
     if args.warm_start:
         from biped.control.gaitfile import file_stiffness, read_gait
@@ -208,6 +216,8 @@ def _cmd_optimize(args) -> int:
         first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=stages[0].cot_weight,
                                                 torque_weight=stages[0].torque_weight, substeps=stages[0].substeps))
         z0 = first.with_slacks(guess_from_gait(first, start, time_scale=start.velocity / args.speed))
+        if make_nlp is not None:  # every member starts from the file
+            z0 = make_nlp(first.opts).with_slacks(z0, first)
         print(f"{bm.name}: warm start from {args.warm_start} ({start.velocity:.3f} m/s, COT {start.cot:.4f})")
         k_file = file_stiffness(start) if start.mechanism == bm.name else None
         if first.k_idx is not None:
@@ -219,7 +229,7 @@ def _cmd_optimize(args) -> int:
     t0 = time.perf_counter()
     try:
         nlp, z, results = optimize_gait(bm, opts, stages=stages, z0=z0,
-                                        checkpoint_dir=args.checkpoint_dir, progress=print)
+                                        checkpoint_dir=args.checkpoint_dir, progress=print, make_nlp=make_nlp)
     except OptimizationFailed as exc:
         print(f"biped: optimization failed: {exc}", file=sys.stderr)
         print(f"  the last iterate is in {args.checkpoint_dir}; run the same command again to resume", file=sys.stderr)
@@ -231,8 +241,9 @@ def _cmd_optimize(args) -> int:
 
     urdf = f"robots/urdf/{bm.name}.urdf"
     try:
-        nlp, z, _, more = refine_until(bm, nlp, z, lambda n, zz: export_gait(n, zz, urdf)[0].error,
-                                       tol=args.error_tol, checkpoint_dir=args.checkpoint_dir, progress=print)
+        nlp, z, _, more = refine_until(bm, nlp, z, lambda n, zz: export_gait(*_exported(n, zz), urdf)[0].error,
+                                       tol=args.error_tol, checkpoint_dir=args.checkpoint_dir, progress=print,
+                                       make_nlp=make_nlp)
     except OptimizationFailed as exc:
         print(f"biped: refinement failed: {exc}", file=sys.stderr)
         return 3
@@ -240,7 +251,13 @@ def _cmd_optimize(args) -> int:
     names += [r for r in (f"refine{2 ** k * stages[-1].substeps}" for k in range(1, len(more) + 1))]
     wall = time.perf_counter() - t0
     urdf = f"robots/urdf/{bm.name}.urdf"
-    gait, defect = export_gait(nlp, z, urdf, extra={
+    members = {}
+    if make_nlp is not None:  # the other members: their COTs on the nodes, reported
+        members = {"mass_scales": list(nlp.scales),
+                   "member_cots": {f"{s:g}": c for s, c in nlp.member_cots(z).items()}}
+        print(f"{bm.name}: COT on the nodes per mass scale: "
+              + ", ".join(f"x{s:g} {c:.4f}" for s, c in nlp.member_cots(z).items()))
+    gait, defect = export_gait(*_exported(nlp, z), urdf, extra={**members,
         "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
         "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
@@ -265,6 +282,13 @@ def _cmd_optimize(args) -> int:
     print("  path constraints on the samples: " + ", ".join(f"{k} {v:.1e}" for k, v in viol.items()))
     print(f"  wrote {out}")
     return 0
+
+
+def _exported(nlp, z):
+    """(the GaitNLP, its z) a gait file is written from: a MultiPlantNLP's nominal member."""
+    if hasattr(nlp, "member_z"):
+        return nlp.nominal, nlp.member_z(z)
+    return nlp, z
 
 
 def _tracking_gains(items: list[str]) -> dict:
@@ -360,6 +384,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop these stages at the first iterate whose constraint violation and dual infeasibility "
                         "(IPOPT's per-iteration figures) are within VIOL and DUAL, instead of at convergence: "
                         "for a stage that only starts the next one, e.g. feasible=1e-8:1e-5")
+    p.add_argument("--mass-scales", default=None, metavar="S,S,...",
+                   help="one gait for plants of these link-mass scales too (e.g. 0.9,1.1; the nominal x1 is "
+                        "added and written): shared phase times and actuated joints, every plant's own dynamics "
+                        "and constraints (biped.control.multi_plant)")
+    p.add_argument("--mass-shared", default="motors", choices=("motors", "all", "swing"),
+                   help="with --mass-scales: what the plants share besides the phase times: every actuated "
+                        "joint in single support (default), in double support too (all), or the swing leg's only")
     p.add_argument("--optimize-stiffness", default=None, metavar="LO:HI",
                    help="springy mechanisms: optimize the spring stiffness too (one k for both legs, N/m, within "
                         "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")

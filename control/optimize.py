@@ -306,8 +306,12 @@ def select_stages(names=None, substeps: int | None = None, stage_substeps: dict[
 
 def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir: str | Path | None = None,
                   progress: Callable[[str], None] | None = print, intermediate_violation: float = 1e-3,
-                  z0_nlp: GaitNLP | None = None):
+                  z0_nlp: GaitNLP | None = None, make_nlp: Callable | None = None):
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
+
+    ``make_nlp(opts)`` builds each stage's NLP (default ``GaitNLP(bm, opts)``; e.g.
+    :func:`biped.control.multi_plant.multi_plant_factory` for one gait of several plants). An NLP
+    with a ``tag`` names its checkpoint files by it (default the mechanism's name).
 
     ``z0`` is a variable vector of the first stage's NLP layout, or of ``z0_nlp``'s: a converged
     gait, so the first stage starts its multipliers on the central path (``central_multipliers``
@@ -326,16 +330,19 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
     z = z0
     nlp, prev = None, z0_nlp
     for k, st in enumerate(stages):
-        nlp = GaitNLP(bm, dataclasses.replace(base, cot_weight=st.cot_weight, torque_weight=st.torque_weight,
-                                              substeps=st.substeps))
+        stage_opts = dataclasses.replace(base, cot_weight=st.cot_weight, torque_weight=st.torque_weight,
+                                         substeps=st.substeps)
+        nlp = make_nlp(stage_opts) if make_nlp is not None else GaitNLP(bm, stage_opts)
         if z is None:
-            z = nlp.with_slacks(kinematic_guess(nlp))
+            single = getattr(nlp, "nominal", nlp)  # a MultiPlantNLP starts every member from one guess
+            z = nlp.with_slacks(kinematic_guess(single), single)
         else:
             z = nlp.with_slacks(z, prev or nlp)
         if st.project:
             nlp.set_anchor(z)
         prev = nlp
-        ck = Path(checkpoint_dir) / f"{bm.name}.{k}-{st.name}.npz" if checkpoint_dir is not None else None
+        tag = getattr(nlp, "tag", bm.name)
+        ck = Path(checkpoint_dir) / f"{tag}.{k}-{st.name}.npz" if checkpoint_dir is not None else None
         if progress:
             progress(f"{bm.name}: stage {k + 1}/{len(stages)} '{st.name}' ({nlp.n} variables, {nlp.m} constraints)")
         final = k == len(stages) - 1
@@ -343,7 +350,8 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
         for attempt in range(st.restarts + 1):
             try:
                 res = optimize(nlp, z, max_iter=st.max_iter, checkpoint=ck, progress=progress,
-                               warm=k > 0 or z0 is not None or attempt > 0, objective_scale=st.objective_scale,
+                               warm=k > 0 or z0 is not None or attempt > 0,
+                               objective_scale=st.objective_scale * getattr(nlp, "objective_scale", 1.0),
                                accept=st.accept, central_multipliers=k == 0 and z0 is not None)
                 break
             except OptimizationFailed as exc:
@@ -376,7 +384,7 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
 
 def refine_until(bm, nlp: GaitNLP, z: np.ndarray, measure: Callable[[GaitNLP, np.ndarray], float],
                  tol: float = 1e-7, max_substeps: int = 32, checkpoint_dir: str | Path | None = None,
-                 progress: Callable[[str], None] | None = print):
+                 progress: Callable[[str], None] | None = print, make_nlp: Callable | None = None):
     """Double the RK4 substeps (a projection stage each time) while ``measure(nlp, z)`` (e.g. the
     exported gait's periodicity error, which an accurate re-integration recomputes) exceeds
     ``tol`` and the substeps stay within ``max_substeps``. Stiff phases (the springy shins) need
@@ -393,7 +401,7 @@ def refine_until(bm, nlp: GaitNLP, z: np.ndarray, measure: Callable[[GaitNLP, np
             progress(f"{bm.name}: error {value:.1e} > {tol:.0e}: refining with {sub} substeps")
         st = Stage(f"refine{sub}", cot_weight=0.0, torque_weight=0.0, substeps=sub, max_iter=300, project=True)
         nlp, z, res = optimize_gait(bm, dataclasses.replace(nlp.opts), stages=(st,), z0=z, z0_nlp=nlp,
-                                    checkpoint_dir=checkpoint_dir, progress=progress)
+                                    checkpoint_dir=checkpoint_dir, progress=progress, make_nlp=make_nlp)
         results += res
         value = measure(nlp, z)
     return nlp, z, value, results

@@ -35,6 +35,11 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
     --substeps 8 --stages min_cot --optimize-stiffness 500:8000 --error-tol 1e-9 --out gaits/seeds/semi_telescopic_stiffness.json
 # ... and optimized on the 2000 N/m robot from there (COT 0.0456); together under 2 minutes
 biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telescopic_stiffness.json --substeps 8 --stages min_cot
+# the mass-robust semi_telescopic variant, from it: one gait for the x0.9, x1 and x1.1 plants
+# (shared phase times and actuated joints in single support, every plant's own springs and
+# constraints), forces inside 0.8 mu, a steep touch-down (README, "Tracking controller"; COT 0.476)
+biped optimize --mechanism semi_telescopic --warm-start gaits/semi_telescopic.json --substeps 8 --stages feasible,min_cot \
+    --mass-scales 0.9,1.1 --friction-margin 0.2 --touchdown-steepness 1 --out gaits/robust/semi_telescopic_mass.json
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
 # stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)

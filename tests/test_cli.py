@@ -71,7 +71,9 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
                       (["--stages", "min_cot", "--stage-substeps", "feasible=3"], "not among the stages run"),
                       (["--accept", "feasible=0:1e-5"], "must be positive"),
                       (["--tracking-gain", "frictoin_margin=0.2"], "frictoin_margin"),
-                      (["--tracking-gain", "friction_margin=tight"], "friction_margin takes a float")):
+                      (["--tracking-gain", "friction_margin=tight"], "friction_margin takes a float"),
+                      (["--mass-scales", "0.9,heavy"], "--mass-scales: expected comma-separated numbers"),
+                      (["--mass-scales", "0.9,0"], "mass scales: each must be a positive number")):
         assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
         assert msg in capsys.readouterr().err
 
@@ -103,7 +105,8 @@ GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/ro
                                                              ("kneed", "gaits/robust/kneed_push_ready.json"),
                                                              ("springy_shin", "gaits/robust/springy_shin.json"),
                                                              ("springy_shin", "gaits/robust/springy_shin_step.json"),
-                                                             ("semi_compass", "gaits/robust/semi_compass_step.json")]
+                                                             ("semi_compass", "gaits/robust/semi_compass_step.json"),
+                                                             ("semi_telescopic", "gaits/robust/semi_telescopic_mass.json")]
 
 
 @pytest.mark.parametrize("mech, path", GAIT_FILES)
