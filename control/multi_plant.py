@@ -132,7 +132,8 @@ class MultiPlantNLP:
         self.row_offsets = np.cumsum([0] + [mb.m for mb in self.members])
         self.n = int(self.offsets[-1])
         self.k_idx = None if self.nominal.k_idx is None else int(self.offsets[self.nominal_index] + self.nominal.k_idx)
-        self.tag = f"{self.bm.name}.mass-" + "-".join(f"{s:g}" for s in scales)  # checkpoint file names
+        self.tag = (f"{self.bm.name}.mass-" + "-".join(f"{s:g}" for s in scales)  # checkpoint file names
+                    + ("" if shared == "motors" else f"-{shared}"))
         self.lower = np.concatenate([mb.lower for mb in self.members])
         self.upper = np.concatenate([mb.upper for mb in self.members])
         self._build_coupling()

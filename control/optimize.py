@@ -108,8 +108,19 @@ def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP, result: "Optimizati
         extra = {"status": result.status, "message": result.message, "iterations": result.iterations,
                  "wall_time": result.wall_time, "cot": result.cot}
     np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments,
-             stiffness_bounds=_bounds_record(nlp), **extra)
+             stiffness_bounds=_bounds_record(nlp), options=_options_record(nlp), **extra)
     tmp.replace(path)
+
+
+def _options_record(nlp: GaitNLP) -> str:
+    """The NLP's transcription options (and tag, for an NLP of several plants) as one string: a
+    checkpoint of other options (another friction margin, clearance, steepness: the same size) is
+    not this NLP's."""
+    import dataclasses
+    import json
+
+    return json.dumps({"tag": getattr(nlp, "tag", nlp.bm.name), **dataclasses.asdict(nlp.opts)},
+                      sort_keys=True, default=str)
 
 
 def _bounds_record(nlp: GaitNLP) -> np.ndarray:
@@ -120,8 +131,8 @@ def _bounds_record(nlp: GaitNLP) -> np.ndarray:
 
 
 def load_checkpoint(path: Path, nlp: GaitNLP) -> np.ndarray | None:
-    """The saved iterate, or None if there is none for this NLP (other mechanism, size, or spring
-    stiffness: a fixed k or the bounds of an optimized one)."""
+    """The saved iterate, or None if there is none for this NLP (other mechanism, size, spring
+    stiffness: a fixed k or the bounds of an optimized one, or other transcription options)."""
     found = _load(path, nlp)
     return None if found is None else found[0]
 
@@ -133,6 +144,8 @@ def _load(path: Path, nlp: GaitNLP):
         if int(d["n"]) != nlp.n or str(d["mechanism"]) != nlp.bm.name or int(d["m"]) != nlp.m:
             return None
         if "stiffness_bounds" in d.files and not np.array_equal(d["stiffness_bounds"], _bounds_record(nlp)):
+            return None
+        if "options" in d.files and str(d["options"]) != _options_record(nlp):  # older files have none
             return None
         done = None
         if "status" in d.files and int(d["status"]) in SOLVED:

@@ -240,6 +240,10 @@ def test_an_unconverged_solve_fails_clearly_and_its_checkpoint_resumes(tmp_path)
     # a checkpoint of another problem size is ignored, not loaded
     other = GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1))
     assert load_checkpoint(ck, other) is None
+    # ... and one of other options of the same size (a finished solve would be returned as is)
+    narrower = GaitNLP(bm, TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0,
+                                                friction_margin=0.2))
+    assert (narrower.n, narrower.m) == (nlp.n, nlp.m) and load_checkpoint(ck, narrower) is None
 
 
 def test_margins_keep_the_cone_and_an_early_knee_lock_away():
