@@ -46,7 +46,7 @@ from typing import Sequence
 
 import numpy as np
 
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.control.transcription import GaitNLP, TranscriptionOptions, largest_violation, worst_rows
 from biped.dynamics.model import BipedModel
 
 
@@ -251,16 +251,10 @@ class MultiPlantNLP:
         return np.concatenate(parts + [np.tile([1.0, -1.0], self.n_coupling)])
 
     def violation(self, z: np.ndarray) -> float:
-        c = self.constraints(z)
-        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
-        vb = np.maximum(self.lower - z, 0.0) + np.maximum(z - self.upper, 0.0)
-        return float(max(v.max(initial=0.0), vb.max(initial=0.0)))
+        return largest_violation(self, z)
 
     def worst_rows(self, z: np.ndarray, k: int = 5) -> list[tuple[str, float]]:
-        c = self.constraints(z)
-        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
-        order = np.argsort(-v)[:k]
-        return [(self.row_names[i], float(v[i])) for i in order if v[i] > 0]
+        return worst_rows(self, z, k)
 
 
 def multi_plant_factory(bm: BipedModel, scales: Sequence[float], weights: Sequence[float] | None = None,

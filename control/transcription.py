@@ -1108,14 +1108,26 @@ class GaitNLP:
 
     def violation(self, z: np.ndarray) -> float:
         """Largest constraint violation (mixed units) and bound violation."""
-        c = self.constraints(z)
-        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
-        vb = np.maximum(self.lower - z, 0.0) + np.maximum(z - self.upper, 0.0)
-        return float(max(v.max(initial=0.0), vb.max(initial=0.0)))
+        return largest_violation(self, z)
 
     def worst_rows(self, z: np.ndarray, k: int = 5) -> list[tuple[str, float]]:
-        c = self.constraints(z)
-        v = np.maximum(self.cl - c, 0.0) + np.maximum(c - self.cu, 0.0)
-        order = np.argsort(-v)[:k]
-        return [(self.row_names[i], float(v[i])) for i in order if v[i] > 0]
+        return worst_rows(self, z, k)
+
+
+def _row_violations(nlp, z: np.ndarray) -> np.ndarray:
+    c = nlp.constraints(z)
+    return np.maximum(nlp.cl - c, 0.0) + np.maximum(c - nlp.cu, 0.0)
+
+
+def largest_violation(nlp, z: np.ndarray) -> float:
+    """Largest constraint violation (mixed units) and bound violation of any NLP with the
+    callbacks' interface (``constraints``, ``cl``, ``cu``, ``lower``, ``upper``)."""
+    vb = np.maximum(nlp.lower - z, 0.0) + np.maximum(z - nlp.upper, 0.0)
+    return float(max(_row_violations(nlp, z).max(initial=0.0), vb.max(initial=0.0)))
+
+
+def worst_rows(nlp, z: np.ndarray, k: int = 5) -> list[tuple[str, float]]:
+    """The k most violated rows of such an NLP, as (row name, violation)."""
+    v = _row_violations(nlp, z)
+    return [(nlp.row_names[i], float(v[i])) for i in np.argsort(-v)[:k] if v[i] > 0]
 

@@ -142,16 +142,21 @@ def _defects(nlp: GaitNLP, z: np.ndarray) -> np.ndarray:
     return np.array([c[i] for i, n in enumerate(nlp.row_names) if n.startswith(("defect[", "map[", "periodic."))])
 
 
-def test_a_rigid_robot_follows_the_same_motion_under_scaled_torques():
-    """kneed x1.1: the nominal's states with 1.1 times its torques leave every defect, impact map
-    and periodicity row as the nominal's (an independent check of the scaled model and the NLP)."""
-    bm = load_model("kneed")
-    mp = multi_plant_factory(bm, (1.1,))(TranscriptionOptions(segments=4, substeps=2, cot_weight=0.0))
+def _heavier_with_scaled_torques(mechanism: str, s: float = 1.1):
+    """(nominal NLP, x s member's NLP, a nominal point, the same point with s times the torques)."""
+    mp = multi_plant_factory(load_model(mechanism), (s,))(TranscriptionOptions(segments=4, substeps=2, cot_weight=0.0))
     nominal, heavy = mp.nominal, mp.members[1 - mp.nominal_index]
     z = _start(nominal)
     zs = z.copy()
     for p in range(len(nominal.phases)):
-        zs[nominal.U_idx[p]] *= 1.1
+        zs[nominal.U_idx[p]] *= s
+    return nominal, heavy, z, zs
+
+
+def test_a_rigid_robot_follows_the_same_motion_under_scaled_torques():
+    """kneed x1.1: the nominal's states with 1.1 times its torques leave every defect, impact map
+    and periodicity row as the nominal's (an independent check of the scaled model and the NLP)."""
+    nominal, heavy, z, zs = _heavier_with_scaled_torques("kneed")
     d0, d1 = _defects(nominal, z), _defects(heavy, zs)
     assert np.max(np.abs(d0)) > 1e-2  # a guess, not a gait: the comparison is not trivially 0 = 0
     assert np.allclose(d1, d0, atol=1e-9)
@@ -164,13 +169,7 @@ def test_a_rigid_robot_follows_the_same_motion_under_scaled_torques():
 def test_a_springy_robot_does_not():
     """semi_telescopic x1.1: the springs' forces do not scale, so the same motion under 1.1 times
     the torques leaves defects the nominal does not have (why the members need their own states)."""
-    bm = load_model("semi_telescopic")
-    mp = multi_plant_factory(bm, (1.1,))(TranscriptionOptions(segments=4, substeps=2, cot_weight=0.0))
-    nominal, heavy = mp.nominal, mp.members[1 - mp.nominal_index]
-    z = _start(nominal)
-    zs = z.copy()
-    for p in range(len(nominal.phases)):
-        zs[nominal.U_idx[p]] *= 1.1
+    nominal, heavy, z, zs = _heavier_with_scaled_torques("semi_telescopic")
     assert np.max(np.abs(_defects(heavy, zs) - _defects(nominal, z))) > 1e-3
 
 
