@@ -253,10 +253,9 @@ def _cmd_optimize(args) -> int:
     urdf = f"robots/urdf/{bm.name}.urdf"
     members = {}
     if make_nlp is not None:  # the other members: their COTs on the nodes, reported
-        members = {"mass_scales": list(nlp.scales),
-                   "member_cots": {f"{s:g}": c for s, c in nlp.member_cots(z).items()}}
-        print(f"{bm.name}: COT on the nodes per mass scale: "
-              + ", ".join(f"x{s:g} {c:.4f}" for s, c in nlp.member_cots(z).items()))
+        cots = nlp.member_cots(z)
+        members = {"mass_scales": list(nlp.scales), "member_cots": {f"{s:g}": c for s, c in cots.items()}}
+        print(f"{bm.name}: COT on the nodes per mass scale: " + ", ".join(f"x{s:g} {c:.4f}" for s, c in cots.items()))
     gait, defect = export_gait(*_exported(nlp, z), urdf, extra={**members,
         "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,

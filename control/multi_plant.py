@@ -41,7 +41,6 @@ The class has the interface :func:`biped.control.optimize.optimize` and
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -147,10 +146,9 @@ class MultiPlantNLP:
             r, c = mb.jacobianstructure()
             rows.append(np.asarray(r) + self.row_offsets[k])
             cols.append(np.asarray(c) + self.offsets[k])
-        base = self.row_offsets[-1]
-        for i, (a, b) in enumerate(self._pairs):
-            rows.append(np.array([base + i, base + i]))
-            cols.append(np.array([a, b]))
+        # each coupling row: +1 on the member's variable, -1 on the nominal's (see jacobian)
+        rows.append(np.repeat(self.row_offsets[-1] + np.arange(self.n_coupling), 2))
+        cols.append(np.column_stack([self._pairs_a, self._pairs_b]).ravel())
         self._jrows, self._jcols = np.concatenate(rows), np.concatenate(cols)
 
     # ---- coupling ---------------------------------------------------------------------------
@@ -182,16 +180,12 @@ class MultiPlantNLP:
     def _build_coupling(self) -> None:
         idx, names = self.shared_variables()
         o0 = self.offsets[self.nominal_index]
-        self._pairs, self.coupling_names = [], []
-        for k, s in enumerate(self.scales):
-            if k == self.nominal_index:
-                continue
-            for i, nm in zip(idx, names):
-                self._pairs.append((int(self.offsets[k] + i), int(o0 + i)))
-                self.coupling_names.append(f"shared[x{s:g}].{nm}")
-        self._pairs_a = np.array([a for a, _ in self._pairs], dtype=int)
-        self._pairs_b = np.array([b for _, b in self._pairs], dtype=int)
-        self.n_coupling = len(self._pairs)
+        others = [k for k in range(len(self.scales)) if k != self.nominal_index]
+        idx = np.asarray(idx, dtype=int)
+        self._pairs_a = np.concatenate([self.offsets[k] + idx for k in others])  # the member's variable
+        self._pairs_b = np.tile(o0 + idx, len(others))  # the nominal's
+        self.coupling_names = [f"shared[x{self.scales[k]:g}].{nm}" for k in others for nm in names]
+        self.n_coupling = len(self._pairs_a)
 
     # ---- members' parts ------------------------------------------------------------------------
     def member_z(self, z: np.ndarray, k: int | None = None) -> np.ndarray:
@@ -265,6 +259,6 @@ def multi_plant_factory(bm: BipedModel, scales: Sequence[float], weights: Sequen
     models = mass_scaled_models(bm, scales)
 
     def make(opts: TranscriptionOptions) -> MultiPlantNLP:
-        return MultiPlantNLP(models, scales, dataclasses.replace(opts), weights, shared)
+        return MultiPlantNLP(models, scales, opts, weights, shared)
 
     return make
