@@ -207,6 +207,9 @@ def _cmd_optimize(args) -> int:
         print(f"{bm.name}: one gait for the link-mass scales {', '.join(f'x{s:g}' for s in scales)} "
               "(shared phase times and actuated joints; the x1 member is the gait written)")
     z0 = None
+    if args.hold_nominal and not (args.mass_scales and args.warm_start):
+        print("biped: error: --hold-nominal needs --mass-scales and --warm-start (the gait it holds)", file=sys.stderr)
+        return 2
     if args.warm_start:
         from biped.control.gaitfile import file_stiffness, read_gait
         from biped.control.initial_guess import guess_from_gait
@@ -217,6 +220,11 @@ def _cmd_optimize(args) -> int:
                                                 torque_weight=stages[0].torque_weight, substeps=stages[0].substeps))
         z0 = first.with_slacks(guess_from_gait(first, start, time_scale=start.velocity / args.speed))
         if make_nlp is not None:  # every member starts from the file
+            if args.hold_nominal:  # the file's durations and torques are the nominal's in every stage
+                make_nlp = multi_plant_factory(bm, scales, shared=args.mass_shared,
+                                               hold=[(T, U) for T, _, U in first.unpack(z0)])
+                print("  the x1 member is held at the file's phase durations and torques: only the other "
+                      "members are solved")
             z0 = make_nlp(first.opts).with_slacks(z0, first)
         print(f"{bm.name}: warm start from {args.warm_start} ({start.velocity:.3f} m/s, COT {start.cot:.4f})")
         k_file = file_stiffness(start) if start.mechanism == bm.name else None
@@ -256,6 +264,10 @@ def _cmd_optimize(args) -> int:
         cots = nlp.member_cots(z)
         members = {"mass_scales": list(nlp.scales), "member_cots": {f"{s:g}": c for s, c in cots.items()}}
         print(f"{bm.name}: COT on the nodes per mass scale: " + ", ".join(f"x{s:g} {c:.4f}" for s, c in cots.items()))
+        from biped.control.export import export_members
+
+        members["members"], member_defect = export_members(nlp, z, urdf)
+        members["member_integration_defect"] = member_defect
     gait, defect = export_gait(*_exported(nlp, z), urdf, extra={**members,
         "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
@@ -390,6 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mass-shared", default="motors", choices=("motors", "all", "swing"),
                    help="with --mass-scales: what the plants share besides the phase times: every actuated "
                         "joint in single support (default), in double support too (all), or the swing leg's only")
+    p.add_argument("--hold-nominal", action="store_true",
+                   help="with --mass-scales and --warm-start: hold the x1 gait at the file's phase durations and "
+                        "torques, solve only the other plants' members (the members of a gait already chosen)")
     p.add_argument("--optimize-stiffness", default=None, metavar="LO:HI",
                    help="springy mechanisms: optimize the spring stiffness too (one k for both legs, N/m, within "
                         "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")

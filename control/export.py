@@ -81,3 +81,19 @@ def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = Non
     g = gait_from_samples(bm, phases, urdf, extra)
     g.extra["integration_defect"] = defect
     return g, defect
+
+
+def export_members(nlp, z: np.ndarray, urdf: str) -> tuple[list[dict], float]:
+    """A MultiPlantNLP's members other than the nominal as gait-file ``members`` records
+    (:func:`biped.control.gaitfile.member_record`), each exported like the nominal
+    (:func:`export_gait` on its own robot), and their largest integration defect."""
+    from biped.control.gaitfile import member_record
+
+    records, defect = [], 0.0
+    for i, (member, s) in enumerate(zip(nlp.members, nlp.scales)):
+        if i == nlp.nominal_index:
+            continue
+        g, d = export_gait(member, nlp.member_z(z, i), urdf)
+        records.append(member_record(g, s))
+        defect = max(defect, d)
+    return records, defect

@@ -19,7 +19,10 @@ A gait file is one periodic step (left leg in stance, as the phase schedules) in
 Optional fields are kept as they are (``Gait.extra``: solver info, options, ...); one of them is
 read: ``tracking_gains``, {name: number or name}, controller gains (``WBCGains`` fields) the gait was
 measured with, which ``biped track`` uses unless ``--gain`` overrides them (a step-ready gait
-that needs a stricter QP friction cone says so itself).
+that needs a stricter QP friction cone says so itself). ``members`` (written by ``biped optimize
+--mass-scales``), [{mass_scale, energy, cot, error, phases}], is validated on load like the
+file's own phases: the same gait (shared phase times and motor trajectories) on the robot with
+every link mass x mass_scale, its own states and torques; :func:`member_gaits` reads them.
 
 ``error`` is measured after the step's closing event map (an impact where the schedule ends with
 one), with the legs swapped by name and base_x shifted back by the stride. Everything a file
@@ -152,7 +155,18 @@ def gait_from_dict(raw: Any, source: str = "<dict>") -> Gait:
             raise GaitFileError(f"{source}: springs[{i}].joint: must name one of the joints")
         for key in ("stiffness", "rest", "damping"):
             _num(s, key, f"{source}: springs[{i}]")
-    phases_raw = raw.get("phases")
+    phases = _phases(raw.get("phases"), source, joints, actuated)
+    extra = {k: v for k, v in raw.items() if k not in _KNOWN}
+    if "tracking_gains" in extra:
+        _check_tracking_gains(extra["tracking_gains"], source)
+    if "members" in extra:
+        _check_members(extra["members"], source, joints, actuated, [p.name for p in phases])
+    return Gait(raw["mechanism"], raw["urdf"], joints=joints, actuated=actuated, springs=springs,
+                phases=phases, extra=extra, **nums)
+
+
+def _phases(phases_raw: Any, source: str, joints: tuple[str, ...], actuated: tuple[str, ...]) -> list[GaitPhase]:
+    """The validated ``phases`` list of a file (or of one of its members), ``source`` naming it in errors."""
     if not isinstance(phases_raw, list) or not phases_raw:
         raise GaitFileError(f"{source}: phases: expected a non-empty list")
     nv = len(joints)
@@ -186,11 +200,50 @@ def gait_from_dict(raw: Any, source: str = "<dict>") -> Gait:
         if passive and np.any(tau[:, passive] != 0.0):
             raise GaitFileError(f"{where}.tau: nonzero torque on an unactuated joint")
         phases.append(GaitPhase(ph["name"], contacts, locked, t, q, v, tau))
-    extra = {k: v for k, v in raw.items() if k not in _KNOWN}
-    if "tracking_gains" in extra:
-        _check_tracking_gains(extra["tracking_gains"], source)
-    return Gait(raw["mechanism"], raw["urdf"], joints=joints, actuated=actuated, springs=springs,
-                phases=phases, extra=extra, **nums)
+    return phases
+
+
+def _check_members(members: Any, source: str, joints: tuple[str, ...], actuated: tuple[str, ...],
+                   names: list[str]) -> None:
+    """``members``: [{mass_scale, energy, cot, error, phases}], the same gait on robots whose link
+    masses are x mass_scale (``biped optimize --mass-scales``): numbers finite (mass_scale > 0),
+    phases valid and the file's schedule."""
+    if not isinstance(members, list):
+        raise GaitFileError(f"{source}: members: expected a list of {{mass_scale, energy, cot, error, phases}}")
+    seen = set()
+    for i, m in enumerate(members):
+        where = f"{source}: members[{i}]"
+        if not isinstance(m, dict):
+            raise GaitFileError(f"{where}: expected an object")
+        for key in ("mass_scale", "energy", "cot", "error"):
+            _num(m, key, where)
+        if not m["mass_scale"] > 0.0 or m["mass_scale"] == 1.0 or m["mass_scale"] in seen:
+            raise GaitFileError(f"{where}: mass_scale: expected a scale > 0, not 1 (the file's own gait) "
+                                f"and not repeated, got {m['mass_scale']!r}")
+        seen.add(m["mass_scale"])
+        got = [p.name for p in _phases(m.get("phases"), where, joints, actuated)]
+        if got != names:
+            raise GaitFileError(f"{where}: phases: {got} are not the file's phases {names}")
+
+
+def member_gaits(gait: Gait) -> list[tuple[float, Gait]]:
+    """The file's members (``members``, see :func:`_check_members`) as gaits, by mass scale
+    ascending, the file's own gait included as scale 1: [(s, Gait)]. [(1.0, gait)] without members."""
+    import dataclasses
+
+    out = [(1.0, gait)]
+    for m in gait.extra.get("members", []):
+        phases = _phases(m["phases"], "members", gait.joints, gait.actuated)
+        extra = {k: v for k, v in gait.extra.items() if k != "members"}
+        out.append((float(m["mass_scale"]), dataclasses.replace(
+            gait, energy=float(m["energy"]), cot=float(m["cot"]), error=float(m["error"]), phases=phases, extra=extra)))
+    return sorted(out, key=lambda sg: sg[0])
+
+
+def member_record(gait: Gait, scale: float) -> dict[str, Any]:
+    """A gait's entry in another file's ``members``: the gait of the robot with masses x ``scale``."""
+    return {"mass_scale": float(scale), "energy": gait.energy, "cot": gait.cot, "error": gait.error,
+            "phases": [p.to_dict() for p in gait.phases]}
 
 
 def _check_tracking_gains(gains: Any, source: str) -> None:

@@ -177,6 +177,29 @@ class MultiPlantNLP:
             names.append("stiffness")
         return idx, names
 
+    def hold_nominal(self, phases: list[tuple[float, np.ndarray]]) -> None:
+        """Hold the nominal member's phase durations (s) and node torques (N m) at ``phases``,
+        [(T, U)] per phase as :meth:`GaitNLP.unpack` gives them (U: (segments + 1, motors)): its
+        bounds are set to them, so only the other members are solved for (and the nominal's
+        states, which those torques determine up to the integrator's tolerance: a gait file's
+        samples are an accurate re-integration, not the shooting integrator's nodes). The
+        members of a gait already chosen (``biped optimize --hold-nominal``)."""
+        nom, o = self.nominal, int(self.offsets[self.nominal_index])
+        if len(phases) != len(nom.phases):
+            raise ValueError(f"hold_nominal: {len(phases)} phases given, the schedule has {len(nom.phases)}")
+        for p, (T, U) in enumerate(phases):
+            it, iu = o + nom.T_idx[p], o + nom.U_idx[p]
+            U = np.asarray(U, dtype=float)
+            if U.shape != iu.shape:
+                raise ValueError(f"hold_nominal: phase {nom.phases[p].name}'s torques are {U.shape}, not {iu.shape}")
+            T = min(max(float(T), self.lower[it]), self.upper[it])  # an instant stays 0
+            self.lower[it] = self.upper[it] = T
+            U = np.clip(U, self.lower[iu], self.upper[iu])
+            self.lower[iu] = U
+            self.upper[iu] = U
+        if not self.tag.endswith("-held"):  # its own checkpoints
+            self.tag += "-held"
+
     def _build_coupling(self) -> None:
         idx, names = self.shared_variables()
         o0 = self.offsets[self.nominal_index]
@@ -252,13 +275,17 @@ class MultiPlantNLP:
 
 
 def multi_plant_factory(bm: BipedModel, scales: Sequence[float], weights: Sequence[float] | None = None,
-                        shared: str = "motors"):
+                        shared: str = "motors", hold: list[tuple[float, np.ndarray]] | None = None):
     """A function opts -> MultiPlantNLP of bm's mechanism at these mass scales (models built once),
-    for :func:`biped.control.optimize.optimize_gait`'s ``make_nlp``."""
+    for :func:`biped.control.optimize.optimize_gait`'s ``make_nlp``; ``hold``: the nominal's phase
+    durations and node torques to hold (:meth:`MultiPlantNLP.hold_nominal`), None: free."""
     scales = check_mass_scales(scales)
     models = mass_scaled_models(bm, scales)
 
     def make(opts: TranscriptionOptions) -> MultiPlantNLP:
-        return MultiPlantNLP(models, scales, opts, weights, shared)
+        nlp = MultiPlantNLP(models, scales, opts, weights, shared)
+        if hold is not None:
+            nlp.hold_nominal(hold)
+        return nlp
 
     return make

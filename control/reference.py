@@ -53,34 +53,51 @@ class GaitReference:
         names = [p.name for p in bm.mechanism.phases]
         if [p.name for p in gait.phases] != names:
             raise ReferenceError(f"gait phases {[p.name for p in gait.phases]} are not {bm.name}'s schedule {names}")
+        n = bm.nv
+        data = bm.create_data()
+        ts, tables, rows = [], [], []
+        for k, ph in enumerate(gait.phases):
+            cset = bm.mechanism.phases[k].constraints
+            acc = [forward_dynamics(bm, data, q, v, tau, cset) for q, v, tau in zip(ph.q, ph.v, ph.tau)]
+            a = np.array([r.qdd for r in acc]).reshape(len(ph.t), n)
+            f = np.array([r.forces for r in acc]).reshape(len(ph.t), cset.rows)
+            ts.append(ph.t - ph.t[0])
+            tables.append(np.hstack([ph.q, ph.v, a, ph.tau, f]))
+            rows.append(cset.rows)
+        self._index(bm, gait, ts, tables, rows, extrapolate)
+
+    @classmethod
+    def from_tables(cls, bm: BipedModel, gait: Gait, t: list[np.ndarray], tables: list[np.ndarray],
+                    rows: list[int], extrapolate: float = 0.02, mass_scale: float = 1.0) -> "GaitReference":
+        """A reference of given tables (per phase: phase times in s, rows q | v | a | tau | forces),
+        e.g. a blend of gaits (:mod:`biped.control.mass_schedule`); ``gait`` is the file it stands
+        for (first samples, energy), ``mass_scale`` the link-mass scale its torques and forces are for."""
+        out = cls.__new__(cls)
+        out._index(bm, gait, t, tables, rows, extrapolate, mass_scale)
+        return out
+
+    def _index(self, bm: BipedModel, gait: Gait, t: list[np.ndarray], tables: list[np.ndarray], rows: list[int],
+               extrapolate: float, mass_scale: float = 1.0) -> None:
+        """Keep the tables and build the lookups the ticks use."""
         self.bm, self.gait = bm, gait
         self.extrapolate = float(extrapolate)
+        self.mass_scale = float(mass_scale)  # the link-mass scale the torques and forces are for
         n = bm.nv
         self.nv = n
         data = bm.create_data()
-        self.t: list[np.ndarray] = []  # s since the phase start
-        self.table: list[np.ndarray] = []  # (N, 4 n + rows): q | v | a | tau | forces
-        self.rows: list[int] = []
-        self.duration: list[float] = []
-        self.stance_toe: list[np.ndarray] = []  # (x, z) of toe_left at the phase's first sample, m
-        self.hip_ahead: list[np.ndarray] = []  # hip x minus stance toe x at each sample, m
-        for k, ph in enumerate(gait.phases):
-            cset = bm.mechanism.phases[k].constraints
-            t = ph.t - ph.t[0]
-            acc = [forward_dynamics(bm, data, q, v, tau, cset) for q, v, tau in zip(ph.q, ph.v, ph.tau)]
-            a = np.array([r.qdd for r in acc]).reshape(len(t), n)
-            f = np.array([r.forces for r in acc]).reshape(len(t), cset.rows)
-            self.t.append(t)
-            self.table.append(np.hstack([ph.q, ph.v, a, ph.tau, f]))
-            self.rows.append(cset.rows)
-            self.duration.append(float(t[-1]))
-            self.stance_toe.append(bm.toe_position(data, ph.q[0], "toe_left"))
-            self.hip_ahead.append(ph.q[:, bm.idx("base_x")] - self.stance_toe[-1][0])
+        self.t: list[np.ndarray] = list(t)  # s since the phase start
+        self.table: list[np.ndarray] = list(tables)  # (N, 4 n + rows): q | v | a | tau | forces
+        self.rows: list[int] = list(rows)
+        self.duration = [float(tk[-1]) for tk in self.t]
+        # (x, z) of toe_left at each phase's first sample, m; the hip x minus it at each sample, m
+        self.stance_toe = [bm.toe_position(data, tab[0, :n], "toe_left") for tab in self.table]
+        ix = bm.idx("base_x")
+        self.hip_ahead = [tab[:, ix] - st[0] for tab, st in zip(self.table, self.stance_toe)]
         self._zero_a = np.zeros(n)
         # plain lists for the per-tick lookups: bisect on a list costs ~0.3 us, np.searchsorted ~3 us
-        self._t_list = [t.tolist() for t in self.t]
+        self._t_list = [tk.tolist() for tk in self.t]
         self._hip_list = [x.tolist() for x in self.hip_ahead]
-        self._end_hip_speed = [float(tab[-1, n + bm.idx("base_x")]) for tab in self.table]
+        self._end_hip_speed = [float(tab[-1, n + ix]) for tab in self.table]
         # row i - row (i - 1) of each table: the lookup interpolates with one subtraction fewer (~0.7 us),
         # the same differences it would take
         self._step = [np.diff(tab, axis=0) for tab in self.table]

@@ -29,6 +29,7 @@ import numpy as np
 
 from biped.control.controller_process import ControllerProcess
 from biped.control.gaitfile import Gait, model_for_gait, tracking_gains
+from biped.control.mass_schedule import mass_schedule
 from biped.control.reference import GaitReference
 from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
@@ -106,7 +107,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
-    ref = GaitReference(bm, gait)
+    schedule = mass_schedule(bm, gait, opts.gains.mass_rate)  # a multi-mass file's members, with the estimate
+    ref = schedule.nominal if schedule is not None else GaitReference(bm, gait)
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
     t_file, q0, v0 = ref.phase_start(k0)
     t0 = t_file if k0 else 0.0  # s: the plant's clock at the start (the file's own, for a later phase)
@@ -114,7 +116,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         ctrl = ControllerProcess(gait, params, opts.gains, control_dt=opts.control_dt, start_phase=k0, t0=t0,
                                  cpu=opts.controller_cpu)
     else:
-        ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0)
+        ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0,
+                                   schedule=schedule)
     try:
         walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0)
     finally:

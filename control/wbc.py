@@ -42,6 +42,7 @@ import proxsuite
 from scipy.linalg.lapack import dgesv as _dgesv  # LAPACK directly: numpy's solve costs ~10 us more per call
 
 from biped.control.mass_estimate import MassScaleEstimator
+from biped.control.mass_schedule import MassScheduledReference
 from biped.control.reference import GaitReference, PhaseTracker
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian
 from biped.dynamics.impact import impact_map
@@ -329,8 +330,11 @@ class WholeBodyController:
     """The QP tracking controller of one mechanism on a gait reference. Call :meth:`compute` each tick."""
 
     def __init__(self, bm: BipedModel, reference: GaitReference, gains: WBCGains | None = None, t0: float = 0.0,
-                 control_dt: float = 1e-3, start_phase: int = 0):
+                 control_dt: float = 1e-3, start_phase: int = 0, schedule: MassScheduledReference | None = None):
+        """``schedule``: the gait's members by mass scale (:mod:`biped.control.mass_schedule`), tracked
+        at the mass estimate (``WBCGains.mass_rate``) instead of ``reference`` (then its nominal)."""
         self.bm, self.ref = bm, reference
+        self._schedule = schedule
         self.gains = gains or WBCGains()
         self.data = bm.create_data()
         self.tracker = PhaseTracker(bm, reference, k=start_phase, t0=t0)  # phase start_phase began at t0 (s)
@@ -395,6 +399,8 @@ class WholeBodyController:
         self._mass_tick: tuple | None = None  # the last solved tick's nominal M, h and canonical v
         self._mass_sample = False  # this tick is one the estimate samples
         self._after: tuple | None = None  # (key, v, tau) of the last tick, for after_tick
+        if schedule is not None and self._mass is None:
+            raise ValueError("a mass schedule needs the mass estimate (WBCGains.mass_rate > 0)")
 
     @property
     def mass_scale(self) -> float:
@@ -448,7 +454,12 @@ class WholeBodyController:
             return
         key, v, out = after
         est = self._mass
-        est.update(key, v[self.P] if key[1] % 2 else v)
+        s = est.update(key, v[self.P] if key[1] % 2 else v)
+        if self._schedule is not None:
+            ref = self._schedule.at(s)
+            if ref is not self.ref:  # the members' blend at the new estimate (cached per 0.0025)
+                self.ref = self.tracker.ref = ref
+                self._stance_ref = [st.tolist() for st in ref.stance_toe]
         if self._mass_sample:
             self._hold_mass_tick(est, key, out)
 
@@ -547,8 +558,10 @@ class WholeBodyController:
         gvec = mode.g
         np.multiply(mode.neg_wq, e, out=mode.g_q)  # -w a*
         np.multiply(mode.g_coef, ref.take(mode.ref_cols), out=mode.g_tf)  # -w_tau tau_ff, -w_force f_ref
-        if s_mass != 1.0:
-            mode.g_tf *= s_mass  # a robot s times heavier needs s times the torques and forces for the same motion
+        if s_mass != self.ref.mass_scale:
+            # a robot s times heavier needs s times the torques and forces for the same motion (the
+            # reference's are for its mass scale: 1, or a scheduled member's)
+            mode.g_tf *= s_mass / self.ref.mass_scale
         self._knee_bounds(mode, ql, vl, margins >= 1)
         drift = self._force_drift(mode, step)
         t_event = self._event_time(mode, ql, vl) if mode.post_set is not None else _INF

@@ -73,7 +73,9 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
                       (["--tracking-gain", "frictoin_margin=0.2"], "frictoin_margin"),
                       (["--tracking-gain", "friction_margin=tight"], "friction_margin takes a float"),
                       (["--mass-scales", "0.9,heavy"], "--mass-scales: expected comma-separated numbers"),
-                      (["--mass-scales", "0.9,0"], "mass scales: each must be a positive number")):
+                      (["--mass-scales", "0.9,0"], "mass scales: each must be a positive number"),
+                      (["--mass-scales", "0.9", "--hold-nominal"], "--hold-nominal needs --mass-scales and --warm-start"),
+                      (["--warm-start", "gaits/kneed.json", "--hold-nominal"], "--hold-nominal needs")):
         assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
         assert msg in capsys.readouterr().err
 

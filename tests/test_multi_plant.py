@@ -202,3 +202,42 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
             X = mp.nominal.X_idx[p][1:-1, : mp.nv]
             assert np.allclose(light[X], nominal[X], atol=1e-5)
     assert list(tmp_path.glob("kneed.mass-0.9-1.*.npz")), "checkpoints named by the scales"
+    # the light member as a gait file's member (biped optimize writes them): replayed open loop
+    # on the x0.9 robot through the hybrid simulator, it completes the step at its own phase times
+    from biped.control.export import export_gait, export_members
+    from biped.control.gait_replay import GaitReplay
+    from biped.control.gaitfile import gait_from_dict, member_gaits
+    from biped.dynamics.simulate import simulate
+
+    g, nominal_defect = export_gait(mp.nominal, nominal, "robots/urdf/kneed.urdf")
+    g.extra["members"], defect = export_members(mp, z, "robots/urdf/kneed.urdf")
+    assert defect < max(2 * nominal_defect, 1e-8)  # the shooting integrator's, as the nominal's
+    (s, lg), = [m for m in member_gaits(gait_from_dict(g.to_dict())) if m[0] != 1.0]
+    robot = mass_scaled_models(bm, [s])[0]
+    replay = GaitReplay(robot, lg)
+    res = simulate(robot, *replay.initial_state(), replay, steps=1)
+    assert s == 0.9 and res.steps_completed == 1 and not res.flags
+    assert [e.t for e in res.events] == pytest.approx([p.t[-1] for p in lg.phases], abs=1e-3)
+
+
+def test_holding_the_nominal_fixes_its_durations_and_torques_only(multi):
+    """``hold_nominal`` (``biped optimize --hold-nominal``): the nominal's phase durations and node
+    torques get equal bounds at the given values; its states and every other member stay free."""
+    mp0, single, z = multi
+    mp = multi_plant_factory(mp0.bm, (0.9, 1.1), hold=[(T, U) for T, _, U in single.unpack(z)])(OPTS)
+    assert mp.tag == mp0.tag + "-held"
+    o = mp.offsets[mp.nominal_index]
+    fixed = np.zeros(mp.n, dtype=bool)
+    for p, (T, _, U) in enumerate(single.unpack(z)):
+        fixed[o + single.U_idx[p]] = True
+        fixed[o + single.T_idx[p]] = True
+        assert mp.lower[o + single.T_idx[p]] == mp.upper[o + single.T_idx[p]] == pytest.approx(
+            min(max(T, mp0.lower[o + single.T_idx[p]]), mp0.upper[o + single.T_idx[p]]))
+        assert np.array_equal(mp.lower[o + single.U_idx[p]], np.clip(U, -mp.bm.torque_limit, mp.bm.torque_limit))
+    assert np.array_equal(mp.lower[fixed], mp.upper[fixed])
+    assert np.array_equal(mp.lower[~fixed], mp0.lower[~fixed]) and np.array_equal(mp.upper[~fixed], mp0.upper[~fixed])
+    with pytest.raises(ValueError, match="phases given"):
+        mp.hold_nominal([])
+    T, _, U = single.unpack(z)[0]
+    with pytest.raises(ValueError, match="torques are"):
+        mp.hold_nominal([(T, U[:-1])] + [(T, U) for T, _, U in single.unpack(z)[1:]])
