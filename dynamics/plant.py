@@ -90,6 +90,15 @@ class PlantOptions:
     # landing of a toe sliding a few nm/us would be meaningless (semi_telescopic's front lower
     # shin at the rear stop strike: 1 nm high, 17 nm long, 4 us, for a pull of 2.9e-4 N s)
     hop_tol: float = 1e-6
+    # rad (knee) or m (shin), and per s: a phase whose end is a joint's stop (a knee lock, a shin
+    # stop) starts with that joint held on its stop when it is this close to it and not moving
+    # off faster than this per second (:func:`biped.dynamics.events.resting_at_stop`; held until
+    # its stop force would pull, its release). After semi_telescopic's rear stop strike the new
+    # swing knee, locked through the double support, sat 2.5e-8 rad off its stop at rest in one
+    # walk; held only within 1e-9 rad, it fell back onto its stop 20 us into the kneed swing and
+    # "locked", starting a straight swing with its toe on the ground (a gait 1e-8 off the
+    # committed one fell at its first touch-down)
+    rest_tol: float = 1e-6
 
 
 @dataclass
@@ -177,6 +186,8 @@ class Plant:
             raise ValueError(f"plant step must be positive, got {self.opts.dt} s")
         if not (math.isfinite(self.opts.hop_tol) and self.opts.hop_tol >= 0):
             raise ValueError(f"hop_tol must be a finite length >= 0, got {self.opts.hop_tol} m")
+        if not (math.isfinite(self.opts.rest_tol) and self.opts.rest_tol >= 0):
+            raise ValueError(f"rest_tol must be a finite distance >= 0, got {self.opts.rest_tol} rad / m")
         mech = bm.mechanism
         if not 0 <= start_phase < len(mech.phases):
             raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")
@@ -623,7 +634,8 @@ class Plant:
             if toe in self.airborne:
                 self._record("hop", toe, self.phase.name, [], [], 0.0)
         # a joint that starts the phase on the stop that ends it is held there until it is released
-        self.held = resting_at_stop(bm, self.phase, self._x[:n], self._x[n: 2 * n])
+        # (within rest_tol: a knee the double support held locked 2.5e-8 rad off its stop rests on it)
+        self.held = resting_at_stop(bm, self.phase, self._x[:n], self._x[n: 2 * n], tol=self.opts.rest_tol)
         self._set_mode()
 
     def _switch_stop(self, hit: Guard) -> None:

@@ -327,3 +327,32 @@ def test_a_toe_whose_force_reaches_zero_inside_a_phase_lets_go_and_rises():
     p = Plant(bm, q, v)
     p.advance(mid, DT)
     assert p.failed is not None and p.failed.name == "toe_lift:toe_left" and "does not rise" in p.failed.message
+
+
+def test_a_swing_knee_that_starts_at_rest_just_off_its_stop_is_held_there():
+    """semi_telescopic's rear stop strike ends the double support and starts the next step's kneed
+    swing, which ends when the new swing knee (the old rear one, locked through the double
+    support) locks straight again. Locked 2.5e-8 rad off its stop, at rest, it starts the swing
+    resting on its stop (held, sensed latched) within rest_tol, until its stop force would pull; held
+    only within 1e-9 rad it falls back onto its stop at once and "locks": the straight swing starts
+    with the toe on the ground (what made a gait 1e-8 off a walking one fall)."""
+    from states import stop_strike_state
+
+    bm = model("semi_telescopic")
+    q, v = stop_strike_state(bm, 2, rate=-1.0)
+    assert bm.mechanism.phases[0].end.kind == "knee_lock" and q[bm.idx("knee_left")] == 0.0
+    q[bm.idx("knee_left")] = 2.5e-8  # the old rear knee, the next step's swing knee
+    extend = np.zeros(bm.nv)
+    extend[bm.idx("knee_left")] = -3.0  # N m, physical names: toward its stop
+    plant = Plant(bm, q, v, start_phase=2)
+    plant.advance(extend, 1e-3)
+    kinds = [e.kind for e in plant.events]
+    assert plant.failed is None and kinds[0] == "joint_stop" and "knee_lock" not in kinds
+    assert plant.phase.name == "single_support_kneed" and "knee_left" in plant.measure().latched
+    assert plant.q[bm.idx("knee_left")] == 2.5e-8  # held where it rests
+
+    strict = Plant(bm, q, v, PlantOptions(rest_tol=1e-9), start_phase=2)
+    strict.advance(extend, 1e-3)
+    assert "knee_lock" in [e.kind for e in strict.events] and strict.phase.name != "single_support_kneed"
+    with pytest.raises(ValueError, match="rest_tol"):
+        Plant(bm, q, v, PlantOptions(rest_tol=-1.0), start_phase=2)
