@@ -99,3 +99,30 @@ def test_the_controller_tracks_the_members_blend_at_its_estimate(two_member_file
     assert ctrl._stance_ref[0] == pytest.approx(list(sched.at(1.1).stance_toe[0]))
     tau = ctrl.compute(1e-3, q, v, contacts, frozenset())
     assert ctrl.info.ok and np.all(np.isfinite(tau))
+
+
+def test_each_member_of_the_committed_mass_gait_is_a_gait_of_its_robot():
+    """Every member of gaits/robust/semi_telescopic_mass.json, replayed open loop on the robot
+    with its link masses (the hybrid simulator detecting the events), completes the step at the
+    member's phase times with its stride: the member's samples are that robot's dynamics. The
+    members share the phase times and differ in their passive motion (the springs do not scale)."""
+    from biped.control.gait_replay import GaitReplay
+    from biped.dynamics.simulate import simulate
+
+    g = read_gait(ROOT / "gaits" / "robust" / "semi_telescopic_mass.json")
+    members = member_gaits(g)
+    assert [s for s, _ in members] == [0.9, 1.0, 1.1]
+    bm = load_model("semi_telescopic")
+    ix, iz = bm.idx("base_x"), bm.idx("base_z")
+    for (s, mg), robot in zip(members, mass_scaled_models(bm, [s for s, _ in members])):
+        replay = GaitReplay(robot, mg)
+        res = simulate(robot, *replay.initial_state(), replay, steps=1)
+        assert res.steps_completed == 1 and not res.flags, (s, res.flags)
+        ends = [e.t for e in res.events if not e.kind.startswith("stop_")]
+        assert ends == pytest.approx([p.t[-1] for p in mg.phases], abs=1e-3), s
+        st = res.stacked()
+        assert st["q"][-1, ix] - st["q"][0, ix] == pytest.approx(mg.stride, rel=5e-3), s
+    light, _, heavy = (m for _, m in members)
+    for a, b in zip(light.phases, heavy.phases):
+        assert a.t[-1] - a.t[0] == pytest.approx(b.t[-1] - b.t[0], abs=1e-6)
+    assert np.max(np.abs(light.phases[0].q[:, iz] - heavy.phases[0].q[:, iz])) > 1e-4
