@@ -40,6 +40,13 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/seeds/semi_telesco
 # constraints), forces inside 0.8 mu, a steep touch-down (README, "Tracking controller"; COT 0.476)
 biped optimize --mechanism semi_telescopic --warm-start gaits/semi_telescopic.json --substeps 8 --stages feasible,min_cot \
     --mass-scales 0.9,1.1 --friction-margin 0.2 --touchdown-steepness 1 --out gaits/robust/semi_telescopic_mass.json
+# ... and its x0.9 and x1.1 members written into it, solved with its x1 gait held (the line above
+# predates the members), tracked with the mass estimate, which follows the member of the mass it
+# estimates (README, "Tracking controller"; 339 s). In session 15's venv the line above no longer
+# reproduced the file (COT 0.615 after 711 min_cot iterations, stopped): this one starts from the file
+biped optimize --mechanism semi_telescopic --warm-start gaits/robust/semi_telescopic_mass.json --substeps 8 \
+    --stages feasible --accept feasible=1e-7:1e-5 --mass-scales 0.9,1.1 --hold-nominal --friction-margin 0.2 \
+    --touchdown-steepness 1 --tracking-gain mass_rate=2 --out gaits/robust/semi_telescopic_mass.json
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
 # stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)
