@@ -37,8 +37,7 @@ from multiprocessing import resource_tracker, shared_memory
 import numpy as np
 
 from biped.control.gaitfile import Gait
-from biped.control.mass_schedule import mass_schedule
-from biped.control.reference import GaitReference
+from biped.control.mass_schedule import tracking_references
 from biped.control.wbc import STATUSES, TickInfo, WBCGains, WholeBodyController
 from biped.dynamics.model import load_model
 from biped.robots.params import RobotParams
@@ -99,8 +98,7 @@ def _child_main() -> None:
     try:
         buf = np.ndarray((layout.size,), dtype=np.float64, buffer=shm.buf)
         bm = load_model(gait.mechanism, params)
-        schedule = mass_schedule(bm, gait, gains.mass_rate)  # a multi-mass file's members, with the estimate
-        ref = schedule.nominal if schedule is not None else GaitReference(bm, gait)
+        ref, schedule = tracking_references(bm, gait, gains.mass_rate)  # a multi-mass file's members, with the estimate
         ctrl = WholeBodyController(bm, ref, gains, t0=t0, control_dt=control_dt, start_phase=start_phase,
                                    schedule=schedule)
         toes, joints = list(bm.toe_frame), list(bm.joint_names)

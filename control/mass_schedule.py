@@ -84,3 +84,10 @@ def mass_schedule(bm: BipedModel, gait: Gait, mass_rate: float) -> MassScheduled
     if mass_rate > 0.0 and gait.extra.get("members"):
         return MassScheduledReference(bm, gait)
     return None
+
+
+def tracking_references(bm: BipedModel, gait: Gait, mass_rate: float) -> tuple[GaitReference, MassScheduledReference | None]:
+    """(the reference a controller starts on, the mass schedule or None) of a gait file: its
+    schedule's nominal when :func:`mass_schedule` gives one, else the file's gait."""
+    schedule = mass_schedule(bm, gait, mass_rate)
+    return (schedule.nominal if schedule is not None else GaitReference(bm, gait)), schedule

@@ -29,8 +29,7 @@ import numpy as np
 
 from biped.control.controller_process import ControllerProcess
 from biped.control.gaitfile import Gait, model_for_gait, tracking_gains
-from biped.control.mass_schedule import mass_schedule
-from biped.control.reference import GaitReference
+from biped.control.mass_schedule import tracking_references
 from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
@@ -107,8 +106,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
-    schedule = mass_schedule(bm, gait, opts.gains.mass_rate)  # a multi-mass file's members, with the estimate
-    ref = schedule.nominal if schedule is not None else GaitReference(bm, gait)
+    ref, schedule = tracking_references(bm, gait, opts.gains.mass_rate)  # a multi-mass file's members, with the estimate
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
     t_file, q0, v0 = ref.phase_start(k0)
     t0 = t_file if k0 else 0.0  # s: the plant's clock at the start (the file's own, for a later phase)
