@@ -60,6 +60,10 @@ class SimOptions:
     # hop the rigid-contact model may neglect. The gait NLP keeps its strikes' held toes at
     # >= -5e-5 N s (TranscriptionOptions.strike_pull_tol), inside this; the plant uses the same.
     impulse_tol: float = 1e-4
+    # rad (knee) or m (shin), and per s: a phase whose end is a joint's stop starts with that joint
+    # held on it when it is this close to its stop and not moving off faster than this per second
+    # (events.resting_at_stop); the plant's PlantOptions.rest_tol, which says why 1e-6 and not 1e-9
+    rest_tol: float = 1e-6
 
 
 @dataclass
@@ -337,7 +341,7 @@ def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, 
     inner: list[EventRecord] = []
     work = np.zeros(len(bm.motors))
     # a joint that starts the phase on the stop that ends it rests there until it is released
-    held: tuple[str, ...] = resting_at_stop(bm, phase, q0, v0)
+    held: tuple[str, ...] = resting_at_stop(bm, phase, q0, v0, tol=opts.rest_tol)
     t, q, v = t0, q0, v0
     for _ in range(_MAX_MODE_SWITCHES):
         mode = phase if not held else dataclasses.replace(
