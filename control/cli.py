@@ -179,6 +179,7 @@ def _cmd_optimize(args) -> int:
     from biped.control.gait_check import path_violations, resimulation_error
     from biped.control.gaitfile import write_gait
     from biped.control.optimize import OptimizationFailed, optimize_gait
+    from biped.control.provenance import software_versions
     from biped.control.transcription import TranscriptionOptions
     from biped.dynamics.model import load_model
 
@@ -269,7 +270,7 @@ def _cmd_optimize(args) -> int:
         members["members"], member_defect = export_members(nlp, z, urdf)
         members["member_integration_defect"] = member_defect
     gait, defect = export_gait(*_exported(nlp, z), urdf, extra={**members,
-        "solver": "ipopt (cyipopt), staged", "stages": names, "iterations": sum(r.iterations for r in results),
+        "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names, "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
         "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
                            for st in stages],

@@ -23,6 +23,8 @@ that needs a stricter QP friction cone says so itself). ``members`` (written by 
 --mass-scales``), [{mass_scale, energy, cot, error, phases}], is validated on load like the
 file's own phases: the same gait (shared phase times and motor trajectories) on the robot with
 every link mass x mass_scale, its own states and torques; :func:`member_gaits` reads them.
+``software`` ({distribution: version}, :mod:`biped.control.provenance`) names the numerical stack
+an optimized file was made with; it is kept, not read.
 
 ``error`` is measured after the step's closing event map (an impact where the schedule ends with
 one), with the legs swapped by name and base_x shifted back by the stride. Everything a file

@@ -53,6 +53,7 @@ from typing import Callable
 
 import numpy as np
 
+from biped.control.provenance import software_versions
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.simulate import SimOptions, SimResult, simulate
 from biped.robots.mechanisms import Phase
@@ -572,7 +573,7 @@ def accurate_gait(bm: BipedModel, result: BaselineResult, opts: BaselineOptions)
         return None, ev
     gait = gait_from_result(bm, res, f"robots/urdf/{bm.name}.urdf", extra={
         "solver": f"paper's method: single shooting, scipy {opts.method}, {opts.runs} successive runs",
-        "baseline_run": best.run, "knot_spans": best.spans,
+        "baseline_run": best.run, "knot_spans": best.spans, "software": software_versions(),
     })
     return gait, ev
 

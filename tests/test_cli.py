@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from biped.control.cli import main
@@ -91,7 +92,10 @@ def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
                  "--warm-start", "gaits/robust/semi_compass_step.json", "--stages", "min_cot",
                  "--tracking-gain", "friction_margin=0.2", "--tracking-gain", "lift_below=5",
                  "--out", str(out), "--checkpoint-dir", str(tmp_path / "ck")]) == 0
-    assert tracking_gains(read_gait(out)) == {"friction_margin": 0.2, "lift_below": 5.0}
+    gait = read_gait(out)
+    assert tracking_gains(gait) == {"friction_margin": 0.2, "lift_below": 5.0}
+    # the file names the numerical stack it was made with (control/provenance.py)
+    assert gait.extra["software"]["numpy"] == np.__version__ and "pin" in gait.extra["software"]
 
 
 # (event time s, stride and COT rel.) a replay may drift from its file over the step. springy_shin's
