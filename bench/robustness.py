@@ -63,6 +63,7 @@ GAITS = {
     "springy_shin step": "gaits/robust/springy_shin_step.json",
     "semi_telescopic": "gaits/semi_telescopic.json",
     "semi_telescopic mass": "gaits/robust/semi_telescopic_mass.json",
+    "semi_telescopic step": "gaits/robust/semi_telescopic_step.json",
 }
 
 # row name -> (disturbances, start phase)

@@ -192,7 +192,8 @@ def _cmd_optimize(args) -> int:
                                 straight_clearance=args.straight_clearance,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
-                                touchdown_approach=args.touchdown_approach, push_ready=args.push_ready,
+                                touchdown_approach=args.touchdown_approach, approach_impulse=args.approach_impulse,
+                                push_ready=args.push_ready,
                                 stiffness_bounds=_stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,
@@ -372,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the touch-down steepness holds at every node of this last fraction of the touch-down "
                         "phase too (default %(default)s: at the touch-down only); a toe that meets a raised "
                         "ground early is then already coming down steeply")
+    p.add_argument("--approach-impulse", action="store_true",
+                   help="with --touchdown-approach: at each of its nodes the touch-down impulse the state would "
+                        "get, were the ground there, lies in the friction cone (an early touch-down on a raised "
+                        "ground stays in the cone; default: off)")
     p.add_argument("--push-ready", type=float, default=None, metavar="MARGIN",
                    help="at every single-support node a horizontal hip impulse of any size is admissible: a "
                         "forward one holds the stance toe inside mu (1 - MARGIN), a backward one lifts it "

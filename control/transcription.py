@@ -141,6 +141,12 @@ class TranscriptionOptions:
     # phase, not only at the touch-down (0: only there). A steep end after a shallow descent is not
     # enough on a raised ground: 1 cm up, the toe meets it where it was still moving forward
     touchdown_approach: float = 0.0
+    # at every node of that approach (touchdown_approach > 0), the touch-down impulse the state
+    # would get if the toe met the ground there (the plastic impact onto the touch-down's
+    # constraint set) lies in the NLP's cone, |L_x| <= mu (1 - friction_margin) L_z. A steep
+    # velocity is not enough behind a free spring: semi_telescopic's straight swing touches down
+    # steeply, yet a touch-down 4 ms after its knee lock, on a 1 cm raised ground, needed 1.6 mu
+    approach_impulse: bool = False
     # friction margin of the push rows (None: off): at every node of a single-support phase a
     # horizontal hip impulse of either sign has an admissible response whatever its size (it is
     # linear in the impulse): a forward one holds the stance toe with a ground impulse inside
@@ -192,6 +198,8 @@ class GaitNLP:
             raise ValueError(f"touchdown_approach: a phase fraction in [0, 1), got {frac}")
         if frac > 0.0 and not self.opts.touchdown_steepness > 0.0:
             raise ValueError("touchdown_approach: needs touchdown_steepness > 0 (the steepness it extends)")
+        if self.opts.approach_impulse and not frac > 0.0:
+            raise ValueError("approach_impulse: needs touchdown_approach > 0 (the nodes it holds at)")
         if self.opts.push_ready is not None:
             if not 0.0 <= self.opts.push_ready < 1.0:
                 raise ValueError(f"push_ready: a friction margin in [0, 1), got {self.opts.push_ready}")
@@ -803,6 +811,15 @@ class GaitNLP:
                 lo_path = np.array([float(self.clearance_floor(ph, i / S)) if nme.startswith("toe_z[") else 0.0
                                     for nme in names])
                 add(names, cols, path, lo_path, np.inf)
+                if approach and self.opts.approach_impulse:
+                    td_set, toe = bm.mechanism.impact_constraints(p), ph.end.target
+
+                    def approach_impulse(xx, td_set=td_set, toe=toe):
+                        lx, lz = impact_map(bm, self.data, xx[:nv], xx[nv:], td_set).toe_impulse(toe)
+                        return np.array([self.mu * lz - lx, self.mu * lz + lx])
+
+                    add([f"approach_impulse+[{ph.name},{i}].{toe}", f"approach_impulse-[{ph.name},{i}].{toe}"],
+                        X[i], approach_impulse, 0.0, np.inf)
                 if self.opts.push_ready is not None and len(cs.contacts) == 1:
                     toe = cs.contacts[0]
                     mu_p = bm.friction * (1.0 - self.opts.push_ready)

@@ -47,6 +47,15 @@ biped optimize --mechanism semi_telescopic --warm-start gaits/semi_telescopic.js
 biped optimize --mechanism semi_telescopic --warm-start gaits/robust/semi_telescopic_mass.json --substeps 8 \
     --stages feasible --accept feasible=1e-7:1e-5 --mass-scales 0.9,1.1 --hold-nominal --friction-margin 0.2 \
     --touchdown-steepness 1 --tracking-gain mass_rate=2 --out gaits/robust/semi_telescopic_mass.json
+# the step-ready semi_telescopic variant, from it (the same three masses): the swing toe stays
+# >= 1 cm up from mid-swing to the knee lock (--straight-clearance), and at every node of the
+# straight swing an early touch-down's impulse would be inside the cone (--touchdown-approach 0.9
+# --approach-impulse), tracked with the touch-down impulse rows (README, "Tracking controller":
+# the bar but for the impulses; COT 0.823; 368 s)
+biped optimize --mechanism semi_telescopic --warm-start gaits/robust/semi_telescopic_mass.json --substeps 8 \
+    --stages feasible --accept feasible=1e-7:1e-5 --mass-scales 0.9,1.1 --friction-margin 0.2 \
+    --straight-clearance 0.01 --touchdown-steepness 0.5 --touchdown-approach 0.9 --approach-impulse \
+    --tracking-gain mass_rate=2 --tracking-gain impulse_horizon=0.02 --out gaits/robust/semi_telescopic_step.json
 # the springy shins' bouncing stance needs the finer integrator in min_cot already: from a
 # 3-substep min_cot the refine's projection lands on another gait (README); the feasible stage
 # stops once it is feasible (--accept) instead of polishing its torque regularization (40 s)

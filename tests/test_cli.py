@@ -76,7 +76,8 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
                       (["--mass-scales", "0.9,heavy"], "--mass-scales: expected comma-separated numbers"),
                       (["--mass-scales", "0.9,0"], "mass scales: each must be a positive number"),
                       (["--mass-scales", "0.9", "--hold-nominal"], "--hold-nominal needs --mass-scales and --warm-start"),
-                      (["--warm-start", "gaits/kneed.json", "--hold-nominal"], "--hold-nominal needs")):
+                      (["--warm-start", "gaits/kneed.json", "--hold-nominal"], "--hold-nominal needs"),
+                      (["--approach-impulse"], "approach_impulse: needs touchdown_approach")):
         assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
         assert msg in capsys.readouterr().err
 
@@ -112,7 +113,8 @@ GAIT_FILES = [(m, f"gaits/{m}.json") for m in MECHANISMS] + [("kneed", "gaits/ro
                                                              ("springy_shin", "gaits/robust/springy_shin.json"),
                                                              ("springy_shin", "gaits/robust/springy_shin_step.json"),
                                                              ("semi_compass", "gaits/robust/semi_compass_step.json"),
-                                                             ("semi_telescopic", "gaits/robust/semi_telescopic_mass.json")]
+                                                             ("semi_telescopic", "gaits/robust/semi_telescopic_mass.json"),
+                                                             ("semi_telescopic", "gaits/robust/semi_telescopic_step.json")]
 
 
 @pytest.mark.parametrize("mech, path", GAIT_FILES)

@@ -101,15 +101,16 @@ def test_the_controller_tracks_the_members_blend_at_its_estimate(two_member_file
     assert ctrl.info.ok and np.all(np.isfinite(tau))
 
 
-def test_each_member_of_the_committed_mass_gait_is_a_gait_of_its_robot():
-    """Every member of gaits/robust/semi_telescopic_mass.json, replayed open loop on the robot
+@pytest.mark.parametrize("name", ["semi_telescopic_mass", "semi_telescopic_step"])
+def test_each_member_of_a_committed_multi_mass_gait_is_a_gait_of_its_robot(name):
+    """Every member of gaits/robust/NAME.json, replayed open loop on the robot
     with its link masses (the hybrid simulator detecting the events), completes the step at the
     member's phase times with its stride: the member's samples are that robot's dynamics. The
     members share the phase times and differ in their passive motion (the springs do not scale)."""
     from biped.control.gait_replay import GaitReplay
     from biped.dynamics.simulate import simulate
 
-    g = read_gait(ROOT / "gaits" / "robust" / "semi_telescopic_mass.json")
+    g = read_gait(ROOT / "gaits" / "robust" / f"{name}.json")
     members = member_gaits(g)
     assert [s for s, _ in members] == [0.9, 1.0, 1.1]
     bm = load_model("semi_telescopic")

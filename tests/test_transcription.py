@@ -341,6 +341,79 @@ def test_touchdown_approach_extends_the_steepness_to_the_last_nodes_of_the_touch
             GaitNLP(bm, bad)
 
 
+def test_approach_impulse_keeps_an_early_touch_downs_impulse_in_the_cone_at_every_approach_node():
+    """``approach_impulse`` adds, at every approach node, two rows mu L_z -/+ L_x >= 0 on the
+    plastic touch-down impulse L the node's state would get (mu the NLP's cone). Checked against
+    the impulse derived here from Pinocchio's mass matrix and toe Jacobians alone,
+    L = -(J M^-1 J^T)^-1 J v (both toes held, kneed has no locks), which also stops both toes.
+    Without an approach it is an error naming the field."""
+    import pinocchio as pin
+
+    bm = load_model("kneed")
+    base = dataclasses.replace(OPTS, segments=5, touchdown_steepness=1.5, touchdown_approach=0.4)
+    off = GaitNLP(bm, base)
+    nlp = GaitNLP(bm, dataclasses.replace(base, approach_impulse=True))
+    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
+    ph, toe = nlp.phases[p], nlp.phases[p].end.target
+    added = [n for n in nlp.row_names if n.startswith("approach_impulse")]
+    assert sorted(added) == sorted(f"approach_impulse{sg}[{ph.name},{i}].{toe}" for i in (3, 4) for sg in "+-")
+    assert nlp.m == off.m + 4
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    c = nlp.constraints(z)
+    data = bm.model.createData()
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for i in (3, 4):
+        x = z[nlp.X_idx[p][i]]
+        q, v = x[: bm.nv], x[bm.nv:]
+        M = pin.crba(bm.model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        pin.computeJointJacobians(bm.model, data, q)
+        pin.updateFramePlacements(bm.model, data)
+        J = np.vstack([pin.getFrameJacobian(bm.model, data, bm.toe_frame[t], lwa)[[0, 2]]
+                       for t in ("toe_left", "toe_right")])
+        lam = -np.linalg.solve(J @ np.linalg.solve(M, J.T), J @ v)
+        assert np.abs(J @ (v + np.linalg.solve(M, J.T @ lam))).max() < 1e-12  # both toes stopped
+        lx, lz = lam[2:4] if toe == "toe_right" else lam[0:2]
+        r = nlp.row_names.index(f"approach_impulse+[{ph.name},{i}].{toe}")
+        assert c[r] == pytest.approx(nlp.mu * lz - lx, abs=1e-10)
+        assert nlp.cl[r] == 0.0 and nlp.cu[r] == np.inf
+        r = nlp.row_names.index(f"approach_impulse-[{ph.name},{i}].{toe}")
+        assert c[r] == pytest.approx(nlp.mu * lz + lx, abs=1e-10)
+    with pytest.raises(ValueError, match="approach_impulse"):
+        GaitNLP(bm, dataclasses.replace(OPTS, approach_impulse=True))
+
+
+def test_the_step_ready_semi_telescopic_gait_would_touch_down_inside_the_cone_early():
+    """gaits/robust/semi_telescopic_step.json (--straight-clearance 0.01 --touchdown-approach 0.9
+    --approach-impulse, three link-mass members): on every member's own robot, its straight
+    swing starts with the toe over 1 cm up, and a touch-down at any exported sample from the
+    first approach node on (between the nodes too) would get an impulse inside the NLP's cone,
+    0.8 (1 - 0.2): a 1 cm raised ground meets the toe there, not before the knee lock."""
+    import pinocchio as pin
+
+    from biped.control.gaitfile import member_gaits, read_gait
+    from biped.control.multi_plant import mass_scaled_models
+    from biped.dynamics.impact import impact_map
+
+    g = read_gait("gaits/robust/semi_telescopic_step.json")
+    assert g.extra["options"]["approach_impulse"] and g.extra["options"]["touchdown_approach"] == 0.9
+    bm = load_model("semi_telescopic")
+    members = member_gaits(g)
+    k = [p.name for p in bm.mechanism.phases].index("single_support_straight")
+    td_set = bm.mechanism.impact_constraints(k)
+    S = g.extra["segments"]
+    for (s, mg), robot in zip(members, mass_scaled_models(bm, [s for s, _ in members])):
+        data = robot.create_data()
+        ph = mg.phases[k]
+        pin.framesForwardKinematics(robot.model, data, ph.q[0])
+        assert data.oMf[robot.toe_frame["toe_right"]].translation[2] > 0.01, s
+        t = ph.t - ph.t[0]
+        approach = t >= t[-1] / S - 1e-9
+        ratios = [impact_map(robot, data, q, v, td_set).friction_ratio("toe_right")
+                  for q, v in zip(ph.q[approach], ph.v[approach])]
+        assert len(ratios) > 30 and max(ratios) <= 0.64 + 2e-3, (s, max(ratios))
+
+
 def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
     from biped.control.optimize import OptimizationResult, optimize, save_checkpoint
 
