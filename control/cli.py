@@ -271,7 +271,8 @@ def _cmd_optimize(args) -> int:
         members["members"], member_defect = export_members(nlp, z, urdf)
         members["member_integration_defect"] = member_defect
     gait, defect = export_gait(*_exported(nlp, z), urdf, extra={**members,
-        "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names, "iterations": sum(r.iterations for r in results),
+        "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names,
+        "iterations": sum(r.iterations for r in results),
         "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
         "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
                            for st in stages],

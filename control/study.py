@@ -221,8 +221,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     from biped.control.gait_check import path_violations, resimulation_error
     from biped.control.gaitfile import gait_from_dict
     from biped.control.initial_guess import guess_from_gait
-    from biped.control.provenance import software_versions
     from biped.control.optimize import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
+    from biped.control.provenance import software_versions
     from biped.control.transcription import GaitNLP, TranscriptionOptions
     from biped.dynamics.model import load_model
     from biped.robots.params import params_from_dict
@@ -256,7 +256,8 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
         nlp, z, results = optimize_gait(bm, opts, stages=stages, z0=z0, checkpoint_dir=checkpoint_dir, progress=keep)
         wall = time.perf_counter() - t0
         gait, _defect = export_gait(nlp, z, f"robots/urdf/{bm.name}.urdf", extra={
-            "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names, "iterations": sum(r.iterations for r in results),
+            "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names,
+            "iterations": sum(r.iterations for r in results),
             "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
             "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
                                for st in stages],

@@ -307,6 +307,22 @@ def test_touchdown_steepness_rows_bound_the_toes_approach_angle_only_when_asked(
     assert c[rows[1]] == pytest.approx(-vel[2] + 2.5 * vel[0], abs=1e-12)
 
 
+def _with_approach_rows(bm, base, change: dict, prefix: str):
+    """The kneed NLP with ``change`` over ``base`` (5 segments, approach fraction 0.4): it has
+    exactly four rows more than without, ``prefix``+ and ``prefix``- at the touch-down phase's
+    nodes 3 and 4. Returns (nlp, phase index, phase, landing toe, z of the kinematic guess, its
+    constraint values)."""
+    off = GaitNLP(bm, base)
+    nlp = GaitNLP(bm, dataclasses.replace(base, **change))
+    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
+    ph, toe = nlp.phases[p], nlp.phases[p].end.target
+    added = [n for n in nlp.row_names if n.startswith((prefix + "+[", prefix + "-["))]
+    assert sorted(added) == sorted(f"{prefix}{sg}[{ph.name},{i}].{toe}" for i in (3, 4) for sg in "+-")
+    assert nlp.m == off.m + 4
+    z = nlp.with_slacks(kinematic_guess(nlp))
+    return nlp, p, ph, toe, z, nlp.constraints(z)
+
+
 def test_touchdown_approach_extends_the_steepness_to_the_last_nodes_of_the_touch_down_phase():
     """``touchdown_approach`` F puts the same two steepness rows on the landing toe's velocity at
     every interior node i with i / segments >= 1 - F of a phase that ends at a touch-down (and
@@ -316,15 +332,7 @@ def test_touchdown_approach_extends_the_steepness_to_the_last_nodes_of_the_touch
 
     bm = load_model("kneed")
     base = dataclasses.replace(OPTS, segments=5, touchdown_steepness=1.5)
-    off = GaitNLP(bm, base)
-    nlp = GaitNLP(bm, dataclasses.replace(base, touchdown_approach=0.4))
-    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
-    ph, toe = nlp.phases[p], nlp.phases[p].end.target
-    added = [n for n in nlp.row_names if n.startswith("approach")]
-    assert sorted(added) == sorted(f"approach{sg}[{ph.name},{i}].{toe}" for i in (3, 4) for sg in "+-")
-    assert nlp.m == off.m + 4
-    z = nlp.with_slacks(kinematic_guess(nlp))
-    c = nlp.constraints(z)
+    nlp, p, ph, toe, z, c = _with_approach_rows(bm, base, {"touchdown_approach": 0.4}, "approach")
     data = bm.model.createData()
     for i in (3, 4):
         x = z[nlp.X_idx[p][i]]
@@ -351,15 +359,7 @@ def test_approach_impulse_keeps_an_early_touch_downs_impulse_in_the_cone_at_ever
 
     bm = load_model("kneed")
     base = dataclasses.replace(OPTS, segments=5, touchdown_steepness=1.5, touchdown_approach=0.4)
-    off = GaitNLP(bm, base)
-    nlp = GaitNLP(bm, dataclasses.replace(base, approach_impulse=True))
-    p = next(k for k, ph in enumerate(nlp.phases) if ph.end.kind == "touch_down")
-    ph, toe = nlp.phases[p], nlp.phases[p].end.target
-    added = [n for n in nlp.row_names if n.startswith("approach_impulse")]
-    assert sorted(added) == sorted(f"approach_impulse{sg}[{ph.name},{i}].{toe}" for i in (3, 4) for sg in "+-")
-    assert nlp.m == off.m + 4
-    z = nlp.with_slacks(kinematic_guess(nlp))
-    c = nlp.constraints(z)
+    nlp, p, ph, toe, z, c = _with_approach_rows(bm, base, {"approach_impulse": True}, "approach_impulse")
     data = bm.model.createData()
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     for i in (3, 4):
