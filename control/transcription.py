@@ -152,8 +152,9 @@ class TranscriptionOptions:
     # linear in the impulse): a forward one holds the stance toe with a ground impulse inside
     # mu (1 - this), a backward one lifts it (the toe rises when let go). See
     # :func:`biped.dynamics.impact.push_response`; rigid stance legs only (a free spring passes
-    # no impulse along its shin, so the toe's is nearly horizontal, outside every cone; README,
-    # "Tracking controller")
+    # no impulse along its shin, so the toe's is perpendicular to the shin, outside every cone
+    # for a shin within 51 deg of the vertical; bench/push_admissibility.py, README "Tracking
+    # controller")
     push_ready: float | None = None
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'

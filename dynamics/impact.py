@@ -86,7 +86,8 @@ class PushResponse:
 
     ``held``: the ground impulse on the toe (world x, z; N s per N s) if the toe is held through
     the push (the plastic impact with the push on base_x, :meth:`biped.dynamics.plant.Plant.push`);
-    ``free_vz``: the toe's vertical velocity change (m/s per N s) if the ground did nothing.
+    ``free_vz``: the toe's vertical velocity change (m/s per N s) if the ground let it go (the
+    locked joints held).
     Both are linear in the impulse and depend on the configuration only. A forward push is
     admissible held when ``held`` lies in the friction cone; a backward one then needs the ground
     to pull (-``held``), so the toe lets go, which is admissible when it rises: ``free_vz <= 0``.
@@ -109,9 +110,12 @@ def push_response(bm: BipedModel, data: pin.Data, q: np.ndarray, cset: Constrain
     e = np.zeros(bm.nv)
     e[bm.idx("base_x")] = 1.0
     dv = np.linalg.solve(M, e)
-    held = impact_map(bm, data, q, dv, cset).toe_impulse(toe).copy()  # runs the kinematics at q
+    held = impact_map(bm, data, q, dv, cset).toe_impulse(toe).copy()
+    # let go, the toe moves with everything else of cset held: the locked joints stay locked (a
+    # locked knee or a swing shin at its stop is not freed by the push, as in the plant's release)
+    free = impact_map(bm, data, q, dv, ConstraintSet(tuple(c for c in cset.contacts if c != toe), cset.locked))
     Jz = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
-    return PushResponse(held, float(Jz @ dv))
+    return PushResponse(held, float(Jz @ free.v_plus))  # impact_map ran the kinematics at q
 
 
 def touch_down_map(

@@ -4,6 +4,8 @@ velocity jump), one-sided impulses, and the ImpactError cases."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -314,16 +316,18 @@ def test_release_pulled_toes_solves_the_unilateral_impact(mech, impulse_tol):
         lock_map(bm, data, q, v, both, phase.end.target)
 
 
-@pytest.mark.parametrize("mech", ["kneed", "semi_compass"])
+@pytest.mark.parametrize("mech", ["kneed", "semi_compass", "springy_shin", "semi_telescopic"])
 def test_push_response_is_the_held_push_per_newton_second_by_an_independent_derivation(mech):
     """The held impulse is the Schur-complement solution -(J M^-1 J^T)^-1 J M^-1 e_x (not the
     KKT solve the map uses), restricted to the toe's rows, and the free toe's vertical velocity is
-    Pinocchio's frame velocity at v = M^-1 e_x; the plant's push of P N s puts P times the held
-    impulse on the toe."""
+    Pinocchio's frame velocity at the velocity the push gives with only the phase's locked joints
+    held, M^-1 e_x - M^-1 Jl^T (Jl M^-1 Jl^T)^-1 Jl M^-1 e_x (a locked knee stays locked: before,
+    the free velocity ignored the locks); the plant's push of P N s puts P times the held impulse
+    on the toe, and a push that pulls the toe releases it, which the plant accepts iff it rises."""
     from states import single_support_state
 
     from biped.dynamics.impact import push_response
-    from biped.dynamics.plant import Plant
+    from biped.dynamics.plant import Plant, PlantOptions
 
     bm = model(mech)
     cset = bm.mechanism.phases[0].constraints
@@ -339,7 +343,13 @@ def test_push_response_is_the_held_push_per_newton_second_by_an_independent_deri
     rows = row_names(cset)
     i = rows.index("toe_left.x")
     assert r.held == pytest.approx(lam[i: i + 2], abs=1e-12)
-    pin.forwardKinematics(bm.model, data, q, Minv_e)
+    v_free = Minv_e
+    if cset.locked:
+        Jl = np.zeros((len(cset.locked), bm.nv))
+        for r_, j in enumerate(cset.locked):
+            Jl[r_, bm.idx(j)] = 1.0
+        v_free = Minv_e - np.linalg.solve(M, Jl.T) @ np.linalg.solve(Jl @ np.linalg.solve(M, Jl.T), Jl @ Minv_e)
+    pin.forwardKinematics(bm.model, data, q, v_free)
     pin.updateFramePlacements(bm.model, data)
     vel = pin.getFrameVelocity(bm.model, data, bm.toe_frame["toe_left"], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     assert r.free_vz == pytest.approx(vel.linear[2], abs=1e-12)
@@ -348,6 +358,12 @@ def test_push_response_is_the_held_push_per_newton_second_by_an_independent_deri
     if r.held[1] > 0 and r.friction_ratio() <= bm.friction:
         assert plant.failed is None
         assert ev.impulse[i: i + 2] == pytest.approx(0.3 * r.held, abs=1e-12)
+    pull = -0.3 if r.held[1] > 0 else 0.3  # the sign whose held impulse would pull the toe
+    released = Plant(bm, q, v, PlantOptions(hop_tol=0.0))  # every release a hop: none held back as negligible
+    released.push(pull)
+    assert (released.failed is None) == (pull * r.free_vz >= 0.0)
+    if released.failed is not None:
+        assert released.failed.name == "push"
     with pytest.raises(ValueError, match="toe_right"):
         push_response(bm, data, q, cset, "toe_right")
 
@@ -386,6 +402,54 @@ def test_push_response_predicts_the_plants_verdict_on_impulsive_pushes_through_a
             assert (back.failed is None) == lifts and (lifts or back.failed.name == "push")
             seen.add((name, holds, lifts))
     assert ("kneed.json", True, True) in seen and ("kneed_steep.json", False, False) in seen
+
+
+@pytest.mark.parametrize("name", ["springy_shin.json", "robust/springy_shin.json", "robust/springy_shin_step.json",
+                                  "semi_telescopic.json", "robust/semi_telescopic_mass.json",
+                                  "robust/semi_telescopic_step.json"])
+def test_behind_a_free_spring_the_push_that_presses_the_toe_slips_at_every_instant(name):
+    """A stance toe behind a free springy shin: the spring passes no impulse along the shin (the
+    lower shin's axial momentum stays zero while its toe is held), so a hip impulse's ground
+    impulse on the toe is perpendicular to the shin's axis (the toe's velocity per unit of
+    compression rate, a Jacobian column) and |L_x| / |L_z| = cot(angle from the vertical), > mu
+    for every walking posture: at every single-support sample of the committed springy gaits
+    the sign of push that presses the toe needs a ground impulse outside the cone, and the
+    plant's push of 0.5 N s of that sign ends in ``push_slip`` (on a subsample), so no instant
+    can take an impulsive push of either sign (``bench/push_admissibility.py``; the kneed
+    push-ready gait can at every instant, the test below)."""
+    from pathlib import Path
+
+    from biped.control.gaitfile import read_gait
+    from biped.dynamics.impact import push_response
+    from biped.dynamics.plant import Plant
+
+    g = read_gait(Path(__file__).resolve().parents[1] / "gaits" / name)
+    bm = model(g.mechanism)
+    data = bm.create_data()
+    frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    checked = 0
+    for k, phase in enumerate(bm.mechanism.phases):
+        if phase.contacts != ("toe_left",):
+            continue
+        cset = phase.constraints
+        assert "shin_left" not in cset.locked
+        ph = g.phases[k]
+        for i, q in enumerate(ph.q):
+            r = push_response(bm, data, q, cset, "toe_left")
+            a = pin.getFrameJacobian(bm.model, data, bm.toe_frame["toe_left"], frame)[0:3:2, bm.idx("shin_left")]
+            a = a / np.linalg.norm(a)
+            assert abs(r.held @ a) <= 1e-12 * np.linalg.norm(r.held)
+            assert abs(a[1]) > math.cos(math.radians(30))  # the shin within 30 deg of the vertical
+            ratio = abs(r.held[0]) / abs(r.held[1])
+            assert ratio == pytest.approx(abs(a[1] / a[0]), rel=1e-9) and ratio > 2 * bm.friction
+            if i % 25 == 0:
+                v = impact_map(bm, data, q, ph.v[i], cset).v_plus  # the samples hold the contact to ~1e-6 m/s
+                plant = Plant(bm, q, v, start_phase=k)
+                plant.advance(ph.tau[i], 0.0)  # the gait's torque held (step 0: canonical names)
+                plant.push(0.5 if r.held[1] > 0 else -0.5)
+                assert plant.failed is not None and plant.failed.name == "push_slip"
+            checked += 1
+    assert checked > 200
 
 
 def test_the_committed_push_ready_gait_is_push_ready_at_every_single_support_sample():

@@ -1,0 +1,147 @@
+"""Which instants of a gait's single support can take an impulsive hip push, and of which sign.
+
+A push of P N s on the hip at an instant is a plastic impact (`dynamics/plant.py:Plant.push`):
+the stance toe, where it is pressed, needs its ground impulse inside the friction cone, and,
+where it would be pulled, lets go and must rise (`dynamics/impact.py:PushResponse`, linear in
+P, a function of the configuration alone). For every 1 ms sample of each single-support phase
+of each gait file this prints how many samples admit a forward push, a backward one, and both;
+the ratio |L_x| / |L_z| of the ground impulse of the sign that presses the toe (the cone needs
+<= mu); and, behind a free springy shin, the shin's angle from the vertical (deg): the spring
+passes no impulse along the shin, so the toe's impulse is perpendicular to it, |L_x| / |L_z| =
+cot(angle), inside the cone only beyond atan(1 / mu) (51.3 deg for mu = 0.8).
+
+With ``--walk-every DT`` it then walks each gait closed loop (``bench/robustness.py``'s walk,
+the gait file's tracking gains, no noise) with a push of +P and of -P at t = 1 s + i DT over one
+step (the push time of the robustness bench, and the instants after it), ``--walk-steps`` steps
+each, in ``--workers`` processes, and prints each walk's outcome and the count per outcome.
+
+Run:  python bench/push_admissibility.py [--impulse P] [GAIT ...]   (default: 0.5 N s, every committed gait file)
+      python bench/push_admissibility.py --walk-every 0.02 gaits/robust/semi_telescopic_step.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import math
+import sys
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+
+def scan(path: str, impulse: float = 0.5) -> list[dict]:
+    """One row per single-support phase of the gait file at ``path``; pushes of +-``impulse`` N s."""
+    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.dynamics.impact import impact_map, push_response
+    from biped.dynamics.model import load_model
+    from biped.dynamics.plant import Plant
+
+    gait = read_gait(path)
+    bm = model_for_gait(load_model(gait.mechanism), gait)
+    data = bm.model.createData()
+    rows = []
+    for k, phase in enumerate(bm.mechanism.phases):
+        if len(phase.contacts) != 1:
+            continue
+        cset, toe = phase.constraints, phase.contacts[0]
+        spring = "shin_" + toe.removeprefix("toe_")
+        free_spring = spring in bm.joint_names and spring not in cset.locked
+        fwd = bwd = both = 0
+        ratios, angles, failures, sizes = [], [], {}, []
+        ph = gait.phases[k]
+        for q, v, tau in zip(ph.q, ph.v, ph.tau):
+            v = impact_map(bm, data, q, v, cset).v_plus  # the samples hold the contact to ~1e-6 m/s
+            ok = []
+            for sign in (1.0, -1.0):
+                plant = Plant(bm, q, v, start_phase=k)
+                plant.advance(tau, 0.0)  # holds the torque (canonical = physical at step 0)
+                plant.push(sign * impulse)
+                ok.append(plant.failed is None)
+                if plant.failed is not None:
+                    key = ("+" if sign > 0 else "-") + plant.failed.name
+                    failures[key] = failures.get(key, 0) + 1
+            fwd, bwd, both = fwd + ok[0], bwd + ok[1], both + (ok[0] and ok[1])
+            r = push_response(bm, data, q, cset, toe)  # runs the kinematics at q
+            lx, lz = r.held
+            sizes.append(impulse * math.hypot(lx, lz))
+            ratios.append(abs(lx) / abs(lz) if lz else math.inf)
+            if free_spring:  # the shin's axis: the toe's velocity per unit compression rate
+                a = pin.getFrameJacobian(bm.model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                ax, az = a[0, bm.idx(spring)], a[2, bm.idx(spring)]
+                angles.append(math.degrees(math.atan2(abs(ax), abs(az))))
+        rows.append({"gait": path, "phase": phase.name, "samples": len(gait.phases[k].q), "forward": fwd,
+                     "backward": bwd, "both": both, "failures": failures, "ratio_min": float(np.min(ratios)),
+                     "ratio_median": float(np.median(ratios)),
+                     "held_max": max(sizes),
+                     "shin_angle_max": max(angles) if angles else None, "friction": bm.friction})
+    return rows
+
+
+def push_walk(path: str, t: float, impulse: float, steps: int) -> dict:
+    """One closed-loop walk of the gait file at ``path`` with an impulsive hip push of ``impulse``
+    N s at ``t`` s (bench/robustness.py's walk)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from robustness import run_walk
+
+    row = run_walk(path, f"push {impulse:+g} N s at {t:.3f} s", {"push_time": t, "push_impulse": impulse}, None, steps)
+    return {**row, "t": t, "impulse": impulse}
+
+
+def step_duration(path: str) -> float:
+    """s, one step of the gait file at ``path`` (the sum of its phases' durations)."""
+    from biped.control.gaitfile import read_gait
+
+    return float(sum(ph.t[-1] - ph.t[0] for ph in read_gait(path).phases))
+
+
+def walks(paths: list[str], impulse: float, every: float, steps: int, workers: int) -> None:
+    """Print the outcomes of pushes of +-impulse at 1 s + i every over one step, per gait."""
+    for path in paths:
+        T = step_duration(path)
+        times = 1.0 + np.arange(0.0, T, every)
+        if times[-1] + 2 * T > steps * T:  # a walk that ends before the push (or just after it) says nothing
+            raise SystemExit(f"--walk-steps {steps}: too few to walk two steps past a push at {times[-1]:.3f} s "
+                             f"(steps of {T:.3f} s)")
+        jobs = [(path, float(t), sign * impulse, steps) for t in times for sign in (1.0, -1.0)]
+        with ProcessPoolExecutor(workers) as pool:
+            rows = list(pool.map(push_walk, *zip(*jobs)))
+        print(f"{path}: {len(rows)} walks, pushes of +-{impulse:g} N s at {times[0]:.3f}..{times[-1]:.3f} s "
+              f"every {every:g} s, {steps} steps each")
+        for r in rows:
+            end = "walked" if r["steps"] >= steps and not r["fell"] else f"{r['steps']} {r['failure']}"
+            print(f"  t {r['t']:.3f} s  {r['impulse']:+g} N s: {end}")
+        count = Counter("walked" if r["steps"] >= steps and not r["fell"] else r["failure"] for r in rows)
+        print("  " + ", ".join(f"{name} x{n}" for name, n in count.most_common()))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--impulse", type=float, default=0.5, help="N s, the size of the pushes (both signs)")
+    ap.add_argument("gaits", nargs="*", help="gait files (default: gaits/*.json gaits/robust/*.json)")
+    ap.add_argument("--walk-every", type=float, default=None, help="s: also walk with pushes this far apart over a step")
+    ap.add_argument("--walk-steps", type=int, default=10, help="steps per walk (--walk-every)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for the walks")
+    args = ap.parse_args()
+    paths = args.gaits or sorted(glob.glob("gaits/*.json")) + sorted(glob.glob("gaits/robust/*.json"))
+    print(f"pushes of +-{args.impulse:g} N s on the hip at each sample of each single support")
+    print(f"{'gait':40s} {'phase':24s} {'samples':>7s} {'+ ok':>5s} {'- ok':>5s} {'both':>5s}  "
+          f"pressing |Lx|/|Lz| min / median  held |L| max  free shin from vertical, max   failures")
+    for path in paths:
+        for r in scan(path, args.impulse):
+            shin = (f"{r['shin_angle_max']:.1f} deg (cone needs >= "
+                    f"{math.degrees(math.atan(1.0 / r['friction'])):.1f})" if r["shin_angle_max"] is not None
+                    else "-")
+            fails = ", ".join(f"{n} x{c}" for n, c in sorted(r["failures"].items()))
+            print(f"{r['gait']:40s} {r['phase']:24s} {r['samples']:7d} {r['forward']:5d} {r['backward']:5d} "
+                  f"{r['both']:5d}  {r['ratio_min']:8.3f} / {r['ratio_median']:7.3f}  {r['held_max']:8.4f} N s  {shin:34s} {fails}")
+
+    if args.walk_every is not None:
+        walks(paths, args.impulse, args.walk_every, args.walk_steps, args.workers)
+
+
+if __name__ == "__main__":
+    main()
