@@ -33,6 +33,75 @@ import numpy as np
 import pinocchio as pin
 
 
+def sliding_push(bm, data, q, v, cset, toe: str, impulse: float):
+    """The hip push of ``impulse`` N s as a sliding impact of the held ``toe`` (Coulomb friction):
+    the toe held vertically, its tangential impulse on the cone's edge against the slide,
+    L_x = -s mu L_z, the rest of ``cset`` held. Returns (v_plus, L_z in N s, s = +-1, the
+    system's matrix [M, -(J_z - s mu J_x)^T, -J_o^T; J_z; J_o]) for the slide direction s whose
+    solution is consistent (L_z >= 0, the toe sliding towards s), or None (the toe does not slide
+    pressed: it lifts, or sticks). Runs the kinematics at q."""
+    from biped.dynamics.constraints import constraint_jacobian
+    from biped.robots.mechanisms import ConstraintSet
+
+    nv, mu, model = bm.nv, bm.friction, bm.model
+    others = ConstraintSet(tuple(c for c in cset.contacts if c != toe), cset.locked)
+    M = pin.crba(model, data, q)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    jx, _, jz = pin.getFrameJacobian(model, data, bm.toe_frame[toe], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    jo = constraint_jacobian(bm, data, others)
+    m = jo.shape[0]
+    push = np.zeros(nv)
+    push[bm.idx("base_x")] = impulse
+    for s in (1.0, -1.0):
+        K = np.zeros((nv + 1 + m, nv + 1 + m))
+        K[:nv, :nv] = M
+        K[:nv, nv] = -(jz - s * mu * jx)
+        K[:nv, nv + 1:] = -jo.T
+        K[nv, :nv] = jz
+        K[nv + 1:, :nv] = jo
+        sol = np.linalg.solve(K, np.concatenate([M @ v + push, np.zeros(1 + m)]))
+        v_plus, lz = sol[:nv], float(sol[nv])
+        if lz >= 0.0 and s * float(jx @ v_plus) > 0.0:
+            return v_plus, lz, s, K
+    return None
+
+
+def coulomb_slide(bm, data, q, v, tau, cset, toe: str, impulse: float) -> tuple[float, float] | None:
+    """(m, s): how far and how long the held ``toe`` would slide after a hip push of ``impulse``
+    N s were its contact Coulomb friction, not a stick-or-fail cone; None if it would not slide
+    pressed (:func:`sliding_push`).
+
+    An estimate, not the plant: the sliding impact, then the slide at the post-impact state's
+    deceleration (the toe held vertically, friction -s mu f_z, the rest of ``cset`` held, the
+    gait's torque ``tau``), taken constant until the toe stops: (inf, inf) if friction does not
+    decelerate it. Meaningful for a short slide (the state barely moves meanwhile).
+    """
+    from biped.dynamics.constraints import constraint_drift
+    from biped.robots.mechanisms import ConstraintSet
+
+    hit = sliding_push(bm, data, q, v, cset, toe, impulse)
+    if hit is None:
+        return None
+    v_plus, _, s, K = hit
+    nv, model = bm.nv, bm.model
+    frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    fid = bm.toe_frame[toe]
+    others = ConstraintSet(tuple(c for c in cset.contacts if c != toe), cset.locked)
+    jx = pin.getFrameJacobian(model, data, fid, frame)[0]
+    u = float(jx @ v_plus)  # m/s, the toe's slide velocity after the push
+    pin.forwardKinematics(model, data, q, v_plus, np.zeros(nv))
+    pin.updateFramePlacements(model, data)
+    drift = pin.getFrameClassicalAcceleration(model, data, fid, frame).linear
+    rhs = np.concatenate([tau + bm.spring_force(q, v_plus) - pin.nonLinearEffects(model, data, q, v_plus),
+                          [-drift[2]], -constraint_drift(bm, data, others)])
+    qdd = np.linalg.solve(K, rhs)[:nv]
+    a = float(jx @ qdd + drift[0])  # m/s^2, the toe's tangential acceleration while it slides
+    if s * a >= 0.0:
+        return math.inf, math.inf
+    return u * u / (2.0 * abs(a)), abs(u / a)
+
+
 def scan(path: str, impulse: float = 0.5) -> list[dict]:
     """One row per single-support phase of the gait file at ``path``; pushes of +-``impulse`` N s."""
     from biped.control.gaitfile import model_for_gait, read_gait
@@ -51,7 +120,7 @@ def scan(path: str, impulse: float = 0.5) -> list[dict]:
         spring = "shin_" + toe.removeprefix("toe_")
         free_spring = spring in bm.joint_names and spring not in cset.locked
         fwd = bwd = both = 0
-        ratios, angles, failures, sizes = [], [], {}, []
+        ratios, angles, failures, sizes, slides = [], [], {}, [], []
         ph = gait.phases[k]
         for q, v, tau in zip(ph.q, ph.v, ph.tau):
             v = impact_map(bm, data, q, v, cset).v_plus  # the samples hold the contact to ~1e-6 m/s
@@ -67,6 +136,10 @@ def scan(path: str, impulse: float = 0.5) -> list[dict]:
             fwd, bwd, both = fwd + ok[0], bwd + ok[1], both + (ok[0] and ok[1])
             r = push_response(bm, data, q, cset, toe)  # runs the kinematics at q
             lx, lz = r.held
+            if not ok[0 if lz > 0 else 1]:  # the pressing push failed: how far would a Coulomb toe slide
+                slide = coulomb_slide(bm, data, q, v, tau, cset, toe, impulse if lz > 0 else -impulse)
+                if slide is not None:
+                    slides.append(slide)
             sizes.append(impulse * math.hypot(lx, lz))
             ratios.append(abs(lx) / abs(lz) if lz else math.inf)
             if free_spring:  # the shin's axis: the toe's velocity per unit compression rate
@@ -77,6 +150,8 @@ def scan(path: str, impulse: float = 0.5) -> list[dict]:
                      "backward": bwd, "both": both, "failures": failures, "ratio_min": float(np.min(ratios)),
                      "ratio_median": float(np.median(ratios)),
                      "held_max": max(sizes),
+                     "slide_max": max(d for d, _ in slides) if slides else None,
+                     "slide_time_max": max(t for _, t in slides) if slides else None,
                      "shin_angle_max": max(angles) if angles else None, "friction": bm.friction})
     return rows
 
@@ -129,15 +204,17 @@ def main() -> None:
     paths = args.gaits or sorted(glob.glob("gaits/*.json")) + sorted(glob.glob("gaits/robust/*.json"))
     print(f"pushes of +-{args.impulse:g} N s on the hip at each sample of each single support")
     print(f"{'gait':40s} {'phase':24s} {'samples':>7s} {'+ ok':>5s} {'- ok':>5s} {'both':>5s}  "
-          f"pressing |Lx|/|Lz| min / median  held |L| max  free shin from vertical, max   failures")
+          f"pressing |Lx|/|Lz| min / median  held |L| max  Coulomb slide max  free shin from vertical, max   failures")
     for path in paths:
         for r in scan(path, args.impulse):
             shin = (f"{r['shin_angle_max']:.1f} deg (cone needs >= "
                     f"{math.degrees(math.atan(1.0 / r['friction'])):.1f})" if r["shin_angle_max"] is not None
                     else "-")
+            slide = (f"{r['slide_max'] * 1e6:6.1f} um {r['slide_time_max'] * 1e3:4.2f} ms"
+                     if r["slide_max"] is not None else "-")
             fails = ", ".join(f"{n} x{c}" for n, c in sorted(r["failures"].items()))
             print(f"{r['gait']:40s} {r['phase']:24s} {r['samples']:7d} {r['forward']:5d} {r['backward']:5d} "
-                  f"{r['both']:5d}  {r['ratio_min']:8.3f} / {r['ratio_median']:7.3f}  {r['held_max']:8.4f} N s  {shin:34s} {fails}")
+                  f"{r['both']:5d}  {r['ratio_min']:8.3f} / {r['ratio_median']:7.3f}  {r['held_max']:8.4f} N s  {slide:17s}  {shin:34s} {fails}")
 
     if args.walk_every is not None:
         walks(paths, args.impulse, args.walk_every, args.walk_steps, args.workers)
