@@ -168,11 +168,12 @@ def main() -> None:
             if not solved or x is None:
                 fails += 1
                 continue
-            errs.append(float(np.max(np.abs(x - x_ref))))
+            if ok:  # a loop solve that failed (a first attempt before its retry) left no solution to compare
+                errs.append(float(np.max(np.abs(x - x_ref))))
             res.append(float(np.max(np.abs(A @ x - b))))
         t = np.array(times)
         print(f"  {name:<44} p50 {np.percentile(t, 50):8.1f}  p99 {np.percentile(t, 99):8.1f}  (us); failures {fails}; "
-              f"max |x - x_loop| {max(errs, default=float('nan')):.1e}; max |A x - b| {max(res, default=float('nan')):.1e}")
+              f"max |x - x_loop| {max(errs, default=float('nan')):.1e} (loop solved); max |A x - b| {max(res, default=float('nan')):.1e}")
 
 
 if __name__ == "__main__":
