@@ -16,6 +16,11 @@
 The machine is shared (2 cores): the p99 includes the scheduler's preemptions (a 4 ms time slice
 shows up as a 4 ms tick); the replay's p99 and the max are printed to show them.
 
+This VM's speed varies from day to day (and within a day) by up to 2x for the same code
+(README, "Per-tick compute"): the first line printed is a fixed reference workload, the median
+time of one ``crba + nonLinearEffects + computeJointJacobians + forwardKinematics`` on the kneed
+model at a fixed state (us), so that tick figures of different days can be read against it.
+
 Run:  python bench/bench_track.py [--mechanism kneed] [--steps 10] [--qps 1000]
 """
 
@@ -38,6 +43,28 @@ from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 
 INF = 1e20
+
+
+def reference_workload(repeats: int = 20000) -> float:
+    """us, the median over 20 batches of one crba + nonLinearEffects + computeJointJacobians +
+    forwardKinematics on the kneed model at a fixed state (the machine's speed, for comparison)."""
+    import pinocchio as pin
+
+    bm = load_model("kneed")
+    model, data = bm.model, bm.create_data()
+    rng = np.random.default_rng(0)
+    q, v = rng.uniform(-0.3, 0.3, bm.nv), rng.uniform(-1.0, 1.0, bm.nv)
+    z = np.zeros(bm.nv)
+    batches = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        for _ in range(repeats // 20):
+            pin.crba(model, data, q)
+            pin.nonLinearEffects(model, data, q, v)
+            pin.computeJointJacobians(model, data, q)
+            pin.forwardKinematics(model, data, q, v, z)
+        batches.append((time.perf_counter() - t0) / (repeats // 20) * 1e6)
+    return float(np.median(batches))
 
 
 def closed_loop(mechanism: str, steps: int):
@@ -134,6 +161,8 @@ def main() -> None:
     args = ap.parse_args()
     print(f"python {platform.python_version()}, proxsuite {proxsuite.__version__}, numpy {np.__version__}, "
           f"machine {platform.machine()}, load average {os.getloadavg()[0]:.2f} (1 min; above ~0.1 the other core is busy)")
+    print(f"reference workload (crba + nonLinearEffects + computeJointJacobians + forwardKinematics, kneed): "
+          f"{reference_workload():.2f} us")
     bm, ref, ctrl, tick, solve, meas, plant = closed_loop(args.mechanism, args.steps)
     print(f"{args.mechanism}: closed loop {plant.step} steps, {len(tick)} ticks, fell: {plant.failed is not None}, "
           f"QP failures {ctrl.failures}")
