@@ -1,14 +1,23 @@
 """Which instants of a gait's single support can take an impulsive hip push, and of which sign.
 
 A push of P N s on the hip at an instant is a plastic impact (`dynamics/plant.py:Plant.push`):
-the stance toe, where it is pressed, needs its ground impulse inside the friction cone, and,
-where it would be pulled, lets go and must rise (`dynamics/impact.py:PushResponse`, linear in
-P, a function of the configuration alone). For every 1 ms sample of each single-support phase
-of each gait file this prints how many samples admit a forward push, a backward one, and both;
-the ratio |L_x| / |L_z| of the ground impulse of the sign that presses the toe (the cone needs
-<= mu); and, behind a free springy shin, the shin's angle from the vertical (deg): the spring
-passes no impulse along the shin, so the toe's impulse is perpendicular to it, |L_x| / |L_z| =
-cot(angle), inside the cone only beyond atan(1 / mu) (51.3 deg for mu = 0.8).
+the stance toe, where it is pressed, needs its ground impulse inside the friction cone (else
+`push_slip`), and, where it would be pulled, lets go and must rise (else `push`); a release whose
+hop would be negligible (`PlantOptions.hop_tol`) is held instead, and then slips. At every 1 ms
+sample of each single-support phase of each gait file, a plant started there (the sample's
+velocity projected onto the phase's constraints, the gait's torque held) takes a push of +P and,
+afresh, of -P. Printed per phase: how many samples survive the forward push, the backward one,
+and both (the plant's verdict at the push; what the walk does after it is for the walks below),
+and the failures; the ratio |L_x| / |L_z| of the held ground impulse of the sign that presses
+the toe (the cone needs <= mu; `dynamics/impact.py:push_response`, a function of the
+configuration alone) and its largest size |L| (N s); where the pressing push fails, how far and
+how long the toe would slide were its contact Coulomb friction (an estimate, `coulomb_slide`:
+the plant has no sliding contact, a toe out of the cone is a failure), the largest over the
+phase; and, behind a free springy shin, the shin's largest angle from the vertical (deg): a free
+spring passes no impulse along the shin (the lower shin's axial momentum stays zero while its toe
+is held), so the toe's impulse is perpendicular to the shin, |L_x| / |L_z| = cot(angle), inside
+the cone only beyond atan(1 / mu) (51.3 deg for mu = 0.8): the sign that presses the toe slips at
+every instant.
 
 With ``--walk-every DT`` it then walks each gait closed loop (``bench/robustness.py``'s walk,
 the gait file's tracking gains, no noise) with a push of +P and of -P at t = 1 s + i DT over one

@@ -37,7 +37,7 @@ print(f"{bm.name}, {phase.name} at {samples.t[i] - samples.t[0]:.3f} s: per N s 
 for p in (impulse, -impulse):
     plant = Plant(bm, q, v, start_phase=0)
     plant.advance(tau, 0.0)  # hold the gait's torque (no time passes)
-    ev = plant.push(p)
+    plant.push(p)
     kinds = [e.kind for e in plant.events]
     outcome = plant.failed.name if plant.failed else ("the toe lets go: " + ", ".join(kinds) if "hop" in kinds else "held")
     print(f"push {p:+g} N s: {outcome}")
