@@ -168,7 +168,9 @@ def scan(path: str, impulse: float = 0.5) -> list[dict]:
 def push_walk(path: str, t: float, impulse: float, steps: int) -> dict:
     """One closed-loop walk of the gait file at ``path`` with an impulsive hip push of ``impulse``
     N s at ``t`` s (bench/robustness.py's walk)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:  # once per worker process, not once per walk
+        sys.path.insert(0, here)
     from robustness import run_walk
 
     row = run_walk(path, f"push {impulse:+g} N s at {t:.3f} s", {"push_time": t, "push_impulse": impulse}, None, steps)
