@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from biped.control.gaitfile import read_gait
+from biped.control.formats.gait import read_gait
 from biped.dynamics.constraints import anchors_of, constraint_residual
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import SingularConstraintError, forward_dynamics

@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from biped.control.gaitfile import read_gait, tracking_gains
-from biped.control.reference import GaitReference
-from biped.control.wbc import WholeBodyController, parse_gains
+from biped.control.formats.gait import read_gait, tracking_gains
+from biped.control.track.reference import GaitReference
+from biped.control.track.wbc import WholeBodyController, parse_gains
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant, plant_model
 

@@ -20,9 +20,9 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.sparse import coo_matrix
 
-from biped.control.initial_guess import kinematic_guess
-from biped.control.optimize import DEFAULT_STAGES, OptimizationFailed, optimize
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.control.optimize.initial_guess import kinematic_guess
+from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 
 

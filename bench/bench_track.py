@@ -35,10 +35,10 @@ import numpy as np
 import proxsuite
 import scipy.sparse as sp
 
-from biped.control.gaitfile import read_gait
-from biped.control.reference import GaitReference
-from biped.control.tracking import TrackOptions, run_tracking
-from biped.control.wbc import WholeBodyController
+from biped.control.formats.gait import read_gait
+from biped.control.track.reference import GaitReference
+from biped.control.track.loop import TrackOptions, run_tracking
+from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 

@@ -17,9 +17,9 @@ import argparse
 
 import numpy as np
 
-from biped.control.gaitfile import read_gait
-from biped.control.reference import GaitReference
-from biped.control.wbc import WholeBodyController
+from biped.control.formats.gait import read_gait
+from biped.control.track.reference import GaitReference
+from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 

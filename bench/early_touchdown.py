@@ -24,7 +24,7 @@ HEIGHTS = (0.0, 0.0025, 0.005, 0.01)  # m
 
 def early_touchdowns(path: str, heights=HEIGHTS) -> list[dict]:
     """One row per height H (m): the impact at the last sample whose landing toe is >= H up."""
-    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.control.formats.gait import model_for_gait, read_gait
     from biped.dynamics.impact import impact_map
     from biped.dynamics.model import load_model
 

@@ -113,7 +113,7 @@ def coulomb_slide(bm, data, q, v, tau, cset, toe: str, impulse: float) -> tuple[
 
 def scan(path: str, impulse: float = 0.5) -> list[dict]:
     """One row per single-support phase of the gait file at ``path``; pushes of +-``impulse`` N s."""
-    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.control.formats.gait import model_for_gait, read_gait
     from biped.dynamics.impact import impact_map, push_response
     from biped.dynamics.model import load_model
     from biped.dynamics.plant import Plant
@@ -179,7 +179,7 @@ def push_walk(path: str, t: float, impulse: float, steps: int) -> dict:
 
 def step_duration(path: str) -> float:
     """s, one step of the gait file at ``path`` (the sum of its phases' durations)."""
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     return float(sum(ph.t[-1] - ph.t[0] for ph in read_gait(path).phases))
 

@@ -1,6 +1,6 @@
 """The tracking controller's robustness table: every gait under every disturbance, 20 steps each.
 
-Each cell is one closed-loop walk (:func:`biped.control.tracking.run_tracking`, the same as
+Each cell is one closed-loop walk (:func:`biped.control.track.loop.run_tracking`, the same as
 ``biped track --steps 20`` with the cell's options) on a committed gait file. A cell prints
 ``20`` when the robot walked all the steps, else the steps completed and the failure's name
 (e.g. ``3 impact:land:toe_left``). The disturbances are the issue's bar: 10 % link-mass error
@@ -42,9 +42,9 @@ from pathlib import Path
 
 import numpy as np
 
-from biped.control.gaitfile import read_gait, tracking_gains
-from biped.control.track_cli import parse_gains
-from biped.control.tracking import Disturbances, TrackOptions, run_tracking
+from biped.control.formats.gait import read_gait, tracking_gains
+from biped.cli.track import parse_gains
+from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
 from biped.viz.robustness_figure import robustness_figure
 

@@ -44,7 +44,7 @@ def main() -> int:
     ap.add_argument("--start", default=None, help="gait file to start from (default gaits/<mechanism>.json)")
     ap.add_argument("--optimize-args", default="", help="more options for each `biped optimize`, one string")
     args = ap.parse_args()
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -61,7 +61,7 @@ def main() -> int:
         t0 = time.perf_counter()
         status = "cached"
         if not gait_file.exists():
-            cmd = [sys.executable, "-m", "biped.control.cli", "optimize", "--mechanism", args.mechanism,
+            cmd = [sys.executable, "-m", "biped.cli.main", "optimize", "--mechanism", args.mechanism,
                    "--speed", str(c), "--warm-start", str(warm), "--out", str(gait_file),
                    "--checkpoint-dir", str(out / ".checkpoints" / f"{c:.3f}")] + shlex.split(args.optimize_args)
             print(f"speed {c:.3f} m/s: warm start from {warm}", flush=True)

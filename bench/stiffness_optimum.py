@@ -94,7 +94,7 @@ def solve(args: list[str], gait: Path) -> tuple[int, str]:
         print("biped " + " ".join(args), flush=True)
         t0 = time.perf_counter()
         with open(log, "w") as fh:  # streamed: the log shows the iterations as they come
-            proc = subprocess.run([sys.executable, "-m", "biped.control.cli", *args], stdout=fh,
+            proc = subprocess.run([sys.executable, "-m", "biped.cli.main", *args], stdout=fh,
                                   stderr=subprocess.STDOUT, check=False)
         print(f"  exit {proc.returncode} after {time.perf_counter() - t0:.1f} s (log {log})", flush=True)
         if proc.returncode:
@@ -105,7 +105,7 @@ def solve(args: list[str], gait: Path) -> tuple[int, str]:
 def figures(path: Path) -> dict:
     """k (N/m), COT, error, re-simulation error (m, m/s), worst path violation, stride (m), period
     (s), wall time (s) and iterations recorded in a gait file."""
-    from biped.control.gaitfile import file_stiffness, read_gait
+    from biped.control.formats.gait import file_stiffness, read_gait
 
     g = read_gait(path)
     resim = g.extra.get("resimulation_error") or {}

@@ -7,7 +7,7 @@ Per mechanism: the paper's COT and error (its Table 1), the baseline's figures f
 baseline is run with ``biped baseline`` when the file is missing), and ours from
 ``<gaits>/<mechanism>.json`` (fields cot, error, velocity, stride, period and the phase
 durations; "not yet" when the file is missing). Printed, and written as ``<out>/table1.md`` and
-``<out>/table1.csv``. The rows are built by :mod:`biped.control.table1` (shared with ``biped report``).
+``<out>/table1.csv``. The rows are built by :mod:`biped.experiments.table1` (shared with ``biped report``).
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ import csv
 import sys
 from pathlib import Path
 
-from biped.control.table1 import COLUMNS, markdown, table
+from biped.experiments.table1 import COLUMNS, markdown, table
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run_baseline(mech: str, directory: Path) -> None:
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     print(f"{directory / (mech + '_progress.json')} is missing: running biped baseline -m {mech} ...", flush=True)
     main(["baseline", "-m", mech, "--out", str(directory)])

@@ -1,1 +1,2 @@
-"""Gait files, optimization, whole-body control and the `biped` command."""
+"""Optimization (``optimize/``) and tracking control (``track/``) over the dynamics, and the file
+formats they read and write (``formats/``)."""

@@ -15,7 +15,7 @@ project's own pieces do the physics:
 - :func:`biped.dynamics.impact.event_map` / :func:`~biped.dynamics.impact.lock_map` /
   :func:`~biped.dynamics.impact.impact_map` are the plastic maps at events, stop strikes and pushes.
 
-As in :func:`biped.dynamics.simulate.simulate`, the state inside is in canonical names (stance leg
+As in :func:`biped.dynamics.replay.simulate`, the state inside is in canonical names (stance leg
 = left) and the legs are relabelled after each step's closing event; everything the plant takes
 or returns (torques, :class:`Measurement`, events) is in *physical* names.
 

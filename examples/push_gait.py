@@ -14,7 +14,7 @@ the shin: try ``gaits/springy_shin.json``.
 
 import sys
 
-from biped.control.gaitfile import read_gait
+from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant

@@ -9,11 +9,11 @@ events, the COT of the simulated step (Eq. 11-12) and the COT the file claims.
 
 import sys
 
-from biped.control.gait_replay import GaitReplay
-from biped.control.gaitfile import read_gait
+from biped.control.track.open_loop import GaitReplay
+from biped.control.formats.gait import read_gait
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
-from biped.dynamics.simulate import simulate
+from biped.dynamics.replay import simulate
 
 path = sys.argv[1] if len(sys.argv) > 1 else "gaits/semi_compass.json"
 gait = read_gait(path)

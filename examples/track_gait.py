@@ -9,8 +9,8 @@ Prints the run summary (steps, falls, tick times, QP failures, tracked COT).
 
 import sys
 
-from biped.control.gaitfile import read_gait
-from biped.control.tracking import Disturbances, TrackOptions, run_tracking
+from biped.control.formats.gait import read_gait
+from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 
 path = sys.argv[1] if len(sys.argv) > 1 else "gaits/semi_compass.json"
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 5

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from biped.control.cli import main
+from biped.cli.main import main
 from biped.dynamics.model import load_model
 from biped.robots.generate import MECHANISMS
 
@@ -86,7 +86,7 @@ def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
     """--tracking-gain NAME=VALUE lands in the written file's tracking_gains (as the controller's
     type), where biped track reads it; a warm start from the converged step-ready semi_compass
     gait with its own options converges in a few iterations."""
-    from biped.control.gaitfile import read_gait, tracking_gains
+    from biped.control.formats.gait import read_gait, tracking_gains
 
     out = tmp_path / "g.json"
     assert main(["optimize", "-m", "semi_compass", "--touchdown-steepness", "1", "--straight-clearance", "0.01",
@@ -123,7 +123,7 @@ def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech
     trajectory is the dynamics' own: replayed open loop from its first sample through the hybrid
     simulator (events detected, not taken from the file) it completes the step with the file's
     phase durations, stride and COT."""
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     out = tmp_path / "replay.json"
     extra = [] if path == f"gaits/{mech}.json" else ["--gait", path]

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biped.control.controller_process import ControllerProcess, ControllerProcessError
-from biped.control.gaitfile import read_gait
-from biped.control.reference import GaitReference
-from biped.control.tracking import TrackOptions, run_tracking
-from biped.control.wbc import WBCGains, WholeBodyController
+from biped.control.track.controller_process import ControllerProcess, ControllerProcessError
+from biped.control.formats.gait import read_gait
+from biped.control.track.reference import GaitReference
+from biped.control.track.loop import TrackOptions, run_tracking
+from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 
@@ -63,7 +63,7 @@ def test_a_tracked_walk_with_the_controller_process_matches_the_in_loop_one():
 def test_the_process_controllers_mass_estimate_is_the_in_loop_ones():
     """With the mass estimate on (a 10 % heavier plant), the process's per-tick estimate, final
     estimate and torques are the in-loop controller's."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(GAIT)
     heavy = Disturbances(mass_scale=1.1)

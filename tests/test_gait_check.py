@@ -5,13 +5,13 @@ import copy
 import numpy as np
 import pytest
 
-from biped.control.gait_check import path_violations, resimulate_from, resimulation_error
+from biped.control.formats.gait_check import path_violations, resimulate_from, resimulation_error
 from functools import lru_cache
 
-from biped.control.gaitfile import gait_from_dict, gait_from_result
-from biped.control.keyframe_pd import KeyframePD, load_demo_step
+from biped.control.formats.gait import gait_from_dict, gait_from_result
+from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
 from biped.dynamics.model import load_model
-from biped.dynamics.simulate import simulate
+from biped.dynamics.replay import simulate
 
 
 @lru_cache(maxsize=None)
@@ -79,7 +79,7 @@ def test_path_check_sees_a_toe_through_the_ground():
 
 def _springy_gait_with(key, value):
     """The committed springy_shin gait with one field of both springs changed."""
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     d = read_gait("gaits/springy_shin.json").to_dict()
     for s in d["springs"]:
@@ -88,7 +88,7 @@ def _springy_gait_with(key, value):
 
 
 def test_a_file_of_another_stiffness_is_checked_with_the_file_s_stiffness():
-    from biped.control.gaitfile import model_with_stiffness, read_gait
+    from biped.control.formats.gait import model_with_stiffness, read_gait
 
     bm = load_model("springy_shin")
     g, g3 = read_gait("gaits/springy_shin.json"), _springy_gait_with("stiffness", 3000.0)
@@ -101,7 +101,7 @@ def test_a_file_of_another_stiffness_is_checked_with_the_file_s_stiffness():
 
 
 def test_a_file_whose_springs_differ_otherwise_is_refused_naming_the_field():
-    from biped.control.gaitfile import GaitFileError
+    from biped.control.formats.gait import GaitFileError
 
     bm = load_model("springy_shin")
     with pytest.raises(GaitFileError, match=r"springs\[0\]\.damping"):

@@ -2,8 +2,8 @@
 
 import pytest
 
-from biped.control.gait_replay import GaitReplay
-from biped.control.gaitfile import GaitFileError, model_with_stiffness, read_gait
+from biped.control.track.open_loop import GaitReplay
+from biped.control.formats.gait import GaitFileError, model_with_stiffness, read_gait
 from biped.dynamics.model import load_model
 
 

@@ -376,7 +376,7 @@ def test_push_response_predicts_the_plants_verdict_on_impulsive_pushes_through_a
     push-ready through its stance; the step-robust one is not past its first tenth."""
     from pathlib import Path
 
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
     from biped.dynamics.impact import push_response
     from biped.dynamics.plant import Plant
 
@@ -419,7 +419,7 @@ def test_behind_a_free_spring_the_push_that_presses_the_toe_slips_at_every_insta
     push-ready gait can at every instant, the test below)."""
     from pathlib import Path
 
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
     from biped.dynamics.impact import push_response
     from biped.dynamics.plant import Plant
 
@@ -459,7 +459,7 @@ def test_the_committed_push_ready_gait_is_push_ready_at_every_single_support_sam
     toe (the free toe rises)."""
     from pathlib import Path
 
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
     from biped.dynamics.impact import push_response
 
     bm = model("kneed")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from biped.control.gaitfile import read_gait
-from biped.control.initial_guess import related_gait
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.control.formats.gait import read_gait
+from biped.control.optimize.initial_guess import related_gait
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
 

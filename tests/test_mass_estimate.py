@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 from states import all_phases, generic_torque, model, phase_id, phase_state
 
-from biped.control.mass_estimate import MassScaleEstimator
+from biped.control.track.mass_estimate import MassScaleEstimator
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
 from biped.dynamics.plant import scaled_params
@@ -95,9 +95,9 @@ def test_a_bad_sampling_is_refused(every):
 def test_the_controller_refuses_a_bad_sampling_gain_naming_it():
     from pathlib import Path
 
-    from biped.control.gaitfile import read_gait
-    from biped.control.reference import GaitReference
-    from biped.control.wbc import WBCGains, WholeBodyController
+    from biped.control.formats.gait import read_gait
+    from biped.control.track.reference import GaitReference
+    from biped.control.track.wbc import WBCGains, WholeBodyController
 
     bm = load_model("kneed")
     ref = GaitReference(bm, read_gait(Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"))

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biped.control.gaitfile import GaitFileError, gait_from_dict, member_gaits, member_record, read_gait
-from biped.control.mass_schedule import MassScheduledReference, mass_schedule
-from biped.control.multi_plant import mass_scaled_models
-from biped.control.reference import GaitReference
-from biped.control.wbc import WBCGains, WholeBodyController
+from biped.control.formats.gait import GaitFileError, gait_from_dict, member_gaits, member_record, read_gait
+from biped.control.track.mass_schedule import MassScheduledReference, mass_schedule
+from biped.control.optimize.multi_plant import mass_scaled_models
+from biped.control.track.reference import GaitReference
+from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.model import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,8 +107,8 @@ def test_each_member_of_a_committed_multi_mass_gait_is_a_gait_of_its_robot(name)
     with its link masses (the hybrid simulator detecting the events), completes the step at the
     member's phase times with its stride: the member's samples are that robot's dynamics. The
     members share the phase times and differ in their passive motion (the springs do not scale)."""
-    from biped.control.gait_replay import GaitReplay
-    from biped.dynamics.simulate import simulate
+    from biped.control.track.open_loop import GaitReplay
+    from biped.dynamics.replay import simulate
 
     g = read_gait(ROOT / "gaits" / "robust" / f"{name}.json")
     members = member_gaits(g)

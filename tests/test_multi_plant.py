@@ -9,10 +9,10 @@ does not scale: the springy mechanisms' motion changes with s, which is what the
 import numpy as np
 import pytest
 
-from biped.control.initial_guess import kinematic_guess
-from biped.control.multi_plant import (MultiPlantNLP, check_mass_scales, mass_scaled_models, multi_plant_factory,
+from biped.control.optimize.initial_guess import kinematic_guess
+from biped.control.optimize.multi_plant import (MultiPlantNLP, check_mass_scales, mass_scaled_models, multi_plant_factory,
                                        parse_mass_scales)
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 
 OPTS = TranscriptionOptions(segments=4, substeps=2, torque_weight=1e-2)
@@ -181,9 +181,9 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
     member's COT is at most the nominal's (its own parts, double support and the phase ends, may
     use the torque the nominal's 10 N m limit leaves it), and its single-support configuration,
     base included (held by the stance toe through its dynamics), is the nominal's."""
-    from biped.control.gaitfile import read_gait
-    from biped.control.initial_guess import guess_from_gait
-    from biped.control.optimize import optimize_gait, select_stages
+    from biped.control.formats.gait import read_gait
+    from biped.control.optimize.initial_guess import guess_from_gait
+    from biped.control.optimize.solve import optimize_gait, select_stages
 
     bm = load_model("kneed")
     stages = select_stages(["min_cot"], substeps=8)
@@ -204,10 +204,10 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
     assert list(tmp_path.glob("kneed.mass-0.9-1.*.npz")), "checkpoints named by the scales"
     # the light member as a gait file's member (biped optimize writes them): replayed open loop
     # on the x0.9 robot through the hybrid simulator, it completes the step at its own phase times
-    from biped.control.export import export_gait, export_members
-    from biped.control.gait_replay import GaitReplay
-    from biped.control.gaitfile import gait_from_dict, member_gaits
-    from biped.dynamics.simulate import simulate
+    from biped.control.optimize.export import export_gait, export_members
+    from biped.control.track.open_loop import GaitReplay
+    from biped.control.formats.gait import gait_from_dict, member_gaits
+    from biped.dynamics.replay import simulate
 
     g, nominal_defect = export_gait(mp.nominal, nominal, "robots/urdf/kneed.urdf")
     g.extra["members"], defect = export_members(mp, z, "robots/urdf/kneed.urdf")

@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from biped.control.cli import main
-from biped.control.gaitfile import model_with_stiffness
-from biped.control.optimize import load_checkpoint, save_checkpoint
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.cli.main import main
+from biped.control.formats.gait import model_with_stiffness
+from biped.control.optimize.solve import load_checkpoint, save_checkpoint
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 
 
@@ -47,11 +47,11 @@ def test_a_checkpoint_is_resumed_only_by_the_nlp_of_its_stiffness(tmp_path):
 def test_co_optimizing_the_stiffness_from_the_committed_gait_converges_and_exports_it(tmp_path):
     """The staged solve with the stiffness free (semi_telescopic, ~3 min): it converges, k stays
     within its bounds, and the exported file records k and is the dynamics of that k."""
-    from biped.control.export import export_gait
-    from biped.control.gait_check import resimulation_error
-    from biped.control.gaitfile import read_gait
-    from biped.control.initial_guess import guess_from_gait
-    from biped.control.optimize import DEFAULT_STAGES, optimize_gait
+    from biped.control.optimize.export import export_gait
+    from biped.control.formats.gait_check import resimulation_error
+    from biped.control.formats.gait import read_gait
+    from biped.control.optimize.initial_guess import guess_from_gait
+    from biped.control.optimize.solve import DEFAULT_STAGES, optimize_gait
 
     bm = load_model("semi_telescopic")
     opts = TranscriptionOptions(segments=10, stiffness_bounds=(500.0, 8000.0))

@@ -6,10 +6,10 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from biped.control import paper_method as pm
-from biped.control.gaitfile import read_gait
+from biped.control.optimize import baseline as pm
+from biped.control.formats.gait import read_gait
 from biped.dynamics.model import load_model
-from biped.dynamics.simulate import SimOptions, simulate
+from biped.dynamics.replay import SimOptions, simulate
 from biped.robots.generate import MECHANISMS
 
 
@@ -178,7 +178,7 @@ def test_checkpoint_resume_restores_completed_runs(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------- command line
 def test_bad_mechanism_is_a_clear_error(capsys):
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     with pytest.raises(SystemExit) as exc:
         main(["baseline", "--mechanism", "hexapod"])
@@ -206,7 +206,7 @@ def test_progress_figure_draws_three_panels_and_skips_failed_runs():
 
 @pytest.mark.slow
 def test_short_baseline_from_the_kneed_gait_writes_its_progression(tmp_path):
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     code = main(["baseline", "-m", "kneed", "--seed", "gaits/kneed.json", "--runs", "2", "--evals", "150",
                  "--out", str(tmp_path), "--checkpoint-dir", str(tmp_path / "ck")])

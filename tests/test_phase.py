@@ -16,7 +16,7 @@ from states import (
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
 from biped.dynamics.model import StateError
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
-from biped.dynamics.simulate import simulate
+from biped.dynamics.replay import simulate
 from biped.robots.mechanisms import ConstraintSet
 
 PHASES = all_phases()

@@ -11,10 +11,10 @@ import pinocchio as pin
 import pytest
 from states import model, single_support_state
 
-from biped.control.gaitfile import read_gait
+from biped.control.formats.gait import read_gait
 from biped.dynamics.constraints import jacobian_at
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model, scaled_params
-from biped.dynamics.simulate import simulate
+from biped.dynamics.replay import simulate
 from biped.robots.params import load_params
 
 # a fixed kneed gait (the first one the optimizer wrote), so these tests do not move when
@@ -206,7 +206,7 @@ def test_a_hip_force_is_a_generalized_force_on_base_x():
 
 
 def test_a_push_of_whole_ticks_delivers_its_impulse():
-    from biped.control.tracking import Disturbances, push_force
+    from biped.control.track.loop import Disturbances, push_force
 
     dist = Disturbances(push_time=0.5, push_impulse=-0.4, push_duration=0.02)
     ticks = [0.5 + 1e-3 * i for i in range(-5, 40)]

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import scipy
 
-from biped.control.provenance import SOLVER_STACK, software_versions
+from biped.control.formats.provenance import SOLVER_STACK, software_versions
 
 
 def test_the_versions_are_the_installed_packages():

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 from bench_module import bench_module
 
-from biped.control.gaitfile import read_gait
+from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model
 

@@ -15,7 +15,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from biped.control.table1 import COLUMNS, REFERENCES, table
+from biped.experiments.table1 import COLUMNS, REFERENCES, table
 from biped.viz.report import ROBUSTNESS_FIGURES, build_report, find_track_record
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +40,7 @@ def assert_offline(index: Path) -> None:
 @pytest.fixture(scope="module")
 def kneed_report(tmp_path_factory):
     """biped report --mechanisms kneed --no-snapshots --track-steps 1 (through the CLI)."""
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     out = tmp_path_factory.mktemp("report")
     rc = main(["report", "--out", str(out), "--mechanisms", "kneed", "--no-snapshots", "--track-steps", "1",
@@ -129,7 +129,7 @@ def test_find_track_record_prefers_the_default_name(tmp_path):
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     assert main(["report", "--out", str(tmp_path), "--runs", str(tmp_path / "nope")]) == 2
     assert "--runs" in capsys.readouterr().err

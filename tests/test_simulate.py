@@ -24,7 +24,7 @@ from states import (
 
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
 from biped.dynamics.phase import forward_dynamics
-from biped.dynamics.simulate import SimOptions, SimResult, simulate
+from biped.dynamics.replay import SimOptions, SimResult, simulate
 
 PHASES = all_phases()
 T_PASSIVE = 1.0  # s
@@ -481,8 +481,8 @@ def test_committed_springy_gaits_replay_their_step_through_the_rear_stop_strike_
     period, and the next step's single support starts on the front leg alone."""
     from pathlib import Path
 
-    from biped.control.gait_replay import GaitReplay
-    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.control.track.open_loop import GaitReplay
+    from biped.control.formats.gait import model_for_gait, read_gait
 
     for mech in ("springy_shin", "semi_telescopic"):
         gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / f"{mech}.json")

@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from biped.control.study import (Grid, Point, ResultStore, StudySpec, choose_start, make_grid, ordered, parent,
+from biped.experiments.study import (Grid, Point, ResultStore, StudySpec, choose_start, make_grid, ordered, parent,
                                  parse_range, run_on_dask, run_study, seed_box, seed_location, solve_point, wave)
 from biped.robots.params import load_params
 
@@ -46,7 +46,7 @@ def test_stiffness_is_refused_for_a_mechanism_without_springs_and_defaults_to_th
 
 
 def test_a_grid_stiffness_reaches_the_model_and_nothing_else_changes():
-    from biped.control.study import with_stiffness
+    from biped.experiments.study import with_stiffness
     from biped.dynamics.model import load_model
 
     p = with_stiffness(PARAMS, 750.0)
@@ -56,7 +56,7 @@ def test_a_grid_stiffness_reaches_the_model_and_nothing_else_changes():
 
 
 def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     assert main(["study", "-m", "semi_compass", "--stiffness", "1000", "--out", str(tmp_path)]) == 2
     assert "semi_compass has no springs" in capsys.readouterr().err
@@ -72,7 +72,7 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
 
 
 def test_a_study_solves_the_seed_gaits_own_nlp_unless_told_otherwise():
-    from biped.control.study_cli import _nlp_options, seed_options
+    from biped.cli.study import _nlp_options, seed_options
 
     seed = {"options": {"speed": 0.6, "segments": 10, "substeps": 8, "friction_margin": 0.1, "not_a_field": 1}}
     assert seed_options(seed) == {"friction_margin": 0.1}
@@ -249,7 +249,7 @@ def test_a_dask_local_cluster_runs_the_real_task(tmp_path):
     row = rows["c0.6"]
     assert row["start"] == "cold" and row["worker"].startswith("tcp://")
     assert row["status"] == "converged", row["reason"]
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     gait = read_gait(tmp_path / "gaits" / "c0.6.json")
     assert gait.velocity == pytest.approx(0.6, rel=1e-6) and row["cot"] == pytest.approx(gait.cot)
@@ -259,7 +259,7 @@ def test_a_dask_local_cluster_runs_the_real_task(tmp_path):
 def test_a_point_runs_its_stages_with_at_least_the_studys_substeps():
     """``substeps`` raises every stage's RK4 substeps (as ``biped optimize --substeps``): the
     exported gait records the finer integrator it was solved with."""
-    from biped.control.study import solve_point
+    from biped.experiments.study import solve_point
 
     out = solve_point("semi_compass", PARAMS.as_dict(), 0.6, None, {"segments": 2, "stages": ["feasible"], "check": False,
                                                            "substeps": 5})
@@ -305,7 +305,7 @@ def test_a_tiny_real_study_on_two_dask_workers_converges_and_resumes(tmp_path):
     for r in rows.values():
         assert r["start"] == "gaits/kneed.json" and r["error"] < 1e-6 and r["cot"] > 0
     assert len({r["worker"] for r in rows.values()}) == 2  # the two points ran side by side
-    from biped.control.gaitfile import read_gait
+    from biped.control.formats.gait import read_gait
 
     for pid, r in rows.items():
         assert read_gait(tmp_path / "gaits" / f"{pid}.json").velocity == pytest.approx(r["speed"], rel=1e-6)
@@ -325,7 +325,7 @@ def test_solve_point_reports_a_bad_warm_start_as_a_failed_point():
 def test_a_study_seeded_with_a_co_optimized_gait_keeps_its_stiffness_axis():
     """A seed whose options co-optimized the stiffness does not make every grid point optimize it
     (the stiffness is the study's axis), and --nlp-option cannot turn it on either."""
-    from biped.control.study_cli import _nlp_options, seed_options
+    from biped.cli.study import _nlp_options, seed_options
 
     seed = {"options": {"stiffness_bounds": [500.0, 8000.0], "friction_margin": 0.1}}
     assert seed_options(seed) == {"friction_margin": 0.1}

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from biped.control.cli import main
-from biped.control.gaitfile import read_gait
-from biped.control.tracking import TrackOptions, run_tracking
-from biped.control.wbc import WBCGains
+from biped.cli.main import main
+from biped.control.formats.gait import read_gait
+from biped.control.track.loop import TrackOptions, run_tracking
+from biped.control.track.wbc import WBCGains
 
 # a fixed kneed gait (the first one the optimizer wrote), so these tests do not move when
 # gaits/kneed.json is regenerated
@@ -147,7 +147,7 @@ def test_the_robust_kneed_gait_walks_on_a_plant_with_10_percent_mass_error(scale
     are 10 % lighter or heavier than the controller's model, started in double support (a state
     consistent for any mass): 3 whole steps. The lighter plant needs the 6 N lift threshold
     (WBCGains.lift_below; at 2 N its unloading toe slid in the first double support)."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed.json")
     s = run_tracking(gait, TrackOptions(steps=3, start_phase="double_support"), Disturbances(mass_scale=scale))["summary"]
@@ -163,7 +163,7 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     shin off its stop (1.8e-4 m/s) and its acceleration brings it back: it strikes ~70 us later,
     pushing into the stop (before, it was struck at once, moving out of it, ``impact:joint_stop``),
     and the walk goes on into the next step, where it slips."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
     light = Disturbances(mass_scale=0.9)
@@ -185,7 +185,7 @@ def test_the_step_robust_kneed_gait_walks_up_a_1_cm_step():
     at the stance toe's height, so once both feet are up it predicts the next touch-down there
     (with z = 0 assumed it held a single-support torque into that touch-down, and the double
     support slipped at once, at 2.815 s). 5 steps: the step at x = 1 m is met at the 3rd."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_steep.json")
     s = run_tracking(gait, TrackOptions(steps=5), Disturbances(ground_step_x=1.0, ground_step_height=0.01))["summary"]
@@ -198,7 +198,7 @@ def test_the_push_ready_kneed_gait_lets_its_front_toe_go_after_a_forward_push():
     faster robot's new front toe would need a pulling force at once; the plant lets it go (a hop
     at the touch-down, no impulse), it lands 0.5 ms later and the walk goes on. With the
     simulator's strict rule (a pull inside a phase is ``toe_lift``) it ends there."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_push_ready.json")
     push = Disturbances(push_time=1.0, push_impulse=0.5)
@@ -218,7 +218,7 @@ def test_semi_telescopic_walks_a_10_percent_heavier_plant_holding_the_front_toe_
     shin would hop far less than 1 um: the plant holds it (hop_tol) and the walk goes on. With
     every such toe released (hop_tol = 0) the first one lands microseconds later outside the
     friction cone, and the walk ends in the first step."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "semi_telescopic.json")
     heavy = Disturbances(mass_scale=1.1)
@@ -238,7 +238,7 @@ def test_the_phase_variable_never_lags_the_clock_by_more_than_phase_lag_max():
     import dataclasses
     import math
 
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed_steep.json")
     light = Disturbances(mass_scale=0.9)
@@ -257,7 +257,7 @@ def test_the_step_ready_semi_compass_gait_walks_up_a_1_cm_step_where_the_min_cot
     the knee lock (--straight-clearance 0.01) and touches down steeply: it walks onto a ground
     raised 1 cm at x = 0.8 m. The committed min-COT gait's toe skims the ground around its knee
     lock and meets the step's edge (scuff)."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
     up = Disturbances(ground_step_x=0.8, ground_step_height=0.01)
@@ -274,8 +274,8 @@ def test_the_step_ready_semi_compass_gait_walks_a_lighter_plant_with_the_qp_cone
     stance toe unloads. With friction_margin 0.2 (0.6 mu), which its file asks for
     (tracking_gains) and so the walk uses unless told otherwise, the stance hip keeps the toe's
     force in the cone and it walks on."""
-    from biped.control.gaitfile import tracking_gains
-    from biped.control.tracking import Disturbances
+    from biped.control.formats.gait import tracking_gains
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
     assert tracking_gains(gait) == {"friction_margin": 0.2}
@@ -326,7 +326,7 @@ def test_the_step_ready_semi_compass_gait_flies_an_impulsive_push_that_lifts_its
     single support, would need the ground to pull its stance toe: the plant's unilateral push
     releases it (a hop), the robot flies for ~4 ms, lands inside the friction cone and the closed
     loop walks on. With the simulator's rule (every pull a failure) the same push ends the walk."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
     push = Disturbances(push_time=1.0, push_impulse=0.5)
@@ -345,7 +345,7 @@ def test_a_hopping_stance_toe_stops_sliding_and_lands_in_the_cone():
     (the plant's unilateral push). With ``landing_rate`` the QP drops the open contact and stops
     the toe's slide: it lands inside the friction cone a few ms later and the walk goes on. Without
     it the QP still holds the toe, which slides back, and its landing needs a pulling impulse."""
-    from biped.control.tracking import Disturbances
+    from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "kneed.json")
     push = Disturbances(push_time=1.0, push_impulse=-0.5)
@@ -365,8 +365,8 @@ def test_the_step_ready_springy_shin_gait_walks_up_a_1_cm_step_where_the_robust_
     meets the toe inside the cone; its file asks for the time as phase variable (and the mass
     estimate, below). The robust
     springy_shin gait's toe stubs the step's edge."""
-    from biped.control.gaitfile import tracking_gains
-    from biped.control.tracking import Disturbances
+    from biped.control.formats.gait import tracking_gains
+    from biped.control.track.loop import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits" / "robust"
     gait = read_gait(root / "springy_shin_step.json")
@@ -399,7 +399,7 @@ def test_a_gait_with_a_co_optimized_stiffness_is_walked_on_the_robot_with_the_fi
 
 
 def test_a_gait_file_whose_springs_differ_in_more_than_stiffness_is_refused_naming_the_field():
-    from biped.control.gaitfile import GaitFileError
+    from biped.control.formats.gait import GaitFileError
 
     gait = read_gait(GAIT.parent / "semi_telescopic.json")
     gait.springs[1]["damping"] = 0.5
@@ -411,9 +411,9 @@ def test_the_mass_estimate_walks_the_step_ready_springy_shin_gait_on_a_lighter_p
     """10 % lighter plant, 10 um measurement noise: with the controller's model at the nominal
     masses the rear toe slips by step 4; estimating the mass scale online (``mass_rate``, which
     the file asks for) it walks on, and the estimate is the plant's to 1 %."""
-    from biped.control.gaitfile import tracking_gains
-    from biped.control.tracking import Disturbances
-    from biped.control.wbc import parse_gains
+    from biped.control.formats.gait import tracking_gains
+    from biped.control.track.loop import Disturbances
+    from biped.control.track.wbc import parse_gains
 
     gait = read_gait(GAIT.parent / "robust" / "springy_shin_step.json")
     dist = Disturbances(mass_scale=0.9, noise=1e-5, seed=0)

@@ -25,8 +25,8 @@ GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"
 
 @pytest.fixture(scope="module")
 def record() -> dict:
-    from biped.control.gaitfile import read_gait
-    from biped.control.tracking import TrackOptions, run_tracking
+    from biped.control.formats.gait import read_gait
+    from biped.control.track.loop import TrackOptions, run_tracking
 
     return run_tracking(read_gait(GAIT), TrackOptions(steps=1))
 
@@ -129,7 +129,7 @@ def test_bad_record_names_the_field(record, edit, field):
 
 
 def test_cli_figures_of_a_tracking_record(record_file, tmp_path, capsys):
-    from biped.control.cli import main
+    from biped.cli.main import main
 
     assert main(["figures", "--run", str(record_file), "--out", str(tmp_path / "figs")]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -158,7 +158,7 @@ def test_a_tracked_walk_is_a_motion_to_show(record):
 
 
 def test_show_takes_a_gait_by_its_own_flag():
-    from biped.control.cli import build_parser
+    from biped.cli.main import build_parser
 
     args = build_parser().parse_args(["show", "--gait", "gaits/kneed.json", "--html", "x.html"])
     assert args.run == "gaits/kneed.json"

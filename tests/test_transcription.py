@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from biped.control.initial_guess import kinematic_guess
-from biped.control.transcription import GaitNLP, TranscriptionOptions
+from biped.control.optimize.initial_guess import kinematic_guess
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
-from biped.dynamics.simulate import SimOptions
+from biped.dynamics.replay import SimOptions
 
 OPTS = TranscriptionOptions(segments=4, substeps=2, torque_weight=1e-2)
 
@@ -211,8 +211,8 @@ def test_shipped_springy_schedules_stop_the_rear_spring_in_double_support():
 @pytest.mark.slow
 def test_feasibility_stage_finds_an_exactly_periodic_gait():
     """A short solve: the regularized stage converges and its exported gait is periodic."""
-    from biped.control.export import export_gait
-    from biped.control.optimize import DEFAULT_STAGES, optimize_gait
+    from biped.control.optimize.export import export_gait
+    from biped.control.optimize.solve import DEFAULT_STAGES, optimize_gait
 
     bm = load_model("kneed")
     nlp, z, res = optimize_gait(bm, TranscriptionOptions(segments=10), stages=DEFAULT_STAGES[:1], progress=None)
@@ -223,7 +223,7 @@ def test_feasibility_stage_finds_an_exactly_periodic_gait():
 
 
 def test_an_unconverged_solve_fails_clearly_and_its_checkpoint_resumes(tmp_path):
-    from biped.control.optimize import OptimizationFailed, load_checkpoint, optimize
+    from biped.control.optimize.solve import OptimizationFailed, load_checkpoint, optimize
 
     bm = load_model("semi_compass")
     nlp = GaitNLP(bm, TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0))
@@ -391,8 +391,8 @@ def test_the_step_ready_semi_telescopic_gait_would_touch_down_inside_the_cone_ea
     0.8 (1 - 0.2): a 1 cm raised ground meets the toe there, not before the knee lock."""
     import pinocchio as pin
 
-    from biped.control.gaitfile import member_gaits, read_gait
-    from biped.control.multi_plant import mass_scaled_models
+    from biped.control.formats.gait import member_gaits, read_gait
+    from biped.control.optimize.multi_plant import mass_scaled_models
     from biped.dynamics.impact import impact_map
 
     g = read_gait("gaits/robust/semi_telescopic_step.json")
@@ -415,7 +415,7 @@ def test_the_step_ready_semi_telescopic_gait_would_touch_down_inside_the_cone_ea
 
 
 def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
-    from biped.control.optimize import OptimizationResult, optimize, save_checkpoint
+    from biped.control.optimize.solve import OptimizationResult, optimize, save_checkpoint
 
     nlp = GaitNLP(load_model("kneed"), TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2, cot_weight=0.0))
     z = kinematic_guess(nlp)
@@ -519,7 +519,7 @@ def test_stiffness_bounds_fixed_at_the_model_value_give_the_fixed_stiffness_nlp(
 def test_an_optimized_stiffness_is_the_nlp_of_the_model_with_that_stiffness(mechanism):
     """The stiffness variable at k against a fixed-k NLP of the robot rebuilt with k: same rows,
     same Jacobian (the spring force's own dependence on q at the new k included)."""
-    from biped.control.gaitfile import model_with_stiffness
+    from biped.control.formats.gait import model_with_stiffness
 
     nlp, z = _stiffness_problem(mechanism, (500.0, 8000.0), 5300.0)
     other = GaitNLP(model_with_stiffness(nlp.bm, 5300.0), dataclasses.replace(nlp.opts, stiffness_bounds=None))
@@ -541,8 +541,8 @@ def test_stiffness_bounds_need_springs():
 
 def test_the_exported_gait_records_and_runs_the_optimized_stiffness():
     """Export of the stiffness variable at k = the export of the fixed-k NLP of the model with k."""
-    from biped.control.export import export_gait
-    from biped.control.gaitfile import model_with_stiffness
+    from biped.control.optimize.export import export_gait
+    from biped.control.formats.gait import model_with_stiffness
 
     nlp, z = _stiffness_problem("springy_shin", (500.0, 8000.0), 4200.0)
     other = GaitNLP(model_with_stiffness(nlp.bm, 4200.0), dataclasses.replace(nlp.opts, stiffness_bounds=None))
@@ -612,7 +612,7 @@ def test_a_stage_stops_at_its_acceptance_point_on_the_unmodified_path(tmp_path):
     """``accept = (violation, dual)`` stops IPOPT at the first iterate within both, as the full
     solve reports them: the iterates up to there are the full solve's own, the result counts as
     finished (and its checkpoint is returned, not solved again)."""
-    from biped.control.optimize import ACCEPTED, optimize
+    from biped.control.optimize.solve import ACCEPTED, optimize
 
     nlp = GaitNLP(load_model("semi_compass"), TranscriptionOptions(segments=3, substeps=1, torque_weight=1e-2,
                                                                     cot_weight=0.0))
@@ -637,7 +637,7 @@ def test_a_stage_stops_at_its_acceptance_point_on_the_unmodified_path(tmp_path):
 
 
 def test_stages_by_name_with_their_own_substeps_and_acceptance_points():
-    from biped.control.optimize import DEFAULT_STAGES, select_stages
+    from biped.control.optimize.solve import DEFAULT_STAGES, select_stages
 
     assert select_stages() == DEFAULT_STAGES
     st = select_stages(["feasible", "min_cot"], substeps=6)
@@ -661,9 +661,9 @@ def test_a_min_cot_warm_started_from_its_own_gait_file_stays_at_its_optimum():
     """Restarted at the committed optimum (no multipliers in a gait file), IPOPT starts its bound
     multipliers on the central path and converges back to the same COT; with multipliers of 1
     this start left the optimum within 5 iterations and wandered off (COT 12 after 40)."""
-    from biped.control.gaitfile import read_gait
-    from biped.control.initial_guess import guess_from_gait
-    from biped.control.optimize import DEFAULT_STAGES, optimize_gait
+    from biped.control.formats.gait import read_gait
+    from biped.control.optimize.initial_guess import guess_from_gait
+    from biped.control.optimize.solve import DEFAULT_STAGES, optimize_gait
 
     gait = read_gait("gaits/semi_telescopic.json")
     bm = load_model("semi_telescopic")

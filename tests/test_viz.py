@@ -32,8 +32,8 @@ def bm():
 @pytest.fixture(scope="module")
 def sim(bm):
     """The springy_shin demonstration step, simulated (1-2 s)."""
-    from biped.control.keyframe_pd import KeyframePD, load_demo_step
-    from biped.dynamics.simulate import simulate
+    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.dynamics.replay import simulate
 
     ctrl = KeyframePD(bm, load_demo_step(bm))
     return simulate(bm, *ctrl.initial_state(), ctrl, steps=1)
@@ -111,8 +111,8 @@ def test_forces_and_spans_of_a_synthetic_record():
 
 @pytest.fixture(scope="module")
 def gait_dict(bm, sim):
-    """A real gait file (biped.control.gaitfile) made from the simulated step."""
-    from biped.control.gaitfile import gait_from_result
+    """A real gait file (biped.control.formats.gait) made from the simulated step."""
+    from biped.control.formats.gait import gait_from_result
 
     d = gait_from_result(bm, sim, urdf=f"robots/urdf/{MECH}.urdf").to_dict()
     # the viewer does not check a gait's claimed figures; a demo step that loses ground has no COT
@@ -372,7 +372,7 @@ def test_figures_take_simple_arrays_and_motions(tmp_path, bm):
 # ---------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
 def parser():
-    from biped.viz.cli import register
+    from biped.cli.show import register
 
     ap = argparse.ArgumentParser(prog="biped")
     register(ap.add_subparsers(dest="command", required=True))
@@ -426,7 +426,7 @@ def test_a_gait_file_is_shown_with_the_ground_forces_of_its_samples():
     stance toe carries the robot's weight on average over the step, inside the friction cone."""
     import argparse
 
-    from biped.viz.cli import _motion_and_model
+    from biped.cli.show import _motion_and_model
 
     motion, bm = _motion_and_model(argparse.Namespace(params=None, run="gaits/semi_compass.json", mechanism=None))
     f = motion.forces["toe_left"]

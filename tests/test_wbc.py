@@ -17,9 +17,9 @@ import pytest
 from states import (DS_JOINTS, JOINTS, all_phases, double_support_state, model, phase_id, single_support_state,
                     touch_down_state)
 
-from biped.control.gaitfile import Gait, GaitPhase
-from biped.control.reference import GaitReference, PhaseTracker
-from biped.control.wbc import WBCGains, WholeBodyController
+from biped.control.formats.gait import Gait, GaitPhase
+from biped.control.track.reference import GaitReference, PhaseTracker
+from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.constraints import constraint_jacobian
 from biped.dynamics.impact import impact_map
 from biped.dynamics.phase import forward_dynamics
@@ -291,7 +291,7 @@ def test_gains_come_from_the_file_under_the_command_line_and_bad_ones_are_named(
     """parse_gains: a gait file's tracking_gains over the defaults, --gain items over those; a
     file value of the wrong kind (a string for a number, a number for a name) or an unknown
     name is an error naming tracking_gains.NAME; a bad item names the item."""
-    from biped.control.wbc import parse_gains
+    from biped.control.track.wbc import parse_gains
 
     g = parse_gains(["kp=500"], {"friction_margin": 0.2, "phase_variable": "time", "kp": 300})
     assert (g.friction_margin, g.phase_variable, g.kp, g.kd) == (0.2, "time", 500.0, WBCGains().kd)

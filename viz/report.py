@@ -3,7 +3,7 @@
 :func:`build_report` writes into ``out``:
 
 - ``index.html`` (rendered by :mod:`biped.viz.report_html`): Table 1 (the paper, the paper's
-  method on our models, our gaits; rows from :mod:`biped.control.table1`), then one section per
+  method on our models, our gaits; rows from :mod:`biped.experiments.table1`), then one section per
   mechanism, then the list of everything that is *not available* and why;
 - ``table1.md``, ``table1.csv``: the same table as files;
 - ``<mechanism>/``: the paper-style figures of the mechanism's gait file
@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from biped.control import table1
+from biped.experiments import table1
 from biped.robots.generate import MECHANISMS
 
 GAIT_FIGURES = {  # file suffix of biped.viz.figures.write_all -> title on the page
@@ -299,7 +299,7 @@ class _Builder:
         if not gait_path.is_file():
             return None, f"--track-steps {steps}: no gait file {gait_path} to track"
         out = folder / f"{m}_track.json"
-        cmd = [sys.executable, "-m", "biped.control.cli", "track", "--mechanism", m, "--gait", str(gait_path),
+        cmd = [sys.executable, "-m", "biped.cli.main", "track", "--mechanism", m, "--gait", str(gait_path),
                "--steps", str(steps), "--out", str(out)]
         if self.params_file is not None:
             cmd += ["--params", str(self.params_file)]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import datetime
 import html
 
-from biped.control.table1 import COLUMNS, NOT_YET
+from biped.experiments.table1 import COLUMNS, NOT_YET
 
 _STYLE = """
 body { font-family: sans-serif; max-width: 1100px; margin: 1.5em auto; padding: 0 1em; color: #222; }

@@ -2,12 +2,12 @@
 
 Three file schemas are accepted (JSON):
 
-- ``biped-sim/1``: the run record of :meth:`biped.dynamics.simulate.SimResult.write_json`.
+- ``biped-sim/1``: the run record of :meth:`biped.dynamics.replay.SimResult.write_json`.
   Top level ``mechanism``, ``joints``, ``segments``; each segment has ``step``, ``phase``,
   ``contacts``, ``t`` (s, N), ``q`` (N x nq; m and rad), ``v`` (N x nv; m/s and rad/s), ``tau``
   (N x nv; N and N m), ``rows`` (names of the force columns: ``'toe_left.x'``, ``'toe_left.z'``,
   locked joints) and ``forces`` (N x rows; N and N m).
-- ``biped-gait/1``: a gait file (:mod:`biped.control.gaitfile`, which validates it here). Top
+- ``biped-gait/1``: a gait file (:mod:`biped.control.formats.gait`, which validates it here). Top
   level ``mechanism``, ``joints``, ``actuated``, ``phases`` (and the gait's figures); each phase
   has ``name``, ``contacts``, ``locked``, ``t``, ``q``, ``v``, ``tau``, and may add ``rows`` and
   ``forces`` (same meaning as in a segment) for the ground-force arrows and figure.
@@ -232,8 +232,8 @@ def _motion_of_track(data: dict, source: str) -> Motion:
 
 
 def _check_gait(data: dict, source: str) -> None:
-    """Validate a gait file with the schema's own reader (:mod:`biped.control.gaitfile`)."""
-    from biped.control.gaitfile import GaitFileError, gait_from_dict
+    """Validate a gait file with the schema's own reader (:mod:`biped.control.formats.gait`)."""
+    from biped.control.formats.gait import GaitFileError, gait_from_dict
 
     try:
         gait_from_dict(data, source)

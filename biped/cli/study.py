@@ -30,7 +30,7 @@ _PER_POINT = ("speed", "segments", "substeps", "cot_weight", "torque_weight", "s
 def seed_options(seed: dict | None) -> dict:
     """The transcription options a seed gait file records (``options``), less the per-point ones:
     by default a study solves the seed's own NLP, so its first wave continues the seed."""
-    from biped.control.transcription import TranscriptionOptions
+    from biped.control.optimize.nlp import TranscriptionOptions
 
     known = {f.name for f in dataclasses.fields(TranscriptionOptions)}
     rec = (seed or {}).get("options") or {}
@@ -40,7 +40,7 @@ def seed_options(seed: dict | None) -> dict:
 def _nlp_options(items: list[str], base: dict | None = None) -> dict:
     """``NAME=VALUE`` pairs -> TranscriptionOptions fields (numbers), checked against its fields,
     over ``base``."""
-    from biped.control.transcription import TranscriptionOptions
+    from biped.control.optimize.nlp import TranscriptionOptions
 
     known = {f.name: f for f in dataclasses.fields(TranscriptionOptions)}
     out = dict(base or {})
@@ -60,8 +60,8 @@ def _nlp_options(items: list[str], base: dict | None = None) -> dict:
 def _check_seed(bm, gait, path) -> None:
     """The seed gait must map onto this mechanism's NLP (checked once here, on a 1-segment NLP,
     rather than failing every first-wave point)."""
-    from biped.control.initial_guess import guess_from_gait
-    from biped.control.transcription import GaitNLP, TranscriptionOptions
+    from biped.control.optimize.initial_guess import guess_from_gait
+    from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 
     try:
         guess_from_gait(GaitNLP(bm, TranscriptionOptions(segments=1, substeps=1, cot_weight=0.0)), gait)
@@ -70,10 +70,10 @@ def _check_seed(bm, gait, path) -> None:
 
 
 def cmd_study(args) -> int:
-    from biped.control.gaitfile import read_gait
-    from biped.control.cli import accept_point, per_stage_option
-    from biped.control.optimize import DEFAULT_STAGES, select_stages
-    from biped.control.study import StudySpec, make_grid, run_on_dask
+    from biped.control.formats.gait import read_gait
+    from biped.cli.main import accept_point, per_stage_option
+    from biped.control.optimize.solve import DEFAULT_STAGES, select_stages
+    from biped.experiments.study import StudySpec, make_grid, run_on_dask
     from biped.dynamics.model import load_model
     from biped.robots.params import load_params
     from biped.viz.study_figures import write_study_figures
@@ -95,7 +95,7 @@ def cmd_study(args) -> int:
     inherited = seed_options(seed)
     nlp = _nlp_options(args.nlp_option or [], inherited)
     if inherited:
-        from biped.control.transcription import TranscriptionOptions
+        from biped.control.optimize.nlp import TranscriptionOptions
 
         own = {k: v for k, v in inherited.items() if v != getattr(TranscriptionOptions, k)}
         print("transcription options of the seed gait: " + (", ".join(f"{k}={v}" for k, v in own.items())

@@ -17,8 +17,8 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from biped.control.gaitfile import Gait, GaitPhase, gait_from_samples
-from biped.control.transcription import GaitNLP
+from biped.control.formats.gait import Gait, GaitPhase, gait_from_samples
+from biped.control.optimize.nlp import GaitNLP
 
 
 def segment_samples(nlp: GaitNLP, p: int, x0: np.ndarray, u0: np.ndarray, u1: np.ndarray, t0: float, h: float,
@@ -85,9 +85,9 @@ def export_gait(nlp: GaitNLP, z: np.ndarray, urdf: str, extra: dict | None = Non
 
 def export_members(nlp, z: np.ndarray, urdf: str) -> tuple[list[dict], float]:
     """A MultiPlantNLP's members other than the nominal as gait-file ``members`` records
-    (:func:`biped.control.gaitfile.member_record`), each exported like the nominal
+    (:func:`biped.control.formats.gait.member_record`), each exported like the nominal
     (:func:`export_gait` on its own robot), and their largest integration defect."""
-    from biped.control.gaitfile import member_record
+    from biped.control.formats.gait import member_record
 
     records, defect = [], 0.0
     for i, (member, s) in enumerate(zip(nlp.members, nlp.scales)):

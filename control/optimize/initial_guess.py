@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from biped.control.transcription import GaitNLP
+from biped.control.optimize.nlp import GaitNLP
 from biped.dynamics.initial import stance_state
 
 
@@ -106,7 +106,7 @@ def guess_from_gait(nlp: GaitNLP, gait, time_scale: float = 1.0) -> np.ndarray:
         z[nlp.X_idx[p]] = np.hstack([q, v])
         z[nlp.U_idx[p]] = u
     if nlp.k_idx is not None:
-        from biped.control.gaitfile import file_stiffness
+        from biped.control.formats.gait import file_stiffness
 
         k = file_stiffness(gait)
         z[nlp.k_idx] = nlp.stiffness_variable(nlp.model_stiffness if k is None else k)
@@ -130,7 +130,7 @@ def related_gait(nlp: GaitNLP, gait):
     """
     import dataclasses
 
-    from biped.control.gaitfile import GaitPhase
+    from biped.control.formats.gait import GaitPhase
     from biped.dynamics.model import load_model
     from biped.dynamics.phase import forward_dynamics
 

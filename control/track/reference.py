@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from biped.control.gaitfile import Gait
+from biped.control.formats.gait import Gait
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics
 from biped.robots.mechanisms import swap_name
@@ -70,7 +70,7 @@ class GaitReference:
     def from_tables(cls, bm: BipedModel, gait: Gait, t: list[np.ndarray], tables: list[np.ndarray],
                     rows: list[int], extrapolate: float = 0.02, mass_scale: float = 1.0) -> "GaitReference":
         """A reference of given tables (per phase: phase times in s, rows q | v | a | tau | forces),
-        e.g. a blend of gaits (:mod:`biped.control.mass_schedule`); ``gait`` is the file it stands
+        e.g. a blend of gaits (:mod:`biped.control.track.mass_schedule`); ``gait`` is the file it stands
         for (first samples, energy), ``mass_scale`` the link-mass scale its torques and forces are for."""
         out = cls.__new__(cls)
         out._index(bm, gait, t, tables, rows, extrapolate, mass_scale)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from biped.control.gaitfile import Gait, GaitFileError, spring_mismatch
+from biped.control.formats.gait import Gait, GaitFileError, spring_mismatch
 from biped.dynamics.model import BipedModel
 from biped.robots.mechanisms import Phase
 
@@ -24,7 +24,7 @@ EXTRAPOLATE = 1e-3  # s
 
 
 class GaitReplay:
-    """Torque callable for :func:`biped.dynamics.simulate.simulate` (first step only, canonical names)."""
+    """Torque callable for :func:`biped.dynamics.replay.simulate` (first step only, canonical names)."""
 
     def __init__(self, bm: BipedModel, gait: Gait):
         if gait.mechanism != bm.name or tuple(gait.joints) != tuple(bm.joint_names):

@@ -23,7 +23,7 @@ that needs a stricter QP friction cone says so itself). ``members`` (written by 
 --mass-scales``), [{mass_scale, energy, cot, error, phases}], is validated on load like the
 file's own phases: the same gait (shared phase times and motor trajectories) on the robot with
 every link mass x mass_scale, its own states and torques; :func:`member_gaits` reads them.
-``software`` ({distribution: version}, :mod:`biped.control.provenance`) names the numerical stack
+``software`` ({distribution: version}, :mod:`biped.control.formats.provenance`) names the numerical stack
 an optimized file was made with; it is kept, not read.
 
 ``error`` is measured after the step's closing event map (an impact where the schedule ends with
@@ -260,7 +260,7 @@ def _check_tracking_gains(gains: Any, source: str) -> None:
 
 def tracking_gains(gait: Gait) -> dict[str, float | str]:
     """The controller gains the gait file asks for (``tracking_gains``; {} if none). Their names
-    are checked against the controller's gains where they are used (:func:`biped.control.wbc.parse_gains`)."""
+    are checked against the controller's gains where they are used (:func:`biped.control.track.wbc.parse_gains`)."""
     return dict(gait.extra.get("tracking_gains", {}))
 
 
@@ -328,7 +328,7 @@ def check_claims(gait: Gait, mass: float, rtol: float = 1e-6) -> None:
 
 def recompute_error(gait: Gait, bm) -> float:
     """The periodicity error from the samples: needs the mechanism model for the closing event map."""
-    from biped.control.periodicity import periodic_error
+    from biped.dynamics.periodicity import periodic_error
 
     if tuple(bm.joint_names) != gait.joints:
         raise GaitFileError(f"joints: the file's order {gait.joints} is not the model's {bm.joint_names}")
@@ -407,13 +407,13 @@ def file_stiffness(gait: Gait) -> float | None:
 
 def model_with_stiffness(bm, stiffness: float | None):
     """The model ``bm`` with its springs' stiffness k (N/m): the robot parameters with that k
-    (:func:`biped.control.study.with_stiffness`) rebuilt, ``bm``'s phase schedule kept. ``bm``
+    (:func:`biped.experiments.study.with_stiffness`) rebuilt, ``bm``'s phase schedule kept. ``bm``
     itself when k is None or already its springs'."""
     import dataclasses
 
     if stiffness is None or all(s.stiffness == float(stiffness) for s in bm.springs):
         return bm
-    from biped.control.study import with_stiffness
+    from biped.experiments.study import with_stiffness
     from biped.dynamics.model import load_model
 
     return dataclasses.replace(load_model(bm.name, with_stiffness(bm.params, stiffness)), mechanism=bm.mechanism)

@@ -4,7 +4,7 @@ On a robot the control loop owns a core: it reads the sensors, computes, writes 
 command, and nothing else runs there. In simulation the plant (RK4 at 0.1 ms, Python) runs
 between two ticks in the same thread and evicts the controller's working set from the core's
 caches; the controller's next tick then pays for it (bench/bench_track.py measures both).
-:class:`ControllerProcess` runs :class:`biped.control.wbc.WholeBodyController` in a child
+:class:`ControllerProcess` runs :class:`biped.control.track.wbc.WholeBodyController` in a child
 process (its own core on this 2-core machine) and exchanges one tick's data through a
 ``multiprocessing.shared_memory`` block:
 
@@ -19,7 +19,7 @@ exchange relies on x86's store ordering (the payload is written before the count
 CPython's single-threaded writes preserve on that architecture.
 
 The interface is the controller's: ``compute(t, q, v, contacts, latched)`` returns the torque
-(N m, physical names) and sets ``info`` (a :class:`biped.control.wbc.TickInfo`); ``close()``
+(N m, physical names) and sets ``info`` (a :class:`biped.control.track.wbc.TickInfo`); ``close()``
 stops the child and fetches its failure counts and phase switches. A child that dies or stops
 answering raises :class:`ControllerProcessError` in the parent instead of hanging.
 """
@@ -36,9 +36,9 @@ from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
 
-from biped.control.gaitfile import Gait
-from biped.control.mass_schedule import tracking_references
-from biped.control.wbc import STATUSES, TickInfo, WBCGains, WholeBodyController
+from biped.control.formats.gait import Gait
+from biped.control.track.mass_schedule import tracking_references
+from biped.control.track.wbc import STATUSES, TickInfo, WBCGains, WholeBodyController
 from biped.dynamics.model import load_model
 from biped.robots.params import RobotParams
 

@@ -14,7 +14,7 @@ motor torques (N m, full length, physical names). It solves
          x_dd = -r x_d                                    (a stance toe whose switch is open: a hop)
 
 with a*_j = a_ref + kp (q_ref - q) + kd (v_ref - v) from the re-timed gait reference
-(:mod:`biped.control.reference`; the hip position is tracked relative to the stance toe, so a
+(:mod:`biped.control.track.reference`; the hip position is tracked relative to the stance toe, so a
 shifted foothold or a ground step moves the hip reference with it). The unactuated base and the
 passive springs enter only through the dynamics equality, so the torques are consistent with
 them; nothing is assumed fully actuated.
@@ -41,9 +41,9 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg.lapack import dgesv as _dgesv  # LAPACK directly: numpy's solve costs ~10 us more per call
 
-from biped.control.mass_estimate import MassScaleEstimator
-from biped.control.mass_schedule import MassScheduledReference
-from biped.control.reference import GaitReference, PhaseTracker
+from biped.control.track.mass_estimate import MassScaleEstimator
+from biped.control.track.mass_schedule import MassScheduledReference
+from biped.control.track.reference import GaitReference, PhaseTracker
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
@@ -297,7 +297,7 @@ def _a(kind: type) -> str:
 
 def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tracking_gains"):
     """``WBCGains`` from ``NAME=VALUE`` strings (each value converted to the field's type) over
-    ``base`` (a gait file's ``tracking_gains``, :func:`~biped.control.gaitfile.tracking_gains`;
+    ``base`` (a gait file's ``tracking_gains``, :func:`~biped.control.formats.gait.tracking_gains`;
     a bad name or value there is an error naming ``base_name``.NAME)."""
     fields = {f.name: f for f in dataclasses.fields(WBCGains)}
     default = WBCGains()
@@ -331,7 +331,7 @@ class WholeBodyController:
 
     def __init__(self, bm: BipedModel, reference: GaitReference, gains: WBCGains | None = None, t0: float = 0.0,
                  control_dt: float = 1e-3, start_phase: int = 0, schedule: MassScheduledReference | None = None):
-        """``schedule``: the gait's members by mass scale (:mod:`biped.control.mass_schedule`), tracked
+        """``schedule``: the gait's members by mass scale (:mod:`biped.control.track.mass_schedule`), tracked
         at the mass estimate (``WBCGains.mass_rate``) instead of ``reference`` (then its nominal)."""
         self.bm, self.ref = bm, reference
         self._schedule = schedule

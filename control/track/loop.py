@@ -2,7 +2,7 @@
 
 :func:`run_tracking` builds the plant (:mod:`biped.dynamics.plant`, possibly with scaled link
 masses the controller does not know about) from the gait file's first sample, the controller
-(:mod:`biped.control.wbc`) on the nominal model, and runs the loop
+(:mod:`biped.control.track.wbc`) on the nominal model, and runs the loop
 
     measure (+ noise) -> controller.compute (timed: the per-tick compute) -> plant.advance(tau, 1 ms)
 
@@ -27,10 +27,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from biped.control.controller_process import ControllerProcess
-from biped.control.gaitfile import Gait, model_for_gait, tracking_gains
-from biped.control.mass_schedule import tracking_references
-from biped.control.wbc import WBCGains, WholeBodyController, parse_gains
+from biped.control.track.controller_process import ControllerProcess
+from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
+from biped.control.track.mass_schedule import tracking_references
+from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
@@ -61,7 +61,7 @@ class TrackOptions:
     max_time: float | None = None  # s of simulated time; default 1.5 x steps x period + 0.5
     release_pulling_toe: bool = True  # see PlantOptions
     hop_tol: float = 1e-6  # m, see PlantOptions
-    controller_process: bool = False  # run the controller in its own process (biped.control.controller_process)
+    controller_process: bool = False  # run the controller in its own process (biped.control.track.controller_process)
     controller_cpu: int | None = None  # ... pinned to this core (None: the scheduler's choice)
     # start at the first sample of this phase of the file (None: its first phase). A phase that
     # begins at a touch-down starts with every toe held: a state consistent for any plant mass,
@@ -83,7 +83,7 @@ def _params_for_gait(gait: Gait, params: RobotParams) -> RobotParams:
     """The robot the gait was optimized for: ``params`` with the file's spring stiffness (N/m; a
     co-optimized k is a robot with that spring, for the controller's model and the plant alike).
     :class:`GaitFileError`, naming the field, when the file's springs differ in anything else
-    (:func:`biped.control.gaitfile.model_for_gait`)."""
+    (:func:`biped.control.formats.gait.model_for_gait`)."""
     if not gait.springs:
         return params
     return model_for_gait(load_model(gait.mechanism, params), gait).params

@@ -10,7 +10,7 @@
 
 Both run the dynamics of the file's springs: a file whose stiffness differs from the model's (a
 co-optimized k, ``springs[*].stiffness``) is checked on the model with the file's stiffness
-(:func:`biped.control.gaitfile.model_for_gait`); springs that differ otherwise are refused.
+(:func:`biped.control.formats.gait.model_for_gait`); springs that differ otherwise are refused.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from biped.control.gaitfile import Gait, model_for_gait
+from biped.control.formats.gait import Gait, model_for_gait
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics

@@ -1,4 +1,4 @@
-"""``biped baseline``: the paper's gait optimization (see :mod:`biped.control.paper_method`).
+"""``biped baseline``: the paper's gait optimization (see :mod:`biped.control.optimize.baseline`).
 
     biped baseline --mechanism M [--runs N] [--out DIR] [--checkpoint-dir D]
                    [--evals E] [--run-time S] [--method Nelder-Mead|Powell|SLSQP] [--seed demo|FILE]
@@ -33,7 +33,7 @@ def _positive(kind):
 
 def register(subparsers) -> None:
     """Add ``baseline`` to an ``argparse`` subparsers object."""
-    from biped.control.paper_method import METHODS, BaselineOptions
+    from biped.control.optimize.baseline import METHODS, BaselineOptions
 
     d = BaselineOptions()
     p = subparsers.add_parser("baseline", help="the paper's method: FOH torques, single shooting, successive runs")
@@ -54,9 +54,9 @@ def register(subparsers) -> None:
 
 
 def cmd_baseline(args) -> int:
-    from biped.control.gaitfile import write_gait
-    from biped.control.paper_method import BaselineOptions, layout_for, progress_document, run_baseline
-    from biped.control.paper_method import accurate_gait, gait_guess, json_safe
+    from biped.control.formats.gait import write_gait
+    from biped.control.optimize.baseline import BaselineOptions, layout_for, progress_document, run_baseline
+    from biped.control.optimize.baseline import accurate_gait, gait_guess, json_safe
     from biped.dynamics.model import load_model
     from biped.robots.params import load_params
     from biped.viz.progress_figure import write_progress_png
@@ -65,7 +65,7 @@ def cmd_baseline(args) -> int:
     opts = BaselineOptions(runs=args.runs, evals_per_run=args.evals, run_time=args.run_time, method=args.method)
     guess = None
     if args.seed != "demo":
-        from biped.control.gaitfile import read_gait
+        from biped.control.formats.gait import read_gait
 
         guess = gait_guess(bm, layout_for(bm, opts.knots), read_gait(args.seed), opts)
     ck = Path(args.checkpoint_dir) / (args.mechanism if args.seed == "demo" else f"{args.mechanism}-seeded")

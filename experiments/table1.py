@@ -67,10 +67,10 @@ def ours_row(mech: str, directory: Path) -> dict:
 
 def replay_cell(mech: str, path: Path) -> str:
     """The gait file replayed open loop for one step: "step completes" or its first flag."""
-    from biped.control.gait_replay import GaitReplay
-    from biped.control.gaitfile import model_for_gait, read_gait
+    from biped.control.track.open_loop import GaitReplay
+    from biped.control.formats.gait import model_for_gait, read_gait
     from biped.dynamics.model import load_model
-    from biped.dynamics.simulate import simulate
+    from biped.dynamics.replay import simulate
 
     gait = read_gait(path)
     bm = model_for_gait(load_model(mech), gait)

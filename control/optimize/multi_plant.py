@@ -8,7 +8,7 @@ nominal model alone may keep its margins (a spring off its stop, a toe inside it
 for the nominal mass.
 
 :class:`MultiPlantNLP` asks for margins that hold on every plant of a set of mass scales (e.g.
-0.9, 1, 1.1). It holds one :class:`~biped.control.transcription.GaitNLP` per scale (the
+0.9, 1, 1.1). It holds one :class:`~biped.control.optimize.nlp.GaitNLP` per scale (the
 mechanism built with every link's mass and inertia times the scale, as
 :func:`biped.dynamics.plant.plant_model` builds the tracking experiments' plants), each with
 its own states, torques and constraints: its own dynamics, events, impacts, friction cones,
@@ -34,8 +34,8 @@ own passive motion. The objective is the weighted mean of the members' objective
 weights by default: the expected COT over the scales). The nominal member (scale 1) is the gait
 that is exported; the others are reported.
 
-The class has the interface :func:`biped.control.optimize.optimize` and
-:func:`~biped.control.optimize.optimize_gait` use (bounds, callbacks, ``with_slacks``,
+The class has the interface :func:`biped.control.optimize.solve.optimize` and
+:func:`~biped.control.optimize.solve.optimize_gait` use (bounds, callbacks, ``with_slacks``,
 ``set_anchor``, ``cot_on_nodes``), so the staged solve, checkpoints and resume work unchanged.
 """
 
@@ -45,7 +45,7 @@ from typing import Sequence
 
 import numpy as np
 
-from biped.control.transcription import GaitNLP, TranscriptionOptions, largest_violation, worst_rows
+from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions, largest_violation, worst_rows
 from biped.dynamics.model import BipedModel
 
 
@@ -277,7 +277,7 @@ class MultiPlantNLP:
 def multi_plant_factory(bm: BipedModel, scales: Sequence[float], weights: Sequence[float] | None = None,
                         shared: str = "motors", hold: list[tuple[float, np.ndarray]] | None = None):
     """A function opts -> MultiPlantNLP of bm's mechanism at these mass scales (models built once),
-    for :func:`biped.control.optimize.optimize_gait`'s ``make_nlp``; ``hold``: the nominal's phase
+    for :func:`biped.control.optimize.solve.optimize_gait`'s ``make_nlp``; ``hold``: the nominal's phase
     durations and node torques to hold (:meth:`MultiPlantNLP.hold_nominal`), None: free."""
     scales = check_mass_scales(scales)
     models = mass_scaled_models(bm, scales)

@@ -210,20 +210,20 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     phase), ``stages`` (names of the solve stages, default all), ``substeps`` (RK4 substeps per
     segment of every stage, at least; default the stages'), ``stage_substeps`` ({stage: substeps},
     exactly), ``accept`` ({stage: [violation, dual]}, the stage's acceptance point; see
-    :func:`biped.control.optimize.select_stages`), ``transcription`` (other
+    :func:`biped.control.optimize.solve.select_stages`), ``transcription`` (other
     ``TranscriptionOptions`` fields), ``check`` (re-simulation check of the exported gait, default
     True). Never raises for a failed optimization: the dict has
     ``status`` "converged" or "failed", ``reason``, the figures (COT, error, stride m, period s,
     peak |torque| N m, wall_time s), ``worker``, ``iterations``, ``log`` (stage lines) and
     ``gait`` (the exported gait mapping, or None).
     """
-    from biped.control.export import export_gait
-    from biped.control.gait_check import path_violations, resimulation_error
-    from biped.control.gaitfile import gait_from_dict
-    from biped.control.initial_guess import guess_from_gait
-    from biped.control.optimize import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
-    from biped.control.provenance import software_versions
-    from biped.control.transcription import GaitNLP, TranscriptionOptions
+    from biped.control.optimize.export import export_gait
+    from biped.control.formats.gait_check import path_violations, resimulation_error
+    from biped.control.formats.gait import gait_from_dict
+    from biped.control.optimize.initial_guess import guess_from_gait
+    from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
+    from biped.control.formats.provenance import software_versions
+    from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
     from biped.dynamics.model import load_model
     from biped.robots.params import params_from_dict
 

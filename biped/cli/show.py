@@ -59,7 +59,7 @@ def register(subparsers) -> None:
                    help="run record (biped-sim/1 or biped-track/1) or gait file (biped-gait/1)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=cmd_figures)
-    from biped.viz.report_cli import register as register_report
+    from biped.cli.report import register as register_report
     register_report(subparsers)
 
 
@@ -77,7 +77,7 @@ def _motion_and_model(args):
         from biped.viz.gait_forces import with_gait_forces
 
         return with_gait_forces(motion, bm, args.run), bm
-    from biped.control.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
 
     bm = load_model(args.mechanism or "kneed", params)
     q0, _v0 = KeyframePD(bm, load_demo_step(bm)).initial_state()

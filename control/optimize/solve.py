@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from biped.control.transcription import GaitNLP
+from biped.control.optimize.nlp import GaitNLP
 
 
 class OptimizationFailed(RuntimeError):
@@ -323,7 +323,7 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
     """The staged solve: a feasible periodic gait, then minimum COT, then a finer integrator.
 
     ``make_nlp(opts)`` builds each stage's NLP (default ``GaitNLP(bm, opts)``; e.g.
-    :func:`biped.control.multi_plant.multi_plant_factory` for one gait of several plants). An NLP
+    :func:`biped.control.optimize.multi_plant.multi_plant_factory` for one gait of several plants). An NLP
     with a ``tag`` names its checkpoint files by it (default the mechanism's name).
 
     ``z0`` is a variable vector of the first stage's NLP layout, or of ``z0_nlp``'s: a converged
@@ -335,8 +335,8 @@ def optimize_gait(bm, opts=None, stages=DEFAULT_STAGES, z0=None, checkpoint_dir:
     """
     import dataclasses
 
-    from biped.control.initial_guess import kinematic_guess
-    from biped.control.transcription import TranscriptionOptions
+    from biped.control.optimize.initial_guess import kinematic_guess
+    from biped.control.optimize.nlp import TranscriptionOptions
 
     base = opts or TranscriptionOptions()
     results = []

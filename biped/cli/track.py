@@ -57,15 +57,15 @@ def register(subparsers) -> None:
 
 
 def parse_gains(items: list[str], base: dict | None = None):
-    """:func:`biped.control.wbc.parse_gains`, imported when used (the CLI starts without proxsuite)."""
-    from biped.control.wbc import parse_gains as parse
+    """:func:`biped.control.track.wbc.parse_gains`, imported when used (the CLI starts without proxsuite)."""
+    from biped.control.track.wbc import parse_gains as parse
 
     return parse(items, base)
 
 
 def cmd_track(args) -> int:
-    from biped.control.gaitfile import file_stiffness, read_gait, tracking_gains
-    from biped.control.tracking import Disturbances, TrackOptions, run_tracking, write_record
+    from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
+    from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
 
     params = load_params(args.params)
     gait = read_gait(args.gait or f"gaits/{args.mechanism}.json")

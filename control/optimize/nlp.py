@@ -435,7 +435,7 @@ class GaitNLP:
         """The robot model whose springs have the stiffness of z (the NLP's own model if k is fixed)."""
         if self.k_idx is None:
             return self.bm
-        from biped.control.gaitfile import model_with_stiffness
+        from biped.control.formats.gait import model_with_stiffness
 
         return model_with_stiffness(self.bm, self.stiffness(z))
 

@@ -8,9 +8,9 @@ Method, as the paper describes it:
   ``u_pj1 .. u_pj4`` (N m).
 - **Objective**: "the sum of the state error and energy expenditure" plus a penalty that keeps the
   speed at 0.6 m/s:  ``J = w_e error + w_c COT + w_v (speed - 0.6)^2``, with ``error`` the 2-norm
-  periodicity error (:mod:`biped.control.periodicity`) and COT of Eq. 12.
+  periodicity error (:mod:`biped.dynamics.periodicity`) and COT of Eq. 12.
 - **Single shooting**: every evaluation simulates one step through the hybrid simulator
-  (:func:`biped.dynamics.simulate.simulate`); the phase durations are whatever the events make
+  (:func:`biped.dynamics.replay.simulate`); the phase durations are whatever the events make
   them.
 - **Successive optimizations** (Fig. 9): each run restarts the optimizer from the previous run's
   optimum; the progression (error, COT, speed, objective, wall time) is recorded per run.
@@ -53,9 +53,9 @@ from typing import Callable
 
 import numpy as np
 
-from biped.control.provenance import software_versions
+from biped.control.formats.provenance import software_versions
 from biped.dynamics.model import BipedModel, StateError
-from biped.dynamics.simulate import SimOptions, SimResult, simulate
+from biped.dynamics.replay import SimOptions, SimResult, simulate
 from biped.robots.mechanisms import Phase
 
 METHODS = ("Nelder-Mead", "Powell", "SLSQP")
@@ -312,7 +312,7 @@ def score(bm: BipedModel, q0, v0, q_end, v_end, work: float, period: float, opts
     names, stance = left), ``work`` the motor work of Eq. 11 (J), ``period`` the step time (s).
     ``J = w_e error + w_c COT + w_v (speed - target)^2``.
     """
-    from biped.control.periodicity import periodic_error
+    from biped.dynamics.periodicity import periodic_error
     from biped.dynamics.energy import cost_of_transport
 
     ix = bm.idx("base_x")
@@ -330,7 +330,7 @@ def score(bm: BipedModel, q0, v0, q_end, v_end, work: float, period: float, opts
 # ------------------------------------------------------------------ initial guess
 def demo_guess(bm: BipedModel, layout: Layout, opts: BaselineOptions) -> tuple[np.ndarray, list[float]]:
     """(x, spans) from the demonstration step: its initial state and its PD torques at the knots."""
-    from biped.control.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
 
     demo = load_demo_step(bm, None)
     ctrl = KeyframePD(bm, demo)
@@ -563,7 +563,7 @@ def progress_document(bm: BipedModel, result: BaselineResult, opts: BaselineOpti
 
 def accurate_gait(bm: BipedModel, result: BaselineResult, opts: BaselineOptions):
     """The best point re-simulated at the simulator's default accuracy, as a gait (or None if it fails)."""
-    from biped.control.gaitfile import gait_from_result
+    from biped.control.formats.gait import gait_from_result
 
     best = result.best
     if not best.completed:

@@ -152,7 +152,7 @@ def _toe_track(spec, where: str, phase: Phase) -> ToeTrack:
 
 
 class KeyframePD:
-    """Torque callable for :func:`biped.dynamics.simulate.simulate`."""
+    """Torque callable for :func:`biped.dynamics.replay.simulate`."""
 
     def __init__(self, bm: BipedModel, demo: DemoStep):
         self.bm, self.demo = bm, demo

@@ -13,7 +13,7 @@ Subcommands:
   with its re-simulation and path checks; resumes from its checkpoints when run again.
   ``--optimize-stiffness LO:HI`` (springy mechanisms) co-optimizes the spring stiffness (N/m);
   ``--stage-substeps NAME=N,...`` and ``--accept NAME=VIOL:DUAL,...`` set single stages' RK4
-  substeps and acceptance points (see :func:`biped.control.optimize.select_stages`).
+  substeps and acceptance points (see :func:`biped.control.optimize.solve.select_stages`).
 
 Every subcommand takes ``--params FILE`` (a robot parameter file; default: TARMER). Bad input
 (unknown mechanism, malformed file, inconsistent state) ends with a one-line error and exit 2.
@@ -85,16 +85,16 @@ def committed_gait(mechanism: str, params: str | None) -> str | None:
 
 
 def _cmd_simulate(args) -> int:
-    from biped.control.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.energy import cost_of_transport
     from biped.dynamics.model import load_model
-    from biped.dynamics.simulate import SimOptions, simulate
+    from biped.dynamics.replay import SimOptions, simulate
 
     bm = load_model(args.mechanism, load_params(args.params))
     gait = args.gait if args.gait or args.demo is not None else committed_gait(args.mechanism, args.params)
     if gait:
-        from biped.control.gait_replay import GaitReplay
-        from biped.control.gaitfile import model_for_gait, read_gait
+        from biped.control.track.open_loop import GaitReplay
+        from biped.control.formats.gait import model_for_gait, read_gait
 
         g = read_gait(gait)
         robot = model_for_gait(bm, g)  # a co-optimized spring stiffness: the robot with the file's k
@@ -175,15 +175,15 @@ def accept_point(text: str) -> tuple[float, float]:
 def _cmd_optimize(args) -> int:
     import dataclasses
 
-    from biped.control.export import export_gait
-    from biped.control.gait_check import path_violations, resimulation_error
-    from biped.control.gaitfile import write_gait
-    from biped.control.optimize import OptimizationFailed, optimize_gait
-    from biped.control.provenance import software_versions
-    from biped.control.transcription import TranscriptionOptions
+    from biped.control.optimize.export import export_gait
+    from biped.control.formats.gait_check import path_violations, resimulation_error
+    from biped.control.formats.gait import write_gait
+    from biped.control.optimize.solve import OptimizationFailed, optimize_gait
+    from biped.control.formats.provenance import software_versions
+    from biped.control.optimize.nlp import TranscriptionOptions
     from biped.dynamics.model import load_model
 
-    from biped.control.optimize import select_stages
+    from biped.control.optimize.solve import select_stages
 
     bm = load_model(args.mechanism, load_params(args.params))
     tracking = _tracking_gains(args.tracking_gain)
@@ -202,7 +202,7 @@ def _cmd_optimize(args) -> int:
     names = [st.name for st in stages]
     make_nlp = None
     if args.mass_scales:
-        from biped.control.multi_plant import multi_plant_factory, parse_mass_scales
+        from biped.control.optimize.multi_plant import multi_plant_factory, parse_mass_scales
 
         scales = parse_mass_scales(args.mass_scales)
         make_nlp = multi_plant_factory(bm, scales, shared=args.mass_shared)
@@ -213,9 +213,9 @@ def _cmd_optimize(args) -> int:
         print("biped: error: --hold-nominal needs --mass-scales and --warm-start (the gait it holds)", file=sys.stderr)
         return 2
     if args.warm_start:
-        from biped.control.gaitfile import file_stiffness, read_gait
-        from biped.control.initial_guess import guess_from_gait
-        from biped.control.transcription import GaitNLP
+        from biped.control.formats.gait import file_stiffness, read_gait
+        from biped.control.optimize.initial_guess import guess_from_gait
+        from biped.control.optimize.nlp import GaitNLP
 
         start = read_gait(args.warm_start)
         first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=stages[0].cot_weight,
@@ -247,7 +247,7 @@ def _cmd_optimize(args) -> int:
     except NotImplementedError as exc:
         print(f"biped: error: {exc}", file=sys.stderr)
         return 2
-    from biped.control.optimize import refine_until
+    from biped.control.optimize.solve import refine_until
 
     urdf = f"robots/urdf/{bm.name}.urdf"
     try:
@@ -266,7 +266,7 @@ def _cmd_optimize(args) -> int:
         cots = nlp.member_cots(z)
         members = {"mass_scales": list(nlp.scales), "member_cots": {f"{s:g}": c for s, c in cots.items()}}
         print(f"{bm.name}: COT on the nodes per mass scale: " + ", ".join(f"x{s:g} {c:.4f}" for s, c in cots.items()))
-        from biped.control.export import export_members
+        from biped.control.optimize.export import export_members
 
         members["members"], member_defect = export_members(nlp, z, urdf)
         members["member_integration_defect"] = member_defect
@@ -308,7 +308,7 @@ def _exported(nlp, z):
 def _tracking_gains(items: list[str]) -> dict:
     """``--tracking-gain NAME=VALUE`` items as the gait file's ``tracking_gains`` (checked now,
     before the solve: a bad name or value is an error naming it)."""
-    from biped.control.wbc import parse_gains
+    from biped.control.track.wbc import parse_gains
 
     chosen = parse_gains(items)
     return {name: getattr(chosen, name) for name in (item.partition("=")[0] for item in items)}
@@ -341,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.set_defaults(func=_cmd_simulate)
 
-    from biped.control.transcription import TranscriptionOptions
+    from biped.control.optimize.nlp import TranscriptionOptions
 
     p = sub.add_parser("optimize", help="optimize a periodic minimum-COT gait and write its gait file")
     _add_common(p)
@@ -405,7 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mass-scales", default=None, metavar="S,S,...",
                    help="one gait for plants of these link-mass scales too (e.g. 0.9,1.1; the nominal x1 is "
                         "added and written): shared phase times and actuated joints, every plant's own dynamics "
-                        "and constraints (biped.control.multi_plant)")
+                        "and constraints (biped.control.optimize.multi_plant)")
     p.add_argument("--mass-shared", default="motors", choices=("motors", "all", "swing"),
                    help="with --mass-scales: what the plants share besides the phase times: every actuated "
                         "joint in single support (default), in double support too (all), or the swing leg's only")
@@ -417,14 +417,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")
     p.set_defaults(func=_cmd_optimize)
 
-    from biped.viz.cli import register
+    from biped.cli.show import register
 
     register(sub)
-    from biped.control.paper_cli import register as register_baseline
+    from biped.cli.baseline import register as register_baseline
     register_baseline(sub)
-    from biped.control.track_cli import register as register_track
+    from biped.cli.track import register as register_track
     register_track(sub)
-    from biped.control.study_cli import register as register_study
+    from biped.cli.study import register as register_study
     register_study(sub)
     return ap
 
