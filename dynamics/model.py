@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from biped.dynamics.contact import FrictionCone
 from biped.robots.generate import MECHANISMS, SPRINGY, urdf_string
 from biped.robots.mechanisms import Mechanism, load_mechanism, swap_name
 from biped.robots.params import RobotParams, load_params
@@ -69,6 +70,11 @@ class BipedModel:
     @property
     def friction(self) -> float:
         return self.params.environment.friction
+
+    @cached_property
+    def cone(self) -> FrictionCone:
+        """The physical friction cone of this robot's toes (mu from its parameters, margin 0)."""
+        return FrictionCone(self.friction)
 
     @property
     def torque_limit(self) -> float:
