@@ -3,7 +3,7 @@
 A push of P N s on the hip at an instant is a plastic impact (`dynamics/plant.py:Plant.push`):
 the stance toe, where it is pressed, needs its ground impulse inside the friction cone (else
 `push_slip`), and, where it would be pulled, lets go and must rise (else `push`); a release whose
-hop would be negligible (`PlantOptions.hop_tol`) is held instead, and then slips. At every 1 ms
+hop would be negligible (`Tolerances.hop_tol`) is held instead, and then slips. At every 1 ms
 sample of each single-support phase of each gait file, a plant started there (the sample's
 velocity projected onto the phase's constraints, the gait's torque held) takes a push of +P and,
 afresh, of -P. Printed per phase: how many samples survive the forward push, the backward one,

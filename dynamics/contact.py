@@ -61,9 +61,14 @@ class FrictionCone:
         mu = self.held
         return mu * fz - fx, mu * fz + fx
 
+    @staticmethod
+    def ratio_of(fx: float, fz: float) -> float:
+        """|f_x| / f_z, the friction coefficient a force (or impulse) needs (inf when f_z <= 0)."""
+        return float(abs(fx) / fz) if fz > 0 else math.inf
+
     def ratio(self, fx: float, fz: float) -> float:
         """|f_x| / f_z, the friction coefficient the force needs (inf when f_z <= 0)."""
-        return float(abs(fx) / fz) if fz > 0 else math.inf
+        return self.ratio_of(fx, fz)
 
     def contains(self, fx: float, fz: float, tol: float = 0.0) -> bool:
         """Whether (f_x, f_z) lies in the held cone, |f_x| <= mu_held max(f_z, 0) + tol."""

@@ -90,13 +90,13 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: t
 
     guards.append(Guard("fall", "flag", lambda e, i=bm.idx("base_z"): e.q[i] - fall_height,
                         message=f"hip fell below {fall_height} m"))
-    mu = bm.friction
+    cone = bm.cone
     for toe in phase.contacts:
         if not (end.kind == "take_off" and end.target == toe):
             guards.append(Guard(f"toe_lift:{toe}", "flag", lambda e, t=toe: e.forces[t][1],
                                 message=f"{toe} would need a pulling ground force"))
-        guards.append(Guard(f"slip:{toe}", "flag", lambda e, t=toe: mu * e.forces[t][1] - abs(e.forces[t][0]),
-                            message=f"{toe} left the friction cone (mu = {mu})"))
+        guards.append(Guard(f"slip:{toe}", "flag", lambda e, t=toe: cone.margin_of(e.forces[t][0], e.forces[t][1]),
+                            message=f"{toe} left the friction cone (mu = {cone.mu})"))
     for toe in airborne:
         guards.append(Guard(f"land:{toe}", "land", lambda e, t=toe: e.toe_z[t], message=f"{toe} landed"))
     for toe in bm.toe_frame:

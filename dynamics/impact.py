@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.contact import FrictionCone
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import SingularConstraintError, row_names
 from biped.robots.mechanisms import ConstraintSet
@@ -47,8 +48,7 @@ class ImpactResult:
 
     def friction_ratio(self, toe: str) -> float:
         """|L_x| / L_z of a toe's impulse (inf when L_z <= 0); the toe slides if it exceeds mu."""
-        lam_x, lam_z = self.toe_impulse(toe)
-        return float(abs(lam_x) / lam_z) if lam_z > 0 else float("inf")
+        return FrictionCone.ratio_of(*self.toe_impulse(toe))
 
     def lock_impulse(self, joint: str) -> float:
         return float(self.impulse[self.rows.index(joint)])
@@ -98,7 +98,7 @@ class PushResponse:
 
     def friction_ratio(self) -> float:
         """|L_x| / L_z of the forward push's held impulse (inf when it would pull)."""
-        return float(abs(self.held[0]) / self.held[1]) if self.held[1] > 0 else float("inf")
+        return FrictionCone.ratio_of(self.held[0], self.held[1])
 
 
 def push_response(bm: BipedModel, data: pin.Data, q: np.ndarray, cset: ConstraintSet, toe: str) -> PushResponse:
@@ -290,7 +290,7 @@ def event_map(bm: BipedModel, data: pin.Data, k: int, q: np.ndarray, v_minus: np
         res, _held = touch_down_map(bm, data, q, v_minus, cset, ev.target, released, stops,
                                     impulse_tol=impulse_tol, release_pulled=release_pulled)
         ratio = res.friction_ratio(ev.target)
-        if ratio > bm.friction:
+        if ratio > bm.cone.held:
             raise ImpactError(
                 f"{bm.name}: touch-down of {ev.target} needs a tangential impulse {ratio:.3g} times its normal "
                 f"impulse, outside the friction cone (mu = {bm.friction}): the toe would slide"

@@ -31,25 +31,24 @@ through the ground, a stubbed step edge, an impossible impact) stops the plant w
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
-from biped.dynamics.impact import ImpactError, event_map, impact_map, lock_map, release_pulled_toes, touch_down_map
+from biped.dynamics.events import Evaluation, Guard, guard_values
+from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances, swap_sides
+from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
-from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
+from biped.robots.mechanisms import Phase, swap_name
 from biped.robots.params import RobotParams, load_params, params_from_dict
 
-_ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
 _PRIORITY = {"flag": 0, "stop": 1, "release": 1, "land": 1, "end": 2}
-_TAKE_OFF_TIE = 1e-5  # s: a slip of the unloading toe this close to its take-off is the take-off
-_MAX_SWITCHES = 40  # stop strikes / releases / phase ends inside one advance() before it counts as chatter
+# the records of the hybrid core, under the names the plant's users know
+PlantEvent = Event
+PlantFlag = Flag
 
 
 @dataclass(frozen=True)
@@ -77,73 +76,10 @@ class PlantOptions:
     # was about to take off anyway (a kneed touch-down that lifts the old toe: double support
     # lasts zero time). Likewise inside a phase: a held toe whose normal force reaches zero, other
     # than the phase's own take-off, lets go and hops (e.g. the front toe of a double support after
-    # a forward push). False = the simulator's rule (an ImpactError or ``toe_lift``, a failure).
+    # a forward push). False = the replay simulator's rule (an ImpactError or ``toe_lift``, a failure).
     release_pulling_toe: bool = True
-    # N s: a held toe's impulse (touch-down or stop strike) down to -impulse_tol counts as zero, as
-    # in SimOptions (a lower shin's hop the model neglects). Behind a springy leg a touch-down's is
-    # zero by design (only the new leg's 0.1 kg lower shin is stopped) and the closed loop's drift
-    # makes it +-3e-5 N s (a 7 um/s velocity change of the 4 kg robot), not a pull.
-    impulse_tol: float = 1e-4
-    # m: a released toe whose hop would rise and slide less than this before it lands again (its
-    # ballistic flight from the post-impact velocity and acceleration) is held instead, with its
-    # small pull: such a hop lasts microseconds, below the plant's step, and the rigid model's
-    # landing of a toe sliding a few nm/us would be meaningless (semi_telescopic's front lower
-    # shin at the rear stop strike: 1 nm high, 17 nm long, 4 us, for a pull of 2.9e-4 N s)
-    hop_tol: float = 1e-6
-    # rad (knee) or m (shin), and per s: a phase whose end is a joint's stop (a knee lock, a shin
-    # stop) starts with that joint held on its stop when it is this close to it and not moving
-    # off faster than this per second (:func:`biped.dynamics.events.resting_at_stop`; held until
-    # its stop force would pull, its release). After semi_telescopic's rear stop strike the new
-    # swing knee, locked through the double support, sat 2.5e-8 rad off its stop at rest in one
-    # walk; held only within 1e-9 rad, it fell back onto its stop 20 us into the kneed swing and
-    # "locked", starting a straight swing with its toe on the ground (a gait 1e-8 off the
-    # committed one fell at its first touch-down)
-    rest_tol: float = 1e-6
-
-
-@dataclass
-class Measurement:
-    """What the robot's sensors give the controller, in physical names.
-
-    ``contacts``: toes touching the ground (foot switches); ``latched``: joints held by a knee
-    lock or a shin's hard stop (latch / end-stop switches).
-    """
-
-    t: float  # s
-    q: np.ndarray  # m, rad
-    v: np.ndarray  # m/s, rad/s
-    contacts: frozenset[str]
-    latched: frozenset[str]
-
-
-@dataclass
-class PlantEvent:
-    t: float  # s
-    step: int
-    kind: str  # touch_down, take_off, knee_lock, joint_stop, stop_strike, stop_release, push, hop, land
-    target: str  # physical name
-    phase_before: str
-    phase_after: str
-    impulse: list[float]  # N s (toe rows), N m s / N s (lock rows)
-    rows: list[str]  # physical row names of the impulse
-    energy_loss: float  # J
-
-
-@dataclass
-class PlantFlag:
-    t: float  # s
-    step: int
-    phase: str
-    name: str
-    message: str
-
-
-_SIDE = re.compile(r"\b([a-z]+)_(left|right)\b")
-
-
-def swap_sides(text: str) -> str:
-    """The text with every ``name_left`` / ``name_right`` relabelled (guard names and messages are canonical)."""
-    return _SIDE.sub(lambda m: f"{m.group(1)}_{'right' if m.group(2) == 'left' else 'left'}", text)
+    # the hybrid system's tolerances (impulse_tol, rest_tol, hop_tol, ...): biped.dynamics.hybrid.Tolerances
+    tol: Tolerances = field(default_factory=Tolerances)
 
 
 def scaled_params(params: RobotParams, mass_scale: float) -> RobotParams:
@@ -175,7 +111,10 @@ class Plant:
 
     ``q0, v0`` must satisfy phase ``start_phase``'s constraints (otherwise
     :class:`~biped.dynamics.model.StateError`); the first step is step 0, so physical = canonical
-    names at the start.
+    names at the start. The discrete state and every transition (phase ends, stop strikes and
+    releases, hops and landings) are the :class:`~biped.dynamics.hybrid.HybridCore`'s
+    (``self.core``, unilateral contacts unless ``release_pulling_toe`` is off); the plant integrates
+    the continuous dynamics of its mode and locates the guards.
     """
 
     def __init__(self, bm: BipedModel, q0: np.ndarray, v0: np.ndarray, options: PlantOptions | None = None,
@@ -184,10 +123,6 @@ class Plant:
         self.opts = options or PlantOptions()
         if not self.opts.dt > 0:
             raise ValueError(f"plant step must be positive, got {self.opts.dt} s")
-        if not (math.isfinite(self.opts.hop_tol) and self.opts.hop_tol >= 0):
-            raise ValueError(f"hop_tol must be a finite length >= 0, got {self.opts.hop_tol} m")
-        if not (math.isfinite(self.opts.rest_tol) and self.opts.rest_tol >= 0):
-            raise ValueError(f"rest_tol must be a finite distance >= 0, got {self.opts.rest_tol} rad / m")
         mech = bm.mechanism
         if not 0 <= start_phase < len(mech.phases):
             raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")
@@ -203,13 +138,7 @@ class Plant:
         self._n = n
         self._x = np.concatenate([q, v, np.zeros(len(bm.motors))])
         self.t = float(t0)
-        self.step = 0
-        self.k = start_phase
-        self.held: tuple[str, ...] = ()
-        self.airborne: tuple[str, ...] = ()  # toes of the phase's contacts off the ground after a hop (canonical)
-        self._lifted: tuple[str, float, int] | None = None  # the last toe let go inside a phase, when (s), how often then
-        self.failed: PlantFlag | None = None
-        self.events: list[PlantEvent] = []
+        self.core = HybridCore(bm, self.data, self.opts.tol, self.opts.release_pulling_toe, k=start_phase)
         self.work = np.zeros(len(bm.motors))  # J per physical motor, Eq. 11
         self.max_friction_ratio = 0.0  # largest |f_x| / f_z of a held toe seen so far
         self.hip_force = 0.0  # N, horizontal force on the hip (+ forward): a push of finite duration
@@ -222,33 +151,59 @@ class Plant:
     # ---- state ------------------------------------------------------------------------------
     @property
     def phase(self) -> Phase:
-        return self.bm.mechanism.phases[self.k]
+        return self.core.phase
+
+    @property
+    def k(self) -> int:
+        """Index of the current phase in the schedule."""
+        return self.core.k
+
+    @property
+    def step(self) -> int:
+        """Steps begun (odd: the legs are relabelled)."""
+        return self.core.step
+
+    @property
+    def held(self) -> tuple[str, ...]:
+        return self.core.held
+
+    @property
+    def airborne(self) -> tuple[str, ...]:
+        return self.core.airborne
+
+    @property
+    def failed(self) -> Flag | None:
+        return self.core.failed
+
+    @property
+    def events(self) -> list[Event]:
+        return self.core.events
 
     @property
     def q(self) -> np.ndarray:
         """Physical q (m, rad)."""
-        return self._physical(self._x[: self._n])
+        return self.core.physical(self._x[: self._n])
 
     @property
     def v(self) -> np.ndarray:
         """Physical v (m/s, rad/s)."""
-        return self._physical(self._x[self._n: 2 * self._n])
+        return self.core.physical(self._x[self._n: 2 * self._n])
 
     def canonical_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self._x[: self._n].copy(), self._x[self._n: 2 * self._n].copy()
 
     def measure(self) -> Measurement:
         """The sensors now: physical state, toes on the ground, latched joints."""
-        return Measurement(self.t, self.q, self.v, frozenset(self._name(c) for c in self._mode.contacts),
-                           frozenset(self._name(j) for j in self._mode.locked))
+        mode, name = self.core.mode, self.core.name
+        return Measurement(self.t, self.q, self.v, frozenset(name(c) for c in mode.contacts),
+                           frozenset(name(j) for j in mode.locked))
 
     def toe_forces(self) -> dict[str, np.ndarray]:
         """Ground force on each toe in contact (N, world x and z; physical names) at the current state and torque."""
-        ev = self._ev
-        return {self._name(t): f.copy() for t, f in ev.forces.items()}
+        return {self.core.name(t): f.copy() for t, f in self._ev.forces.items()}
 
     # ---- stepping ---------------------------------------------------------------------------
-    def advance(self, tau: np.ndarray, duration: float) -> list[PlantEvent]:
+    def advance(self, tau: np.ndarray, duration: float) -> list[Event]:
         """Hold ``tau`` (physical, full length, N m; only the current mode's motors act) for ``duration`` s.
 
         Returns the events of the interval. After a failure the plant stops (``failed`` is set)
@@ -265,12 +220,14 @@ class Plant:
         n_before = len(self.events)
         t_end = self.t + duration
         switches = 0
+        max_switches = self.opts.tol.max_switches
         while self.failed is None and t_end - self.t > 1e-12:
             h = min(self.opts.dt, t_end - self.t)
             if self._substep(h):
                 switches += 1
-                if switches > _MAX_SWITCHES:
-                    self._fail("chatter", f"over {_MAX_SWITCHES} mode switches in {duration} s")
+                if switches > max_switches:
+                    self.core.fail(self.t, "chatter", f"over {max_switches} mode switches in {duration} s",
+                                   canonical=False)
             if self.failed is None:
                 self._track_friction()
         return self.events[n_before:]
@@ -283,13 +240,13 @@ class Plant:
         if self.failed is None:
             self._ev_refresh()
 
-    def push(self, impulse: float) -> PlantEvent | None:
+    def push(self, impulse: float) -> Event | None:
         """A horizontal impulse on the hip (N s, + forward), keeping the held contacts and locks.
 
         The velocity jumps as a plastic impact with the generalized impulse ``impulse`` on base_x:
         M (v+ - v-) = P e_x + J^T Lambda, J v+ = 0. Contacts are unilateral (with
         ``PlantOptions.release_pulling_toe``): a held toe whose ground impulse would pull (by more
-        than ``PlantOptions.impulse_tol``) is released instead, as at a touch-down
+        than ``Tolerances.impulse_tol``) is released instead, as at a touch-down
         (:func:`~biped.dynamics.impact.release_pulled_toes`), and hops until it lands (a "hop"
         event; a single-support push that lifts the stance toe sends the robot into a flight).
         A held toe whose impulse would leave the friction cone is a failure (``push_slip``: the toe
@@ -297,50 +254,51 @@ class Plant:
         """
         if self.failed is not None:
             return None
-        bm, n = self.bm, self._n
+        bm, n, core = self.bm, self._n, self.core
         q, v = self._x[:n], self._x[n: 2 * n]
         dv = np.zeros(n)
         dv[self._ix] = impulse
         M = pin.crba(bm.model, self.data, q)
         v_free = v + np.linalg.solve(M, dv)
-        tol = self.opts.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
-        cset = self._mode
+        tol = self.opts.tol.impulse_tol  # behind a free spring the toe's share is ~0 (the lower shin's)
+        cset = core.mode
         try:
             if self.opts.release_pulling_toe:
-                res, hopped = self._unilateral(q, cset, lambda: release_pulled_toes(bm, self.data, q, v_free, cset,
-                                                                                    impulse_tol=tol),
-                                               lambda: impact_map(bm, self.data, q, v_free, cset))
+                res, hopped = core.unilateral_impact(
+                    q, cset, self._held_force(),
+                    lambda: release_pulled_toes(bm, self.data, q, v_free, cset, impulse_tol=tol),
+                    lambda: impact_map(bm, self.data, q, v_free, cset))
             else:
                 res, hopped = impact_map(bm, self.data, q, v_free, cset), ()
         except (ImpactError, SingularConstraintError) as exc:
-            self._fail("push", str(exc))
+            core.fail(self.t, "push", str(exc), canonical=False)
             return None
         # released toes were pulled; a held one is pulled only where its hop is negligible (accepted)
         pull_tol = math.inf if self.opts.release_pulling_toe else tol
         for toe in res.held_toes:
             lx, lz = res.toe_impulse(toe)
             if lz < -pull_tol:
-                self._fail("push_lift", f"the push needs a pulling ground impulse {lz:.3g} N s on {self._name(toe)}")
+                core.fail(self.t, "push_lift", f"the push needs a pulling ground impulse {lz:.3g} N s on "
+                                               f"{core.name(toe)}", canonical=False)
                 return None
-            if abs(lx) > bm.friction * max(lz, 0.0) + tol:
-                self._fail("push_slip", f"the push needs a ground impulse outside the friction cone on {self._name(toe)} "
-                                        f"(|{lx:.3g}| > {bm.friction} x {lz:.3g} N s): the toe would slide")
+            if not bm.cone.contains(lx, lz, tol):
+                core.fail(self.t, "push_slip", f"the push needs a ground impulse outside the friction cone on "
+                                               f"{core.name(toe)} (|{lx:.3g}| > {bm.friction} x {lz:.3g} N s): "
+                                               "the toe would slide", canonical=False)
                 return None
         self._x[n: 2 * n] = res.v_plus
-        ev = self._record("push", "base_x", self.phase.name, res.impulse, res.rows, res.energy_loss)
+        ev = core.record(self.t, "push", "base_x", self.phase.name, res, v_free, res.v_plus)
         if hopped:
-            self._hop(hopped)
+            self._set_state(*core.hop(self.t, hopped, q, res.v_plus))
             self._set_mode()
         else:
             self._ev_refresh()
         return ev
 
     # ---- internals --------------------------------------------------------------------------
-    def _name(self, name: str) -> str:
-        return swap_name(name) if self.step % 2 else name
-
-    def _physical(self, a: np.ndarray) -> np.ndarray:
-        return a[self.bm.swap_permutation].copy() if self.step % 2 else a.copy()
+    def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        n = self._n
+        self._x[:n], self._x[n: 2 * n] = q, v
 
     def _canonical_torque(self) -> None:
         """The held (physical) torque in the current step's canonical names."""
@@ -349,16 +307,21 @@ class Plant:
 
     def _set_mode(self) -> None:
         self._canonical_torque()  # the legs may just have been relabelled
-        ph = self.phase
-        contacts = tuple(c for c in ph.contacts if c not in self.airborne)
-        self._mode = ConstraintSet(contacts, ph.locked + self.held)
-        mode_phase = ph if self._mode == ph.constraints else dataclasses.replace(ph, constraints=self._mode)
-        self._guards: list[Guard] = phase_guards(self.bm, mode_phase, self.opts.fall_height, self.held,
-                                                 airborne=self.airborne)
+        self.core.set_mode()
+        self._mode = self.core.mode
+        self._guards: list[Guard] = self.core.guards(self.opts.fall_height)
         self._mask = np.zeros(self._n)
-        self._mask[[self.bm.idx(m) for m in ph.motors]] = 1.0
+        self._mask[[self.bm.idx(m) for m in self.phase.motors]] = 1.0
         self._motor_mask = self._mask[self.bm.motor_indices]
         self._ev_refresh()
+
+    def _held_force(self) -> np.ndarray:
+        """The generalized force the dynamics sees now: the held torque on the mode's motors and a
+        push's hip force (N m, N), as in :meth:`_evaluate`."""
+        tau = self._tau * self._mask
+        if self.hip_force:
+            tau[self._ix] += self.hip_force
+        return tau
 
     def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, Evaluation]:
         """(xdot, guard evaluation) at the augmented state x under the held torque."""
@@ -403,7 +366,7 @@ class Plant:
         a = 0.0
         if g0 <= 0.0:
             kind = self._guards[i].kind
-            if kind == "flag" or (kind != "land" and g0 < -_ENTRY_TOL):
+            if kind == "flag" or (kind != "land" and g0 < -self.opts.tol.entry_tol):
                 return 0.0
             # a toe that just hopped starts on the ground (z = 0) and rises for a few microseconds
             # before its spring presses it down again: its landing is the return through zero
@@ -445,7 +408,7 @@ class Plant:
         x1 = self._rk4(x0, k1, h)
         f1, ev1 = self._evaluate(x1)
         g1 = guard_values(self._guards, ev1)
-        crossed = np.flatnonzero((g1 < -_ENTRY_TOL) | ((g1 < 0.0) & (g1 < g0)))
+        crossed = np.flatnonzero((g1 < -self.opts.tol.entry_tol) | ((g1 < 0.0) & (g1 < g0)))
         if len(crossed) == 0:
             self._accept(x1, h, f1, ev1, g1)
             return False
@@ -460,7 +423,7 @@ class Plant:
             # toe that unloads at the same instant as another flag (a torque step at a tick) is
             # released first: the flags are then checked again in the phase without it.
             for s2, _, i2 in roots:
-                if self._guards[i2].kind == "end" and s2 - s <= _TAKE_OFF_TIE:
+                if self._guards[i2].kind == "end" and s2 - s <= self.opts.tol.take_off_tie:
                     hit = self._guards[i2]
         x = self._rk4(x0, k1, s) if s > 0 else x0.copy()
         f, ev = self._evaluate(x)
@@ -468,18 +431,26 @@ class Plant:
         if hit.kind == "end" and end.kind == "touch_down":
             z = ev.toe_z[end.target]
             if abs(z) > 1e-6:  # the height jumped through zero: the toe met the step's edge, not its top
-                self._fail(f"stub:{self._name(end.target)}", f"{self._name(end.target)} hit the edge of the ground step")
+                name = self.core.name(end.target)
+                self.core.fail(self.t, f"stub:{name}", f"{name} hit the edge of the ground step", canonical=False)
                 return True
+        n, core = self._n, self.core
+        q, v = self._x[:n], self._x[n: 2 * n]
         if hit.kind == "flag" and hit.name.startswith("toe_lift:") and self.opts.release_pulling_toe:
-            self._lift(hit.name.split(":", 1)[1], hit.message)
+            state = core.lift(self.t, hit.name.split(":", 1)[1], hit.message, q, v, self._held_force(),
+                              10 * self.opts.event_tol)
         elif hit.kind == "flag":
-            self._fail_canonical(hit.name, hit.message)
+            core.fail(self.t, hit.name, hit.message)
+            return True
         elif hit.kind == "end":
-            self._end_phase()
+            state = core.end_phase(self.t, q, v, self._held_force())
         elif hit.kind == "land":
-            self._land(hit.name.split(":", 1)[1])
+            state = core.land(self.t, hit.name.split(":", 1)[1], q, v)
         else:
-            self._switch_stop(hit)
+            state = core.switch_stop(self.t, hit.kind, hit.name.split(":", 1)[1], q, v, self._held_force())
+        if self.failed is None:
+            self._set_state(*state)
+            self._set_mode()
         return True
 
     def _accept(self, x, h, f, ev, g) -> None:
@@ -507,212 +478,3 @@ class Plant:
                 others = [abs(f[0]) / f[1] for t, f in self._ev.forces.items() if t != end.target and f[1] > 1e-9]
                 mu_ratio = max(others, default=0.0)
         self.max_friction_ratio = max(self.max_friction_ratio, mu_ratio)
-
-    def _fail(self, name: str, message: str) -> None:
-        self.failed = PlantFlag(self.t, self.step, self.phase.name, name, message)
-
-    def _fail_canonical(self, name: str, message: str) -> None:
-        """A failure whose name and message use the step's canonical names: recorded in physical ones."""
-        if self.step % 2:
-            name, message = swap_sides(name), swap_sides(message)
-        self._fail(name, message)
-
-    def _record(self, kind, target, after, impulse, rows, loss) -> PlantEvent:
-        def row(r):
-            name, dot, axis = r.partition(".")
-            return self._name(name) + dot + axis
-
-        ev = PlantEvent(self.t, self.step, kind, self._name(target), self.phase.name, after,
-                        [float(x) for x in np.asarray(impulse)], [row(r) for r in rows], float(loss))
-        self.events.append(ev)
-        return ev
-
-    def _end_phase(self) -> None:
-        bm, n, mech = self.bm, self._n, self.bm.mechanism
-        phase = self.phase
-        q, v = self._x[:n], self._x[n: 2 * n]
-        try:
-            res = event_map(bm, self.data, self.k, q, v, impulse_tol=self.opts.impulse_tol,
-                            release_pulled=self.opts.release_pulling_toe, airborne=self.airborne)
-            hopped: tuple[str, ...] = ()
-            if res is not None:
-                cset = mech.impact_constraints(self.k)
-                hopped = tuple(c for c in cset.contacts if c not in res.held_toes and c not in self.airborne)
-                nxt = mech.phases[(self.k + 1) % len(mech.phases)]
-                wrap = self.k + 1 == len(mech.phases)
-                # a toe the next phase takes off anyway is released (kneed: zero double support);
-                # the others stay airborne unless their hop is negligible
-                taken_off = [t for t in hopped if nxt.end.kind == "take_off"
-                             and nxt.end.target == (swap_name(t) if wrap else t)]
-                if hopped and not taken_off and self._negligible_hop(q, res.v_plus, cset, hopped):
-                    res = event_map(bm, self.data, self.k, q, v, impulse_tol=math.inf, airborne=self.airborne)
-                    hopped = ()
-        except (ImpactError, SingularConstraintError) as exc:
-            self._fail_canonical(f"impact:{phase.end.kind}", str(exc))
-            return
-        after = mech.phases[(self.k + 1) % len(mech.phases)].name
-        if res is None:
-            self._record(phase.end.kind, phase.end.target, after, [], [], 0.0)
-        else:
-            self._x[n: 2 * n] = res.v_plus
-            self._record(phase.end.kind, phase.end.target, after, res.impulse, res.rows, res.energy_loss)
-        self._enter_next_phase(self.airborne, hopped)
-
-    def _unilateral(self, q: np.ndarray, cset: ConstraintSet, released, held) -> tuple:
-        """(impact, toes it released, canonical): ``released()``, the impact onto ``cset`` that
-        releases pulled toes, unless those toes' hop would be negligible (:meth:`_negligible_hop`):
-        then ``held()``, the impact holding every toe of ``cset`` with its small pull, and ()."""
-        res = released()
-        hopped = tuple(c for c in cset.contacts if c not in res.held_toes)
-        if hopped and self._negligible_hop(q, res.v_plus, cset, hopped):
-            return held(), ()
-        return res, hopped
-
-    def _held_force(self) -> np.ndarray:
-        """The generalized force the dynamics sees now: the held torque on the mode's motors and a
-        push's hip force (N m, N), as in :meth:`_evaluate`."""
-        tau = self._tau * self._mask
-        if self.hip_force:
-            tau[self._ix] += self.hip_force
-        return tau
-
-    def _released_toe_motion(self, q: np.ndarray, v: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...],
-                             tau: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(velocity, classical acceleration) of each of ``toes`` (world x, y, z; m/s, m/s^2) at
-        (q, v) under the generalized force ``tau``, in the mode ``cset`` without those toes."""
-        bm, model, data = self.bm, self.bm.model, self.data
-        free = ConstraintSet(tuple(c for c in cset.contacts if c not in toes), cset.locked)
-        qdd = forward_dynamics(bm, data, q, v, tau, free).qdd
-        pin.forwardKinematics(model, data, q, v, qdd)
-        pin.updateFramePlacements(model, data)
-        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        return [(np.array(pin.getFrameVelocity(model, data, bm.toe_frame[t], frame).linear),
-                 np.array(pin.getFrameClassicalAcceleration(model, data, bm.toe_frame[t], frame).linear)) for t in toes]
-
-    def _negligible_hop(self, q: np.ndarray, v_plus: np.ndarray, cset: ConstraintSet, toes: tuple[str, ...]) -> bool:
-        """Whether each toe an impact released (canonical) would rise and slide less than
-        ``PlantOptions.hop_tol`` (m) before it lands again: its ballistic flight from the post-impact
-        velocity ``v_plus`` and the acceleration of the mode ``cset`` without those toes."""
-        for vel, acc in self._released_toe_motion(q, v_plus, cset, toes, self._held_force()):
-            if acc[2] >= 0.0:
-                return False  # nothing brings it down
-            t_flight = 2.0 * max(vel[2], 0.0) / -acc[2]
-            height = max(vel[2], 0.0) ** 2 / (-2.0 * acc[2])
-            slip = abs(vel[0] * t_flight + 0.5 * acc[0] * t_flight ** 2)
-            if max(height, slip) > self.opts.hop_tol:
-                return False
-        return True
-
-    def _enter_next_phase(self, airborne: tuple[str, ...] = (), hopped: tuple[str, ...] = ()) -> None:
-        """Advance to the schedule's next phase; after its last one, swap the legs (a new step).
-
-        ``airborne``: toes off the ground after a hop, ``hopped``: toes the ending event's impact
-        released (canonical names of the phase being left). Those of the next phase's contacts stay
-        airborne until they land (a "hop" event for each new one); a next phase that is an airborne
-        toe's take-off ends at once (the toe has already left).
-        """
-        bm, n = self.bm, self._n
-        airborne = airborne + hopped
-        while True:
-            self.k += 1
-            if self.k == len(bm.mechanism.phases):
-                q2, v2 = bm.swap_state(self._x[:n], self._x[n: 2 * n])
-                self._x[:n], self._x[n: 2 * n] = q2, v2
-                self.k = 0
-                self.step += 1
-                airborne = tuple(swap_name(t) for t in airborne)
-                hopped = tuple(swap_name(t) for t in hopped)
-            phase = self.phase
-            self.airborne = tuple(t for t in airborne if t in phase.contacts)
-            end = phase.end
-            if not (end.kind == "take_off" and end.target in self.airborne):
-                break
-            after = bm.mechanism.phases[(self.k + 1) % len(bm.mechanism.phases)].name
-            self._record("take_off", end.target, after, [], [], 0.0)
-            airborne = self.airborne
-        for toe in hopped:
-            if toe in self.airborne:
-                self._record("hop", toe, self.phase.name, [], [], 0.0)
-        # a joint that starts the phase on the stop that ends it is held there until it is released
-        # (within rest_tol: a knee the double support held locked 2.5e-8 rad off its stop rests on it)
-        self.held = resting_at_stop(bm, self.phase, self._x[:n], self._x[n: 2 * n], tol=self.opts.rest_tol)
-        self._set_mode()
-
-    def _switch_stop(self, hit: Guard) -> None:
-        n = self._n
-        joint = hit.name.split(":", 1)[1]
-        q, v = self._x[:n], self._x[n: 2 * n]
-        if hit.kind == "stop":
-            cset = ConstraintSet(self._mode.contacts, self._mode.locked + (joint,))
-            try:
-                res, hopped = self._unilateral(
-                    q, cset, lambda: lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=self.opts.impulse_tol,
-                                              release_pulled=self.opts.release_pulling_toe),
-                    lambda: lock_map(self.bm, self.data, q, v, cset, joint, impulse_tol=math.inf))
-            except (ImpactError, SingularConstraintError) as exc:
-                self._fail_canonical(f"impact:stop:{joint}", str(exc))
-                return
-            self._x[n: 2 * n] = res.v_plus
-            self.held = self.held + (joint,)
-            self._record("stop_strike", joint, self.phase.name, res.impulse, res.rows, res.energy_loss)
-            self._hop(hopped)
-        else:
-            self.held = tuple(j for j in self.held if j != joint)
-            self._record("stop_release", joint, self.phase.name, [], [], 0.0)
-        self._set_mode()
-
-    def _hop(self, toes: tuple[str, ...]) -> None:
-        """Toes of the current contacts an impact released (canonical): off the ground until they
-        land. The phase ends at once if it is the take-off of one of them."""
-        for toe in toes:
-            self._record("hop", toe, self.phase.name, [], [], 0.0)
-        self.airborne = self.airborne + toes
-        end = self.phase.end
-        if end.kind == "take_off" and end.target in self.airborne:
-            self._record("take_off", end.target, self.bm.mechanism.phases[(self.k + 1) % len(self.bm.mechanism.phases)].name,
-                         [], [], 0.0)
-            self._enter_next_phase(self.airborne)
-
-    def _lift(self, toe: str, message: str) -> None:
-        """A held toe (canonical) whose ground force reached zero inside a phase, not the phase's
-        own take-off: contacts are unilateral, so it lets go, at rest, and is airborne until it
-        lands (a "hop"). It must rise: let go, its vertical acceleration (the phase's mode without
-        it) is >= -1e-6 m/s^2 (~0 where its force crossed zero smoothly, > 0 where a torque step
-        made it pull), else ``toe_lift``; so does a toe let go three times at the same instant (it
-        lands again at once; once may be a substep too short to see it rise)."""
-        n = self._n
-        motion = self._released_toe_motion(self._x[:n], self._x[n: 2 * n], self._mode, (toe,), self._held_force())
-        acc_z = float(motion[0][1][2])
-        last, t0, count = self._lifted or ("", -math.inf, 0)
-        count = count + 1 if last == toe and self.t - t0 <= 10 * self.opts.event_tol else 1
-        if acc_z < -1e-6 or count >= 3:
-            why = f"let go it would go down ({acc_z:.3g} m/s^2)" if acc_z < -1e-6 else "let go it lands at once"
-            self._fail_canonical(f"toe_lift:{toe}", f"{message}, and {why}: it does not rise")
-            return
-        self._lifted = (toe, self.t, count)
-        self._hop((toe,))
-        self._set_mode()
-
-    def _land(self, toe: str) -> None:
-        """An airborne toe (canonical) reaches the ground again: a plastic touch-down onto the
-        current contacts plus it, which may in turn release a pulled toe; it must stay in the
-        friction cone. Then back to the phase's mode with it on the ground."""
-        bm, n = self.bm, self._n
-        q, v = self._x[:n], self._x[n: 2 * n]
-        airborne = tuple(t for t in self.airborne if t != toe)
-        cset = ConstraintSet(tuple(c for c in self.phase.contacts if c not in airborne), self._mode.locked)
-        try:
-            res, held = touch_down_map(bm, self.data, q, v, cset, toe, impulse_tol=self.opts.impulse_tol,
-                                       release_pulled=self.opts.release_pulling_toe)
-        except (ImpactError, SingularConstraintError) as exc:
-            self._fail_canonical(f"impact:land:{toe}", str(exc))
-            return
-        if res.friction_ratio(toe) > bm.friction:
-            self._fail_canonical(f"impact:land:{toe}", f"the landing of {toe} needs an impulse outside the friction "
-                                                       f"cone (|L_x|/L_z = {res.friction_ratio(toe):.3g}, mu = {bm.friction})")
-            return
-        self._x[n: 2 * n] = res.v_plus
-        self.airborne = airborne
-        self._record("land", toe, self.phase.name, res.impulse, res.rows, res.energy_loss)
-        self._hop(tuple(c for c in cset.contacts if c not in held.contacts))
-        self._set_mode()

@@ -15,23 +15,21 @@ names). Only the phase's motors are applied; the rest are zeroed.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from biped.dynamics.constraints import anchors_of
-from biped.dynamics.events import Evaluation, Guard, guard_values, phase_guards, resting_at_stop
-from biped.dynamics.impact import ImpactError, event_map, lock_map
+from biped.dynamics.events import Evaluation, Guard, guard_values, resting_at_stop
+from biped.dynamics.hybrid import Event, Flag, HybridCore, Tolerances, physical_array, physical_name, physical_row
+from biped.dynamics.impact import ImpactError
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics, row_names
-from biped.robots.mechanisms import ConstraintSet, Phase, swap_name
+from biped.robots.mechanisms import Phase, swap_name
 
 TorqueFn = Callable[[float, np.ndarray, np.ndarray, Phase, int], np.ndarray]
 
@@ -51,19 +49,8 @@ class SimOptions:
     fall_height: float = 0.2  # m, hip height below which the robot has fallen
     max_phase_time: float = 3.0  # s, a phase longer than this is flagged as stalled
     baumgarte: tuple[float, float] | None = None  # (kp 1/s^2, kd 1/s) constraint stabilization
-    # N s: a held toe's impulse (touch-down or knee / spring stop strike) down to -impulse_tol
-    # counts as zero, not as a pull. Behind a free spring a held toe carries only its own 0.1 kg
-    # lower shin's share: zero by design at a touch-down (its sign is the integration's), the
-    # lower shin's transverse jerk at the other leg's stop strike (~1e-4 N s per m/s of strike
-    # rate, of either sign with the geometry). A 1e-4 N s pull lifts that lower shin at 1 mm/s,
-    # which gravity alone returns in 0.2 ms from 0.05 um up (its loaded spring, far sooner): a
-    # hop the rigid-contact model may neglect. The gait NLP keeps its strikes' held toes at
-    # >= -5e-5 N s (TranscriptionOptions.strike_pull_tol), inside this; the plant uses the same.
-    impulse_tol: float = 1e-4
-    # rad (knee) or m (shin), and per s: a phase whose end is a joint's stop starts with that joint
-    # held on it when it is this close to its stop and not moving off faster than this per second
-    # (events.resting_at_stop); the plant's PlantOptions.rest_tol, which says why 1e-6 and not 1e-9
-    rest_tol: float = 1e-6
+    # the hybrid system's tolerances (impulse_tol, rest_tol, ...), shared with the plant
+    tol: Tolerances = field(default_factory=Tolerances)
 
 
 @dataclass
@@ -82,28 +69,7 @@ class Segment:
     forces: np.ndarray  # (N, rows) constraint forces (N, N m)
 
 
-@dataclass
-class EventRecord:
-    step: int
-    t: float
-    kind: str
-    target: str  # physical name
-    phase_before: str
-    phase_after: str
-    v_minus: np.ndarray
-    v_plus: np.ndarray
-    impulse: np.ndarray
-    rows: tuple[str, ...]
-    energy_loss: float  # J
-
-
-@dataclass
-class Flag:
-    t: float
-    step: int
-    phase: str
-    name: str
-    message: str
+EventRecord = Event  # the hybrid core's record (biped.dynamics.hybrid.Event)
 
 
 @dataclass
@@ -137,57 +103,19 @@ class SimResult:
             "tau": np.vstack([s.tau for s in self.segments]),
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        def arr(a):
-            return np.asarray(a).tolist()
-
-        return {
-            "schema": "biped-sim/1",
-            "mechanism": self.mechanism,
-            "joints": list(self.joint_names),
-            "motors": list(self.motors),
-            "steps_completed": self.steps_completed,
-            "fell": self.fell,
-            "work": arr(self.work) if self.work is not None else None,
-            "flags": [f.__dict__ for f in self.flags],
-            "events": [
-                {
-                    "step": e.step, "t": e.t, "kind": e.kind, "target": e.target,
-                    "phase_before": e.phase_before, "phase_after": e.phase_after,
-                    "v_minus": arr(e.v_minus), "v_plus": arr(e.v_plus),
-                    "impulse": arr(e.impulse), "rows": list(e.rows), "energy_loss": e.energy_loss,
-                }
-                for e in self.events
-            ],
-            "segments": [
-                {
-                    "step": s.step, "phase": s.phase, "contacts": list(s.contacts), "locked": list(s.locked),
-                    "rows": list(s.rows), "t": arr(s.t), "q": arr(s.q), "v": arr(s.v), "tau": arr(s.tau),
-                    "forces": arr(s.forces),
-                }
-                for s in self.segments
-            ],
-        }
-
-    def write_json(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict()))
-        return path
-
 
 class _PhaseODE:
     """Right-hand side and guards of one phase, evaluating the dynamics once per (t, x)."""
 
     def __init__(self, bm: BipedModel, data: pin.Data, phase: Phase, torque: TorqueFn, step: int,
-                 anchors: dict[str, float], opts: SimOptions, held: tuple[str, ...] = ()):
+                 anchors: dict[str, float], opts: SimOptions, guards: list[Guard]):
         self.bm, self.data, self.phase, self.torque, self.step = bm, data, phase, torque, step
         self.anchors, self.opts = anchors, opts
         self.n = bm.nv
         self.mask = np.zeros(bm.nv)
         self.mask[[bm.idx(m) for m in phase.motors]] = 1.0
         self.motor_idx = bm.motor_indices
-        self.guards: list[Guard] = phase_guards(bm, phase, opts.fall_height, held)
+        self.guards: list[Guard] = guards
         self._key: tuple | None = None
         self._val: tuple | None = None
 
@@ -239,20 +167,6 @@ class _PhaseODE:
         return g0, g1
 
 
-def _physical(bm: BipedModel, step: int, name: str) -> str:
-    return swap_name(name) if step % 2 else name
-
-
-def _physical_row(step: int, row: str) -> str:
-    """'toe_left.z' in canonical names -> the same row in physical names."""
-    name, dot, axis = row.partition(".")
-    return (swap_name(name) if step % 2 else name) + dot + axis
-
-
-def _to_physical(bm: BipedModel, step: int, a: np.ndarray) -> np.ndarray:
-    return a[..., bm.swap_permutation] if step % 2 else a
-
-
 def simulate(
     bm: BipedModel,
     q0: np.ndarray,
@@ -280,36 +194,44 @@ def simulate(
     data = bm.create_data()
     check_consistent(bm, data, q, v, mech.phases[start_phase].constraints)
     anchors = anchors_of(bm, data, q, mech.phases[start_phase].constraints)
+    # a joint that starts the phase on the stop that ends it rests there until it is released
+    held = resting_at_stop(bm, mech.phases[start_phase], q, v, tol=opts.tol.rest_tol)
+    core = HybridCore(bm, data, opts.tol, unilateral=False, k=start_phase, held=held)
     result = SimResult(bm.name, bm.joint_names, bm.motors)
     work = np.zeros(len(bm.motors))
+    no_force = np.zeros(bm.nv)
     t = t0
-    k0 = start_phase
-    for step in range(steps):
-        for k in range(k0, len(mech.phases)):
-            phase = mech.phases[k]
-            try:
-                segs, inner, t, q, v, w, hit = _run_phase(bm, data, phase, torque, step, anchors, opts, t, q, v)
-            except (ImpactError, SingularConstraintError) as exc:
-                result.flags.append(Flag(t, step, phase.name, "impact:stop", str(exc)))
-                return _finish(result, work, q, v, t)
-            work += _motor_work_physical(bm, step, w)
-            result.segments.extend(segs)
-            result.events.extend(inner)
-            if hit is not None:  # a failure flag
-                result.flags.append(Flag(t, step, phase.name, hit.name, hit.message))
-                return _finish(result, work, q, v, t)
-            try:
-                q, v, record, anchors = _apply_event(bm, data, k, step, t, q, v, anchors, opts.impulse_tol)
-            except (ImpactError, SingularConstraintError) as exc:
-                result.flags.append(Flag(t, step, phase.name, f"impact:{phase.end.kind}", str(exc)))
-                return _finish(result, work, q, v, t)
-            result.events.append(record)
-            if progress:
-                progress(f"step {step} t={t:.4f}s {record.kind}:{record.target}")
-        k0 = 0
-        q, v = bm.swap_state(q, v)
-        anchors = {swap_name(kk): val for kk, val in anchors.items()}
-        result.steps_completed = step + 1
+    while core.step < steps:
+        step, k = core.step, core.k
+        try:
+            segs, t, q, v, w, hit = _run_phase(bm, data, core, torque, anchors, opts, t, q, v)
+        except (ImpactError, SingularConstraintError) as exc:
+            core.fail(t, "impact:stop", str(exc))
+            break
+        work += _motor_work_physical(bm, step, w)
+        result.segments.extend(segs)
+        if core.failed is not None:
+            break
+        if hit is not None:  # a failure flag
+            core.fail(t, hit.name, hit.message)
+            break
+        n_events = len(core.events)
+        q_event = q.copy()
+        q, v = core.end_phase(t, q, v, no_force)
+        if core.failed is not None:
+            break
+        # the anchors of the next constraint set: kept where held on, new ones where they begin
+        nxt = mech.next_constraints(k)
+        new_anchors = {kk: val for kk, val in anchors.items() if kk in nxt.contacts or kk in nxt.locked}
+        for kk, val in anchors_of(bm, data, q_event, nxt).items():
+            new_anchors.setdefault(kk, val)
+        anchors = new_anchors if core.step == step else {swap_name(kk): val for kk, val in new_anchors.items()}
+        record = core.events[n_events]
+        if progress:
+            progress(f"step {step} t={t:.4f}s {record.kind}:{record.target}")
+        result.steps_completed = core.step
+    result.events = core.events
+    result.flags = [core.failed] if core.failed is not None else []
     return _finish(result, work, q, v, t)
 
 
@@ -326,67 +248,44 @@ def _finish(result: SimResult, work, q, v, t) -> SimResult:
     return result
 
 
-_MAX_MODE_SWITCHES = 40  # stop strikes + releases inside one phase before it counts as chatter
 _PRIORITY = {"flag": 0, "stop": 1, "release": 1, "end": 2}
 
 
-def _run_phase(bm, data, phase: Phase, torque, step, anchors, opts: SimOptions, t0, q0, v0):
-    """Integrate one phase to its end event or a flag, switching springy stops on and off.
-
-    A phase runs as a sequence of *modes*: its own constraint set plus the springy shins that are
-    held at their stop at the moment. Returns (segments, stop events, t, q, v, work, flag).
-    """
+def _run_phase(bm, data, core: HybridCore, torque, anchors, opts: SimOptions, t0, q0, v0):
+    """Integrate the core's phase to its end event or a flag, switching springy and knee stops on
+    and off through the core (a phase runs as a sequence of *modes*: its own constraint set plus
+    the joints held at their stop at the moment). Returns (segments, t, q, v, work, flag)."""
     n = bm.nv
+    phase, step = core.phase, core.step
     segments: list[Segment] = []
-    inner: list[EventRecord] = []
     work = np.zeros(len(bm.motors))
-    # a joint that starts the phase on the stop that ends it rests there until it is released
-    held: tuple[str, ...] = resting_at_stop(bm, phase, q0, v0, tol=opts.rest_tol)
+    no_force = np.zeros(n)
     t, q, v = t0, q0, v0
-    for _ in range(_MAX_MODE_SWITCHES):
-        mode = phase if not held else dataclasses.replace(
-            phase, constraints=ConstraintSet(phase.contacts, phase.locked + held))
+    for _ in range(opts.tol.max_switches):
+        held = core.held
         mode_anchors = {**anchors, **{j: float(bm.lower_limit[bm.idx(j)]) for j in held}}
-        ode = _PhaseODE(bm, data, mode, torque, step, mode_anchors, opts, held)
+        ode = _PhaseODE(bm, data, core.mode_phase, torque, step, mode_anchors, opts, core.guards(opts.fall_height))
         x0 = np.concatenate([q, v, np.zeros(len(bm.motors))])
         hit, t_end, x_end, seg = _integrate_mode(bm, ode, phase, step, opts, t, x0)
         segments.append(seg)
         work += x_end[2 * n:]
         t, q, v = t_end, x_end[:n].copy(), x_end[n: 2 * n].copy()
         if hit is None:
-            return segments, inner, t, q, v, work, None
+            return segments, t, q, v, work, None
         if hit.kind == "flag":
-            return segments, inner, t, q, v, work, hit
+            return segments, t, q, v, work, hit
         if hit.kind == "end":
             if t == t0 and not phase.may_be_empty and phase.end.kind != "take_off":
                 flag = Guard(f"empty_phase:{phase.name}", "flag", lambda e: 0.0,
                              message=f"{phase.name} ended the instant it began ({hit.name})")
-                return segments, inner, t, q, v, work, flag
-            return segments, inner, t, q, v, work, None
-        joint = hit.name.split(":", 1)[1]
-        if hit.kind == "stop":
-            cset = ConstraintSet(phase.contacts, phase.locked + held + (joint,))
-            try:
-                res = lock_map(bm, data, q, v, cset, joint, impulse_tol=opts.impulse_tol)
-            except ImpactError as exc:  # e.g. a grounded shin's strike that would need a pull
-                msg = str(exc)
-                flag = Guard(f"impact:stop:{_physical(bm, step, joint)}", "flag", lambda e: 0.0, message=msg)
-                return segments, inner, t, q, v, work, flag
-            v_new, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
-            held = held + (joint,)
-        else:
-            v_new, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
-            held = tuple(j for j in held if j != joint)
-        inner.append(EventRecord(
-            step=step, t=t, kind=f"stop_{'strike' if hit.kind == 'stop' else 'release'}",
-            target=_physical(bm, step, joint), phase_before=phase.name, phase_after=phase.name,
-            v_minus=_to_physical(bm, step, v), v_plus=_to_physical(bm, step, v_new), impulse=np.asarray(impulse),
-            rows=tuple(_physical_row(step, r) for r in rows), energy_loss=float(loss),
-        ))
-        v = v_new
+                return segments, t, q, v, work, flag
+            return segments, t, q, v, work, None
+        q, v = core.switch_stop(t, hit.kind, hit.name.split(":", 1)[1], q, v, no_force)
+        if core.failed is not None:
+            return segments, t, q, v, work, None
     flag = Guard("stop_chatter", "flag", lambda e: 0.0,
-                 message=f"over {_MAX_MODE_SWITCHES} stop switches in {phase.name}")
-    return segments, inner, t, q, v, work, flag
+                 message=f"over {opts.tol.max_switches} stop switches in {phase.name}")
+    return segments, t, q, v, work, flag
 
 
 def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOptions, t0: float, x0: np.ndarray):
@@ -398,14 +297,14 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
     # (b must fall below a by more than roundoff: at a stop's release the joint's acceleration is
     # ~0, and its second-order look ahead, 0.5 dt^2 qdd ~ 1e-19, would read as re-entering)
     crossed = [g for g, a, b in zip(ode.guards, g0, g1)
-               if a < -_ENTRY_TOL or (a < -1e-9 and b <= a) or (a <= tol and b < a - _LOOK_TOL)]
+               if a < -opts.tol.entry_tol or (a < -1e-9 and b <= a) or (a <= tol and b < a - opts.tol.look_tol)]
     end_now = any(g.kind == "end" for g in crossed)
     if end_now and phase.end.kind == "take_off":
         # A toe that is released at once (its normal force is already <= 0) cannot slip.
         crossed = [g for g in crossed if g.name != f"slip:{phase.end.target}"]
     if crossed:
         hit = min(crossed, key=lambda g: _PRIORITY[g.kind])
-        if hit.kind == "end" and phase.end.kind == "touch_down" and g0[0] < -_ENTRY_TOL:
+        if hit.kind == "end" and phase.end.kind == "touch_down" and g0[0] < -opts.tol.entry_tol:
             raise StateError(f"{bm.name}: {phase.end.target} starts {g0[0]:.3e} m below the ground")
         return hit, t0, x0, _segment(bm, ode, step, [t0], [x0])
     sol = solve_ivp(
@@ -432,8 +331,8 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
                 rate = (fz - fz_before) / dt
             else:
                 rate = 0.0
-            unloads_now = rate < 0 and fz / -rate <= _TAKE_OFF_TIME_TOL
-            if abs(fz) <= _TAKE_OFF_FORCE_TOL or unloads_now:
+            unloads_now = rate < 0 and fz / -rate <= opts.tol.take_off_time
+            if abs(fz) <= opts.tol.take_off_force or unloads_now:
                 hit = next(g for g in ode.guards if g.kind == "end")
     else:
         t_end = float(sol.t[-1])
@@ -443,12 +342,6 @@ def _integrate_mode(bm, ode: _PhaseODE, phase: Phase, step: int, opts: SimOption
     xs = [sol.sol(tt) for tt in ts[:-1]] + [x_end]
     xs[0] = x0
     return hit, t_end, x_end, _segment(bm, ode, step, ts, xs)
-
-
-_TAKE_OFF_FORCE_TOL = 1e-6  # N: a slip of the unloading toe with |f_z| below this is its take-off
-_TAKE_OFF_TIME_TOL = 1e-3  # s: ... and so is one whose f_z, at its current rate, reaches zero this soon
-_LOOK_TOL = 1e-14  # guard units: a look-ahead change below this is roundoff, not a direction
-_ENTRY_TOL = 1e-6  # guard units (m, N, rad): how far below zero a guard may start and still recover
 
 
 def _sample_times(t0: float, t1: float, dt: float) -> list[float]:
@@ -468,38 +361,12 @@ def _segment(bm: BipedModel, ode: _PhaseODE, step: int, ts, xs) -> Segment:
         vs.append(x[n: 2 * n])
         taus.append(tau)
         fs.append(acc.forces)
-    P = (lambda a: _to_physical(bm, step, np.asarray(a)))
+    P = (lambda a: physical_array(bm, step, np.asarray(a)))
     return Segment(
         step=step, phase=ode.phase.name,
-        contacts=tuple(_physical(bm, step, c) for c in cset.contacts),
-        locked=tuple(_physical(bm, step, j) for j in cset.locked),
-        rows=tuple(_physical_row(step, r) for r in row_names(cset)),
+        contacts=tuple(physical_name(step, c) for c in cset.contacts),
+        locked=tuple(physical_name(step, j) for j in cset.locked),
+        rows=tuple(physical_row(step, r) for r in row_names(cset)),
         t=np.asarray(ts, dtype=float), q=P(np.vstack(qs)), v=P(np.vstack(vs)), tau=P(np.vstack(taus)),
         forces=np.vstack(fs) if cset.rows else np.zeros((len(ts), 0)),
     )
-
-
-def _apply_event(bm: BipedModel, data, k: int, step: int, t: float, q, v, anchors, impulse_tol: float):
-    """The map of the event that ends phase k; returns (q, v+, record, anchors of the next set)."""
-    mech = bm.mechanism
-    phase = mech.phases[k]
-    ev = phase.end
-    nxt = mech.next_constraints(k)
-    after = mech.phases[k + 1].name if k + 1 < len(mech.phases) else mech.phases[0].name
-    res = event_map(bm, data, k, q, v, impulse_tol=impulse_tol)
-    if res is None:
-        v_plus, impulse, rows, loss = v.copy(), np.zeros(0), (), 0.0
-    else:
-        v_plus, impulse, rows, loss = res.v_plus, res.impulse, res.rows, res.energy_loss
-    new_anchors = {kk: val for kk, val in anchors.items() if kk in nxt.contacts or kk in nxt.locked}
-    fresh = anchors_of(bm, data, q, nxt)
-    for kk, val in fresh.items():
-        new_anchors.setdefault(kk, val)
-    P = (lambda a: _to_physical(bm, step, np.asarray(a)))
-    rec = EventRecord(
-        step=step, t=t, kind=ev.kind, target=_physical(bm, step, ev.target), phase_before=phase.name,
-        phase_after=after, v_minus=P(v), v_plus=P(v_plus), impulse=np.asarray(impulse),
-        rows=tuple(_physical_row(step, r) for r in rows),
-        energy_loss=float(loss),
-    )
-    return q.copy(), v_plus, rec, new_anchors

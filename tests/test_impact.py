@@ -14,6 +14,7 @@ from states import (
     touch_down_state,
 )
 
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.constraints import jacobian_at
 from biped.dynamics.impact import ImpactError, impact_map, lock_map, release_pulled_toes, touch_down_map
 from biped.dynamics.phase import row_names
@@ -359,7 +360,7 @@ def test_push_response_is_the_held_push_per_newton_second_by_an_independent_deri
         assert plant.failed is None
         assert ev.impulse[i: i + 2] == pytest.approx(0.3 * r.held, abs=1e-12)
     pull = -0.3 if r.held[1] > 0 else 0.3  # the sign whose held impulse would pull the toe
-    released = Plant(bm, q, v, PlantOptions(hop_tol=0.0))  # every release a hop: none held back as negligible
+    released = Plant(bm, q, v, PlantOptions(tol=Tolerances(hop_tol=0.0)))  # every release a hop: none held back as negligible
     released.push(pull)
     assert (released.failed is None) == (pull * r.free_vz >= 0.0)
     if released.failed is not None:

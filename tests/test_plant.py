@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 from states import model, single_support_state
 
+from biped.dynamics.hybrid import Tolerances
 from biped.control.formats.gait import read_gait
 from biped.dynamics.constraints import jacobian_at
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model, scaled_params
@@ -234,10 +235,10 @@ def test_a_negligible_hop_keeps_the_toe_on_the_ground_with_its_small_pull():
     evs = plant.advance(np.zeros(bm.nv), 1e-4)
     assert plant.failed is None and evs[0].kind == "joint_stop" and "hop" not in [e.kind for e in evs]
     lz = dict(zip(evs[0].rows, evs[0].impulse))["toe_right.z"]
-    assert -1e-3 < lz < -plant.opts.impulse_tol
+    assert -1e-3 < lz < -plant.opts.tol.impulse_tol
     assert plant.measure().contacts == frozenset({"toe_right"})
 
-    hopping = Plant(bm, q, v, PlantOptions(hop_tol=0.0), start_phase=2)
+    hopping = Plant(bm, q, v, PlantOptions(tol=Tolerances(hop_tol=0.0)), start_phase=2)
     evs = hopping.advance(np.zeros(bm.nv), 1e-5)
     assert [e.kind for e in evs][:2] == ["joint_stop", "hop"] and evs[1].target == "toe_right"
     assert hopping.failed is None and hopping.measure().contacts == frozenset()
@@ -286,7 +287,7 @@ def test_a_stance_spring_strike_is_a_hop_that_flies_and_lands():
 def test_a_bad_hop_tolerance_is_a_clear_error(bad):
     bm, q, v = _hop_strike()
     with pytest.raises(ValueError, match="hop_tol"):
-        Plant(bm, q, v, PlantOptions(hop_tol=bad), start_phase=2)
+        Plant(bm, q, v, PlantOptions(tol=Tolerances(hop_tol=bad)), start_phase=2)
 
 
 def test_a_toe_whose_force_reaches_zero_inside_a_phase_lets_go_and_rises():
@@ -351,8 +352,8 @@ def test_a_swing_knee_that_starts_at_rest_just_off_its_stop_is_held_there():
     assert plant.phase.name == "single_support_kneed" and "knee_left" in plant.measure().latched
     assert plant.q[bm.idx("knee_left")] == 2.5e-8  # held where it rests
 
-    strict = Plant(bm, q, v, PlantOptions(rest_tol=1e-9), start_phase=2)
+    strict = Plant(bm, q, v, PlantOptions(tol=Tolerances(rest_tol=1e-9)), start_phase=2)
     strict.advance(extend, 1e-3)
     assert "knee_lock" in [e.kind for e in strict.events] and strict.phase.name != "single_support_kneed"
     with pytest.raises(ValueError, match="rest_tol"):
-        Plant(bm, q, v, PlantOptions(rest_tol=-1.0), start_phase=2)
+        Plant(bm, q, v, PlantOptions(tol=Tolerances(rest_tol=-1.0)), start_phase=2)

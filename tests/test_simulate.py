@@ -8,6 +8,9 @@
 
 from __future__ import annotations
 
+from biped.dynamics.hybrid import Tolerances
+from biped.control.formats.sim_record import sim_record, write_sim_record
+
 import dataclasses
 import json
 from functools import lru_cache
@@ -217,7 +220,7 @@ def test_unloading_with_tangential_force_is_a_slip_not_a_take_off():
 
 def test_json_round_trip(tmp_path):
     res, (bm, *_rest) = take_off_run(1)
-    d = res.to_dict()
+    d = sim_record(res)
     assert d["schema"] == "biped-sim/1" and d["mechanism"] == "kneed"
     assert d["joints"] == list(bm.joint_names) and d["motors"] == list(bm.motors)
     assert d["steps_completed"] == 1 and d["fell"] is False and d["flags"] == []
@@ -228,7 +231,7 @@ def test_json_round_trip(tmp_path):
     assert np.asarray(s0["forces"]).shape == res.segments[0].forces.shape
     text = json.dumps(d)
     assert json.loads(text) == d
-    path = res.write_json(tmp_path / "out" / "run.json")
+    path = write_sim_record(res, tmp_path / "out" / "run.json")
     back = json.loads(path.read_text())
     assert back == d
     np.testing.assert_array_equal(np.asarray(back["segments"][0]["forces"]), res.segments[0].forces)
@@ -397,7 +400,7 @@ def test_stance_shin_reaching_its_stop_strikes_then_releases_under_load():
     assert "pulling ground impulse" in strict.flags[0].message and strict.segments[-1].t[-1] == strict.t_end > 0
     # ... the strike and release mechanics, with that check off:
     res = simulate(bm, q0, v0, zero_torque_budgeted(), steps=1, start_phase=k,
-                   options=SimOptions(sample_dt=1e-4, impulse_tol=np.inf))
+                   options=SimOptions(sample_dt=1e-4, tol=Tolerances(impulse_tol=np.inf)))
     kinds = [(e.kind, e.target) for e in res.events]
     assert kinds[:2] == [("stop_strike", "shin_left"), ("stop_release", "shin_left")]
     strike, release = res.events[0], res.events[1]
@@ -495,13 +498,13 @@ def test_committed_springy_gaits_replay_their_step_through_the_rear_stop_strike_
         assert [e.kind for e in ev] == [p.end.kind for p in bm.mechanism.phases]
         strike = ev[-1]
         assert (strike.kind, strike.target) == ("joint_stop", "shin_left") and "toe_left.z" not in strike.rows
-        assert strike.impulse[strike.rows.index("toe_right.z")] >= -SimOptions().impulse_tol
+        assert strike.impulse[strike.rows.index("toe_right.z")] >= -Tolerances().impulse_tol
         assert abs(strike.t - gait.period) < 3e-3  # springy_shin drifts most (tests/test_cli.py)
 
 
 def test_held_toe_impulse_tolerance_of_the_simulator():
     """A touch-down whose held toe would need a pulling impulse is a flagged failure, not a
-    silent state; the simulator counts a pull down to ``SimOptions.impulse_tol`` N s as zero (the
+    silent state; the simulator counts a pull down to ``Tolerances.impulse_tol`` N s as zero (the
     held toe behind a springy leg gets zero by design, its sign set by the integration), and only
     that much: this kneed touch-down pulls about 0.1-1 N s, beyond the default 1e-4 N s."""
     bm = model("kneed")
@@ -515,8 +518,8 @@ def test_held_toe_impulse_tolerance_of_the_simulator():
     strict = simulate(bm, q, v, start_phase=k, steps=1)
     assert strict.fell and strict.flags[0].name == "impact:touch_down" and "pulling" in strict.flags[0].message
     assert strict.events == []
-    loose = simulate(bm, q, v, start_phase=k, steps=1, options=SimOptions(impulse_tol=1.0))
+    loose = simulate(bm, q, v, start_phase=k, steps=1, options=SimOptions(tol=Tolerances(impulse_tol=1.0)))
     td = loose.events[0]
     assert td.kind == "touch_down" and td.t == pytest.approx(dt, abs=5e-4)
     lz = td.impulse[list(td.rows).index("toe_left.z")]
-    assert -1.0 < lz < -SimOptions().impulse_tol
+    assert -1.0 < lz < -Tolerances().impulse_tol

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from biped.dynamics.hybrid import Tolerances
 from biped.control.optimize.initial_guess import kinematic_guess
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
@@ -445,7 +446,7 @@ def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, mar
     # the touch-down's margin; inside the simulator's tolerance, so a replay accepts them
     strikes = [i for i in rows if i not in td]
     assert all(nlp.cl[i] == -OPTS.strike_pull_tol for i in strikes)
-    assert 0 < OPTS.strike_pull_tol < SimOptions().impulse_tol
+    assert 0 < OPTS.strike_pull_tol < Tolerances().impulse_tol
     strict = GaitNLP(bm, dataclasses.replace(OPTS, strike_pull_tol=0.0))
     assert all(strict.cl[i] == 0.0 for i in strikes)
     assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3

@@ -6,6 +6,8 @@ outside; the browser test renders with the local headless Chromium (skipped with
 
 from __future__ import annotations
 
+from biped.control.formats.sim_record import sim_record, write_sim_record
+
 import argparse
 import base64
 import copy
@@ -42,7 +44,7 @@ def sim(bm):
 @pytest.fixture(scope="module")
 def record(sim, tmp_path_factory):
     """A real run record (biped-sim/1) of that step."""
-    return sim.write_json(tmp_path_factory.mktemp("run") / "run.json")
+    return write_sim_record(sim, tmp_path_factory.mktemp("run") / "run.json")
 
 
 @pytest.fixture(scope="module")

@@ -114,7 +114,9 @@ def _cmd_simulate(args) -> int:
     t_wall = time.perf_counter()
     res = simulate(bm, q0, v0, controller, steps=args.steps, options=opts, progress=lambda s: print("  " + s, flush=True))
     t_wall = time.perf_counter() - t_wall
-    out = res.write_json(args.out)
+    from biped.control.formats.sim_record import write_sim_record
+
+    out = write_sim_record(res, args.out)
     st = res.stacked()
     ix = bm.idx("base_x")
     stride = float(st["q"][-1, ix] - st["q"][0, ix])

@@ -276,10 +276,10 @@ def read_gait(path: str | Path) -> Gait:
 
 
 def write_gait(gait: Gait, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(gait.to_dict()))
-    return path
+    """Write the gait file (strict JSON, atomically: :func:`biped.control.formats.jsonio.write_json`)."""
+    from biped.control.formats.jsonio import write_json
+
+    return write_json(path, gait.to_dict())
 
 
 # ---- figures recomputed from the samples ----------------------------------------------------

@@ -121,7 +121,7 @@ class TranscriptionOptions:
     # N s, a toe held through a knee or spring stop strike may be pulled down to -this. Behind a
     # free spring only its own 0.1 kg lower shin's transverse jerk loads it (~1e-4 N s per m/s of
     # strike rate, of either sign with the geometry), and a pull that small is a hop of that lower
-    # shin the rigid-contact model neglects (SimOptions.impulse_tol, 1e-4 N s: the replay's limit).
+    # shin the rigid-contact model neglects (Tolerances.impulse_tol, 1e-4 N s: the replay's limit).
     # Held strictly >= 0 (0 here) the row vanishes with the strike rate where the optimizer
     # prefers the other sign, a degenerate pair on which IPOPT stalls (README, "Gait optimization").
     strike_pull_tol: float = 5e-5

@@ -33,10 +33,18 @@ from biped.control.track.mass_schedule import tracking_references
 from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
 from biped.robots.params import RobotParams, load_params
 
 SCHEMA = "biped-track/1"
+
+
+def event_record(e) -> dict:
+    """A plant event (:class:`biped.dynamics.hybrid.Event`) as the run record keeps it (physical names)."""
+    return {"t": e.t, "step": e.step, "kind": e.kind, "target": e.target, "phase_before": e.phase_before,
+            "phase_after": e.phase_after, "impulse": [float(x) for x in e.impulse], "rows": list(e.rows),
+            "energy_loss": float(e.energy_loss)}
 
 
 @dataclass(frozen=True)
@@ -132,7 +140,8 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
     partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
     plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
-                                            release_pulling_toe=opts.release_pulling_toe, hop_tol=opts.hop_tol),
+                                            release_pulling_toe=opts.release_pulling_toe,
+                                            tol=Tolerances(hop_tol=opts.hop_tol)),
                   start_phase=k0, t0=t0)
     rng = np.random.default_rng(dist.seed)
     sig_q = dist.noise
@@ -285,14 +294,14 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
                     "gains": asdict(opts.gains), "gait_tracking_gains": tracking_gains(gait)},
         "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
         "summary": summary,
-        "events": [asdict(e) for e in plant.events],
+        "events": [event_record(e) for e in plant.events],
         "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.transitions],
         "ticks": ticks,
     }
 
 
 def write_record(record: dict, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(record))
-    return path
+    """Write a run record (strict JSON, atomically)."""
+    from biped.control.formats.jsonio import write_json
+
+    return write_json(path, record)
