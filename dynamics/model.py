@@ -8,14 +8,14 @@ Units: q in m (base, shins) and rad (hips, knees); v in m/s and rad/s; tau in N 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.contact import FrictionCone
-from biped.robots.generate import MECHANISMS, SPRINGY, urdf_string
+from biped.robots.generate import BASE_RANGE, BASE_VELOCITY, MECHANISMS, SIDES, SPRINGY, urdf_string
 from biped.robots.mechanisms import Mechanism, load_mechanism, swap_name
 from biped.robots.params import RobotParams, load_params
 
@@ -48,13 +48,18 @@ class BipedModel:
     mechanism: Mechanism
     params: RobotParams
     model: pin.Model
-    urdf: str
     joint_names: tuple[str, ...]
     springs: tuple[Spring, ...]
     motors: tuple[str, ...]
     toe_frame: dict[str, int] = field(default_factory=dict)
 
     # ---- sizes and lookups -------------------------------------------------------------
+    @cached_property
+    def urdf(self) -> str:
+        """The URDF text of this robot (an export, :func:`biped.robots.generate.urdf_string`; the
+        model itself is built in memory from the parameters)."""
+        return urdf_string(self.params, self.name)
+
     @property
     def name(self) -> str:
         return self.mechanism.name
@@ -165,18 +170,90 @@ class BipedModel:
         return data.oMf[fid].translation[[0, 2]].copy()
 
 
-def load_model(mechanism: str, params: RobotParams | str | Path | None = None) -> BipedModel:
-    """Build the Pinocchio model of ``mechanism`` from a parameter set (default: TARMER).
+def _inertia(mass: float, com: tuple[float, float, float], diag: tuple[float, float, float]) -> pin.Inertia:
+    """kg, CoM (m) in the link frame, principal moments (kg m^2) about the CoM, axes of the link frame."""
+    return pin.Inertia(float(mass), np.array(com, dtype=float), np.diag(np.array(diag, dtype=float)))
 
-    The URDF is generated from the parameters (it equals the committed ``robots/urdf`` file for
-    the default set); springs, gravity and limits come from the same parameters.
+
+def build_pin_model(params: RobotParams, mechanism: str) -> pin.Model:
+    """The Pinocchio model of ``mechanism`` built in memory from the parameters.
+
+    The same kinematic tree, inertias, limits and frames as the URDF export
+    (:func:`biped.robots.generate.urdf_string`) parsed by Pinocchio, operation for operation, so the
+    two models are equal bit for bit (``tests/test_model.py`` checks M, h and the toes' positions);
+    no URDF text is generated or parsed."""
+    p = params
+    m = pin.Model()
+    m.name = f"{p.name}_{mechanism}"
+    eye = pin.SE3.Identity()
+
+    def one(x: float) -> np.ndarray:
+        return np.array([float(x)])
+
+    def joint(parent: int, model, xyz, name: str, lower: float, upper: float, effort: float, velocity: float,
+              damping: float = 0.0) -> int:
+        placement = pin.SE3(np.eye(3), np.array(xyz, dtype=float))
+        return m.addJoint(parent, model, placement, name, one(-effort), one(effort), one(-velocity), one(velocity),
+                          one(lower), one(upper), one(-0.0), one(0.0), one(damping))
+
+    def body(jid: int, name: str, inertia: pin.Inertia | None, parent_frame: int) -> int:
+        if inertia is not None:
+            m.appendBodyToJoint(jid, inertia, eye)
+        return m.addBodyFrame(name, jid, eye, parent_frame)
+
+    f_world = m.addFrame(pin.Frame("world", 0, 0, eye, pin.FrameType.BODY))
+    jx = joint(0, pin.JointModelPX(), (0, 0, 0), "base_x", -BASE_RANGE, BASE_RANGE, 0.0, BASE_VELOCITY)
+    f_bx = body(jx, "base_x_link", None, m.addJointFrame(jx, f_world))
+    jz = joint(jx, pin.JointModelPZ(), (0, 0, 0), "base_z", -BASE_RANGE, BASE_RANGE, 0.0, BASE_VELOCITY)
+    f_torso = body(jz, "torso", _inertia(p.torso.mass, (0, 0, 0), (p.torso.inertia,) * 3), m.addJointFrame(jz, f_bx))
+    th, sh, sp = p.thigh, p.shin, p.springy_shin
+    effort, velocity = p.motors.torque_limit, p.motors.velocity_limit
+    for side in SIDES:
+        y = p.visual.hip_half_width if side == "left" else -p.visual.hip_half_width
+        jh = joint(jz, pin.JointModelRevoluteUnaligned(np.array([0.0, -1.0, 0.0])), (0, y, 0), f"hip_{side}",
+                   p.limits.hip_min, p.limits.hip_max, effort, velocity)
+        f_th = body(jh, f"thigh_{side}", _inertia(th.mass, (0, 0, -th.com), (th.inertia, th.inertia, th.inertia_axial)),
+                    m.addJointFrame(jh, f_torso))
+        jk = joint(jh, pin.JointModelRY(), (0, 0, -th.length), f"knee_{side}", p.limits.knee_min, p.limits.knee_max,
+                   effort, velocity)
+        f_knee = m.addJointFrame(jk, f_th)
+        if mechanism in SPRINGY:
+            f_up = body(jk, f"lower_leg_{side}", _inertia(sp.upper_mass, (0, 0, -sp.upper_com),
+                                                        (sp.upper_inertia, sp.upper_inertia, sp.inertia_axial)), f_knee)
+            js = joint(jk, pin.JointModelPZ(), (0, 0, -sh.length), f"shin_{side}", 0.0, sp.stroke, 0.0, BASE_VELOCITY,
+                       sp.damping)
+            f_parent = body(js, f"foot_slider_{side}", _inertia(sp.lower_mass, (0, 0, sp.lower_com),
+                                                               (sp.lower_inertia, sp.lower_inertia, sp.inertia_axial)),
+                            m.addJointFrame(js, f_up))
+            toe_joint, offset = js, 0.0
+        else:
+            f_parent = body(jk, f"lower_leg_{side}", _inertia(sh.mass, (0, 0, -sh.com),
+                                                            (sh.inertia, sh.inertia, sh.inertia_axial)), f_knee)
+            toe_joint, offset = jk, -sh.length
+        at_toe = pin.SE3(np.eye(3), np.array([0.0, 0.0, offset]))
+        f_fixed = m.addFrame(pin.Frame(f"toe_joint_{side}", toe_joint, f_parent, at_toe, pin.FrameType.FIXED_JOINT))
+        m.addFrame(pin.Frame(f"toe_{side}", toe_joint, f_fixed, at_toe, pin.FrameType.BODY))
+    return m
+
+
+def load_model(mechanism: str, params: RobotParams | str | Path | None = None) -> BipedModel:
+    """The robot model of ``mechanism`` for a parameter set (default: TARMER), built in memory.
+
+    Springs, gravity and limits come from the same parameters. Models are cached per
+    (mechanism, parameters): loading the same robot again returns the same model, so a walk
+    that needs a variant (:func:`biped.robots.variants.variant`) several times builds it once.
+    A model holds no simulation state (create a ``pin.Data`` per user).
     """
     if mechanism not in MECHANISMS:
         raise ValueError(f"unknown mechanism {mechanism!r}; choose one of {', '.join(MECHANISMS)}")
     if not isinstance(params, RobotParams):
         params = load_params(params)
-    urdf = urdf_string(params, mechanism)
-    model = pin.buildModelFromXML(urdf)
+    return _model(mechanism, params)
+
+
+@lru_cache(maxsize=128)
+def _model(mechanism: str, params: RobotParams) -> BipedModel:
+    model = build_pin_model(params, mechanism)
     model.gravity.linear = np.array([0.0, 0.0, -params.environment.gravity])
     names = tuple(model.names[j] for j in range(1, model.njoints))
     for j in range(1, model.njoints):
@@ -187,17 +264,23 @@ def load_model(mechanism: str, params: RobotParams | str | Path | None = None) -
     springs: list[Spring] = []
     if mechanism in SPRINGY:
         sp = params.springy_shin
-        for side in ("left", "right"):
+        for side in SIDES:
             jn = f"shin_{side}"
             springs.append(Spring(jn, names.index(jn), sp.stiffness, 0.0, sp.damping))
     motors = tuple(n for n in names if n.startswith(("hip_", "knee_")))
     toe_frame = {}
     for toe in TOES:
         if not model.existFrame(toe):
-            raise ValueError(f"{mechanism}: URDF has no frame {toe}")
+            raise ValueError(f"{mechanism}: the model has no frame {toe}")
         toe_frame[toe] = model.getFrameId(toe)
     mech = load_mechanism(mechanism, joint_names=names, toes=TOES)
-    return BipedModel(
-        mechanism=mech, params=params, model=model, urdf=urdf, joint_names=names,
-        springs=tuple(springs), motors=motors, toe_frame=toe_frame,
-    )
+    return BipedModel(mechanism=mech, params=params, model=model, joint_names=names, springs=tuple(springs),
+                      motors=motors, toe_frame=toe_frame)
+
+
+def mass_scaled_models(bm: BipedModel, scales) -> list[BipedModel]:
+    """The robot of ``bm`` with every link's mass and inertia x each of ``scales`` (``bm`` itself for
+    1): :func:`biped.robots.variants.variant` per scale, built (once) by :func:`load_model`."""
+    from biped.robots.variants import variant
+
+    return [bm if s == 1.0 else load_model(bm.name, variant(bm.params, mass_scale=s)) for s in scales]

@@ -43,7 +43,8 @@ from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
 from biped.robots.mechanisms import Phase, swap_name
-from biped.robots.params import RobotParams, load_params, params_from_dict
+from biped.robots.params import RobotParams, load_params
+from biped.robots.variants import variant
 
 _PRIORITY = {"flag": 0, "stop": 1, "release": 1, "land": 1, "end": 2}
 # the records of the hybrid core, under the names the plant's users know
@@ -82,28 +83,10 @@ class PlantOptions:
     tol: Tolerances = field(default_factory=Tolerances)
 
 
-def scaled_params(params: RobotParams, mass_scale: float) -> RobotParams:
-    """The same robot with every body's mass and rotational inertia times ``mass_scale`` (uniform density change).
-
-    Lengths, CoM positions, springs, motors and the environment are unchanged. Built through
-    :func:`biped.robots.params.params_from_dict`, so the result is validated like a parameter file.
-    """
-    if not (math.isfinite(mass_scale) and mass_scale > 0.0):
-        raise ValueError(f"mass scale must be a positive number, got {mass_scale}")
-    raw = params.as_dict()
-    for section in ("torso", "thigh", "shin"):
-        for key in ("mass", "inertia", "inertia_axial"):
-            if key in raw[section]:
-                raw[section][key] *= mass_scale
-    for key in ("upper_mass", "upper_inertia", "lower_mass", "lower_inertia", "inertia_axial"):
-        raw["springy_shin"][key] *= mass_scale
-    return params_from_dict(raw, source=f"{params.source} (masses x {mass_scale:g})")
-
-
 def plant_model(mechanism: str, params: RobotParams | None = None, mass_scale: float = 1.0) -> BipedModel:
     """The plant's model: the mechanism built from ``params`` (default TARMER) with link masses x ``mass_scale``."""
     params = params if params is not None else load_params()
-    return load_model(mechanism, params if mass_scale == 1.0 else scaled_params(params, mass_scale))
+    return load_model(mechanism, variant(params, mass_scale=mass_scale))
 
 
 class Plant:

@@ -38,6 +38,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from biped.robots.variants import variant
+
 DEFAULT_SPEED = 0.6  # m/s, the seed speed of a study without a seed gait
 ROW_FIELDS = ("point", "stiffness", "speed", "status", "reason", "cot", "error", "stride", "period",
               "peak_torque", "wall_time", "worker", "start", "iterations", "resim_position", "resim_velocity")
@@ -111,13 +113,6 @@ def make_grid(mechanism: str, has_springs: bool, stiffness: str | None, speed: s
     else:
         ks = (None,)
     return Grid(ks, parse_range(speed, "speed"))
-
-
-def with_stiffness(params, stiffness: float | None):
-    """The same robot parameters with the springy shin's stiffness k (N/m); None: unchanged."""
-    if stiffness is None:
-        return params
-    return dataclasses.replace(params, springy_shin=dataclasses.replace(params.springy_shin, stiffness=float(stiffness)))
 
 
 # ---- ordering and warm-start choice ---------------------------------------------------------
@@ -418,7 +413,7 @@ def run_study(spec: StudySpec, out_dir: str | Path, executor: Executor, task: Ca
                 src, warm = spec.seed_source, spec.seed_gait
             else:
                 src, warm = "cold", None
-            params = with_stiffness(spec.params, p.stiffness).as_dict()
+            params = variant(spec.params, stiffness=p.stiffness).as_dict()
             fut = executor.submit(task, spec.mechanism, params, p.speed, warm, dict(spec.options),
                                   str(store.checkpoint_dir(p)))
             running[fut] = (p, src)
@@ -489,4 +484,4 @@ def run_on_dask(spec: StudySpec, out_dir: str | Path, scheduler: str | None = No
 
 __all__ = ["Grid", "Point", "ResultStore", "StudySpec", "choose_start", "make_grid", "ordered", "parent",
            "parse_range", "run_on_dask", "run_study", "seed_box", "seed_location", "solve_point", "wave",
-           "with_stiffness"]
+           ]

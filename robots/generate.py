@@ -34,8 +34,8 @@ SPRINGY = frozenset({"springy_shin", "semi_telescopic"})
 SIDES = ("left", "right")
 URDF_DIR = Path(__file__).with_name("urdf")
 
-_BASE_RANGE = 100.0  # m, prismatic base joint range (URDF needs one; effectively unbounded)
-_BASE_VELOCITY = 100.0  # m/s
+BASE_RANGE = 100.0  # m, prismatic base joint range (URDF needs one; effectively unbounded)
+BASE_VELOCITY = 100.0  # m/s
 
 
 def _fmt(x: float) -> str:
@@ -108,14 +108,14 @@ def urdf_string(params: RobotParams, mechanism: str) -> str:
     b.link("base_x_link")
     b.joint(
         "base_x", "prismatic", "world", "base_x_link", axis=(1, 0, 0),
-        limit=(-_BASE_RANGE, _BASE_RANGE, 0.0, _BASE_VELOCITY),
+        limit=(-BASE_RANGE, BASE_RANGE, 0.0, BASE_VELOCITY),
     )
     torso = b.link("torso", p.torso.mass, inertia=(p.torso.inertia,) * 3)
     b.visual(torso, "sphere", material="dark", radius=vis.torso_radius)
     b.visual(torso, "box", material="dark", size=_vec(2 * vis.torso_radius, 2 * vis.hip_half_width, vis.torso_radius))
     b.joint(
         "base_z", "prismatic", "base_x_link", "torso", axis=(0, 0, 1),
-        limit=(-_BASE_RANGE, _BASE_RANGE, 0.0, _BASE_VELOCITY),
+        limit=(-BASE_RANGE, BASE_RANGE, 0.0, BASE_VELOCITY),
     )
     motor = (p.motors.torque_limit, p.motors.velocity_limit)
     th, sh, sp = p.thigh, p.shin, p.springy_shin
@@ -143,7 +143,7 @@ def urdf_string(params: RobotParams, mechanism: str) -> str:
                      length=2 * sp.stroke)
             b.joint(
                 f"shin_{side}", "prismatic", f"lower_leg_{side}", f"foot_slider_{side}", origin=(0, 0, -sh.length),
-                axis=(0, 0, 1), limit=(0.0, sp.stroke, 0.0, _BASE_VELOCITY), damping=sp.damping,
+                axis=(0, 0, 1), limit=(0.0, sp.stroke, 0.0, BASE_VELOCITY), damping=sp.damping,
             )
             toe_parent, toe_offset = f"foot_slider_{side}", 0.0
         else:

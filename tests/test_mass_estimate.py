@@ -12,7 +12,7 @@ from states import all_phases, generic_torque, model, phase_id, phase_state
 from biped.control.track.mass_estimate import MassScaleEstimator
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
-from biped.dynamics.plant import scaled_params
+from biped.robots.variants import variant
 from biped.robots.params import load_params
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -40,7 +40,7 @@ def test_the_estimate_is_the_scale_of_the_robot_whose_accelerations_it_sees(item
     m, k = item
     bm, cset, q, v = phase_state(m, k)
     tau = generic_torque(bm, bm.mechanism.phases[k])
-    heavy = load_model(m, scaled_params(load_params(), scale))
+    heavy = load_model(m, variant(load_params(), mass_scale=scale))
     qdd = forward_dynamics(heavy, heavy.create_data(), q, v, tau, cset).qdd
     nominal = forward_dynamics(bm, bm.create_data(), q, v, tau, cset).qdd
     assert np.max(np.abs(qdd - nominal)) > 1e-3  # the scale shows in the motion
@@ -55,7 +55,7 @@ def test_the_estimate_is_the_scale_of_the_robot_whose_accelerations_it_sees(item
 def test_the_estimate_waits_for_a_tenth_of_its_time_constant_ignores_a_changed_key_and_is_clipped():
     bm, cset, q, v = phase_state("kneed", 0)
     tau = generic_torque(bm, bm.mechanism.phases[0])
-    light = load_model("kneed", scaled_params(load_params(), 0.3))  # beyond the clip at 0.5
+    light = load_model("kneed", variant(load_params(), mass_scale=0.3))  # beyond the clip at 0.5
     qdd = forward_dynamics(light, light.create_data(), q, v, tau, cset).qdd
     M, h, J, free = _regressor(bm, cset, q, v)
     spring = bm.spring_force(q, v)

@@ -371,3 +371,43 @@ def test_schedule_errors_name_the_field(mech, mutate, fragments):
     assert f"test:{mech}" in msg
     for frag in fragments:
         assert frag in msg, f"{frag!r} not in {msg!r}"
+
+
+def test_the_in_memory_model_equals_the_parsed_urdf_bit_for_bit():
+    """The model built from the parameters (no URDF text) is the URDF export parsed by Pinocchio:
+    the same inertias, placements, limits and frames, and M, h and toe positions equal to the bit
+    at random states, for every mechanism."""
+    from biped.dynamics.model import build_pin_model
+    from biped.robots.generate import MECHANISMS, urdf_string
+    from biped.robots.params import load_params
+
+    params = load_params()
+    rng = np.random.default_rng(7)
+    for mech in MECHANISMS:
+        built, parsed = build_pin_model(params, mech), pin.buildModelFromXML(urdf_string(params, mech))
+        assert [f.name for f in built.frames] == [f.name for f in parsed.frames]
+        for attr in ("lowerPositionLimit", "upperPositionLimit", "velocityLimit", "effortLimit", "damping"):
+            assert np.array_equal(getattr(built, attr), getattr(parsed, attr)), attr
+        for a, b in zip(built.inertias, parsed.inertias):
+            assert a.mass == b.mass and np.array_equal(a.lever, b.lever) and np.array_equal(a.inertia, b.inertia)
+        d1, d2 = built.createData(), parsed.createData()
+        for _ in range(10):
+            q, v = rng.normal(size=built.nq), rng.normal(size=built.nv)
+            assert np.array_equal(pin.crba(built, d1, q), pin.crba(parsed, d2, q))
+            assert np.array_equal(pin.nonLinearEffects(built, d1, q, v), pin.nonLinearEffects(parsed, d2, q, v))
+            pin.framesForwardKinematics(built, d1, q)
+            pin.framesForwardKinematics(parsed, d2, q)
+            for toe in ("toe_left", "toe_right"):
+                assert np.array_equal(d1.oMf[built.getFrameId(toe)].translation, d2.oMf[parsed.getFrameId(toe)].translation)
+
+
+def test_a_robot_is_built_once_per_parameter_set():
+    from biped.dynamics.model import load_model
+    from biped.robots.params import load_params
+    from biped.robots.variants import variant
+
+    p = load_params()
+    assert load_model("kneed", p) is load_model("kneed", p)
+    heavy = variant(p, mass_scale=1.1)
+    assert load_model("kneed", heavy) is load_model("kneed", variant(p, mass_scale=1.1))
+    assert load_model("kneed", heavy).total_mass == pytest.approx(1.1 * load_model("kneed", p).total_mass)

@@ -14,7 +14,8 @@ from states import model, single_support_state
 from biped.dynamics.hybrid import Tolerances
 from biped.control.formats.gait import read_gait
 from biped.dynamics.constraints import jacobian_at
-from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model, scaled_params
+from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
+from biped.robots.variants import variant
 from biped.dynamics.replay import simulate
 from biped.robots.params import load_params
 
@@ -164,9 +165,9 @@ def test_mass_scale_scales_every_body():
     p = load_params()
     bm = plant_model("springy_shin", p, 1.1)
     assert bm.total_mass == pytest.approx(1.1 * model("springy_shin").total_mass, rel=1e-12)
-    assert scaled_params(p, 0.9).thigh.inertia == pytest.approx(0.9 * p.thigh.inertia)
+    assert variant(p, mass_scale=0.9).thigh.inertia == pytest.approx(0.9 * p.thigh.inertia)
     with pytest.raises(ValueError, match="positive"):
-        scaled_params(p, -1.0)
+        variant(p, mass_scale=-1.0)
 
 
 def test_a_passive_robot_falls_and_the_plant_reports_it():

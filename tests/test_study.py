@@ -46,13 +46,13 @@ def test_stiffness_is_refused_for_a_mechanism_without_springs_and_defaults_to_th
 
 
 def test_a_grid_stiffness_reaches_the_model_and_nothing_else_changes():
-    from biped.experiments.study import with_stiffness
     from biped.dynamics.model import load_model
+    from biped.robots.variants import variant
 
-    p = with_stiffness(PARAMS, 750.0)
+    p = variant(PARAMS, stiffness=750.0)
     assert [s.stiffness for s in load_model("springy_shin", p).springs] == [750.0, 750.0]
     assert p.springy_shin.stroke == PARAMS.springy_shin.stroke and p.thigh == PARAMS.thigh
-    assert with_stiffness(PARAMS, None) is PARAMS
+    assert variant(PARAMS, stiffness=None) is PARAMS
 
 
 def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):

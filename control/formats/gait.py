@@ -406,17 +406,17 @@ def file_stiffness(gait: Gait) -> float | None:
 
 
 def model_with_stiffness(bm, stiffness: float | None):
-    """The model ``bm`` with its springs' stiffness k (N/m): the robot parameters with that k
-    (:func:`biped.experiments.study.with_stiffness`) rebuilt, ``bm``'s phase schedule kept. ``bm``
-    itself when k is None or already its springs'."""
+    """The model ``bm`` with its springs' stiffness k (N/m): the robot variant with that k
+    (:func:`biped.robots.variants.variant`), ``bm``'s phase schedule kept. ``bm`` itself when k is
+    None or already its springs'."""
     import dataclasses
 
     if stiffness is None or all(s.stiffness == float(stiffness) for s in bm.springs):
         return bm
-    from biped.experiments.study import with_stiffness
     from biped.dynamics.model import load_model
+    from biped.robots.variants import variant
 
-    return dataclasses.replace(load_model(bm.name, with_stiffness(bm.params, stiffness)), mechanism=bm.mechanism)
+    return dataclasses.replace(load_model(bm.name, variant(bm.params, stiffness=stiffness)), mechanism=bm.mechanism)
 
 
 def model_for_gait(bm, gait: Gait):

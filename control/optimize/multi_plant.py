@@ -46,7 +46,7 @@ from typing import Sequence
 import numpy as np
 
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions, largest_violation, worst_rows
-from biped.dynamics.model import BipedModel
+from biped.dynamics.model import BipedModel, mass_scaled_models
 
 
 # what the members share besides the phase times: "motors", every actuated joint in single
@@ -82,12 +82,6 @@ def parse_mass_scales(text: str) -> tuple[float, ...]:
     return check_mass_scales(values)
 
 
-def mass_scaled_models(bm: BipedModel, scales: Sequence[float]) -> list[BipedModel]:
-    """The mechanism of ``bm`` built from its parameters with link masses x each scale (bm itself for 1)."""
-    from biped.dynamics.model import load_model
-    from biped.dynamics.plant import scaled_params
-
-    return [bm if s == 1.0 else load_model(bm.name, scaled_params(bm.params, s)) for s in scales]
 
 
 class MultiPlantNLP:

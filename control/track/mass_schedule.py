@@ -33,7 +33,7 @@ class MassScheduledReference:
         """``bm`` the nominal robot (the file's own gait is its gait), ``gait`` a file with
         ``members``; ``resolution`` (1 / unit of s): blends are cached per 1/resolution of s
         (default 0.0025: at most 80 between x0.9 and x1.1)."""
-        from biped.control.optimize.multi_plant import mass_scaled_models
+        from biped.dynamics.model import mass_scaled_models
 
         members = member_gaits(gait)
         if len(members) < 2:
