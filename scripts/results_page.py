@@ -112,6 +112,80 @@ def image(path: Path, alt: str) -> list[str]:
     return [f"![{alt}]({rel(path)})", ""] if path.is_file() else []
 
 
+MARGINS = ("friction_margin", "impulse_margin", "swing_clearance", "straight_clearance", "spring_margin", "knee_margin",
+           "touchdown_steepness", "touchdown_approach", "approach_impulse", "push_ready", "stiffness_bounds")
+
+
+def make_gaits_lines() -> dict[str, str]:
+    """gait file -> the last scripts/make_gaits.sh command that writes it (continuation lines joined)."""
+    path = ROOT / "scripts" / "make_gaits.sh"
+    if not path.is_file():
+        return {}
+    cmds, cur = [], ""
+    for line in path.read_text().splitlines():
+        if line.lstrip().startswith("#") and not cur:
+            continue
+        cur += line.strip().removesuffix("\\").strip() + " " if line.rstrip().endswith("\\") else line.strip()
+        if not line.rstrip().endswith("\\"):
+            if cur.startswith("biped optimize"):
+                cmds.append(" ".join(cur.split()))
+            cur = ""
+    out = {}
+    for c in cmds:
+        words = c.split()
+        target = words[words.index("--out") + 1] if "--out" in words else f"gaits/{words[words.index('--mechanism') + 1]}.json"
+        out[target] = c
+    return out
+
+
+def gaits() -> list[str]:
+    files = sorted(p for p in (ROOT / "gaits").rglob("*.json"))
+    if not files:
+        return []
+    cmds = make_gaits_lines()
+    lines = ["## The committed gaits", "",
+             "Produced by `biped optimize`; reproduce all with `sh scripts/make_gaits.sh` (one line per file, below). "
+             "Figures from each file (`cot` exact from its 1 kHz samples, `error` the periodicity error); "
+             "the NLP margins and controller gains are the file's own `options` and `tracking_gains` "
+             "(0, off and unset ones left out). `gaits/seeds/` are intermediate gaits, not tracked.", ""]
+    rows = []
+    for p in files:
+        d = json.loads(p.read_text())
+        o = d.get("options", {})
+        margins = "; ".join(f"{k} {fmt(o[k]) if not isinstance(o[k], list) else ':'.join(fmt(x) for x in o[k])}"
+                            for k in MARGINS if o.get(k) not in (None, 0, 0.0, False))
+        gains = "; ".join(f"{k} {fmt(v)}" for k, v in (d.get("tracking_gains") or {}).items())
+        scales = ", ".join(fmt(x) for x in d.get("mass_scales", []))
+        k = ", ".join(sorted({fmt(sp["stiffness"]) for sp in d.get("springs", [])}))
+        rows.append([f"[`{p.relative_to(ROOT).as_posix()}`]({rel(p)})", d["mechanism"], d["cot"], d["error"],
+                     d["velocity"], d["stride"], d["period"], k, margins, gains, scales])
+    lines += md_table(["file", "mechanism", "COT", "error", "speed m/s", "stride m", "period s", "k N/m",
+                       "NLP margins (options)", "tracking_gains", "mass scales"], rows) + [""]
+    lines += ["Commands (`scripts/make_gaits.sh`):", ""]
+    for p in files:
+        c = cmds.get(p.relative_to(ROOT).as_posix())
+        lines.append(f"- `{p.relative_to(ROOT).as_posix()}`: " + (f"`{c}`" if c else "no line in scripts/make_gaits.sh"))
+    return lines + [""]
+
+
+def scripts_section() -> list[str]:
+    """Every bench script with the first line of its docstring and its usage line."""
+    import ast
+
+    lines = ["## The bench scripts", "",
+             "Every script in `bench/`, with the first line of its docstring and its usage (`Run:`). Those "
+             "without a table above print their measurements (timings depend on the machine and its load).", ""]
+    rows = []
+    for p in sorted(BENCH.glob("*.py")):
+        doc = ast.get_docstring(ast.parse(p.read_text())) or ""
+        first = doc.strip().splitlines()[0] if doc.strip() else ""
+        usage = next((ln.strip().removeprefix("Run:").strip() for ln in doc.splitlines()
+                      if ln.strip().startswith(("Run:", "python bench/"))), f"python bench/{p.name} --help")
+        usage = usage.split("  (")[0].split("   #")[0].strip()
+        rows.append([f"[`{p.name}`]({rel(p)})", first, f"`{usage}`"])
+    return lines + md_table(["script", "what it measures", "usage"], rows) + [""]
+
+
 def tables(used: set[Path]) -> list[str]:
     lines = []
     for name, title, script, command, what in TABLES:
@@ -127,6 +201,8 @@ def tables(used: set[Path]) -> list[str]:
         body = path.read_text().strip().splitlines()
         lines += body + [""]
         lines += image(png, title)
+        if name == "table1.md":
+            lines += gaits()
     return lines
 
 
@@ -275,7 +351,7 @@ def others(used: set[Path]) -> list[str]:
 def page() -> str:
     used: set[Path] = set()
     body = tables(used) + speed_sweeps(used) + studies(used) + baselines(used)
-    body += others(used)
+    body += others(used) + scripts_section()
     toc = [line[3:] for line in body if line.startswith("## ")]
     anchors = []
     for t in toc:
