@@ -3,7 +3,8 @@
     python scripts/results_page.py            # (re)write docs/results.md
     python scripts/results_page.py --check    # exit 1 if docs/results.md is not what it would write
 
-Reads what is committed under bench/: the Markdown tables the bench scripts write
+Reads what is committed under bench/ (and the gait files with scripts/make_gaits.sh, for the
+table of committed gaits): the Markdown tables the bench scripts write
 (bench/table1.md, bench/robustness/**/robustness.md, bench/largest_survived/largest.md), the
 CSV and JSON outputs that have no table of their own (bench/speed_sweep/*.csv,
 bench/studies/*/study.json + study_config.json, bench/baseline/**/*_progress.json), and the PNGs
