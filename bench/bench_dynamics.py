@@ -74,10 +74,10 @@ def main() -> None:
             t_im = _median_us(lambda: impact_map(bm, data, q, v, cs), args.repeat)
             print(f"{mech:<16} {ph.name:<24} {cs.rows:>4} {t_raw:>9.1f} {t_aba:>7.1f} {t_fd:>9.1f} {t_im:>8.1f}")
     print()
-    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.replay import simulate
 
-    from biped.control.track.open_loop import GaitReplay
+    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import read_gait
 
     print(f"{'mechanism':<16} {'step':<27} {'wall (s)':>9} {'sim time (s)':>12} {'events':>7} {'completed':>9}")

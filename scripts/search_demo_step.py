@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biped.control.track.keyframe_pd import DemoStep, KeyframePD, ToeTrack, Track
+from biped.control.open_loop.keyframe_pd import DemoStep, KeyframePD, ToeTrack, Track
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.replay import SimOptions, simulate
 from biped.robots.generate import MECHANISMS
@@ -109,7 +109,7 @@ def demo_toml(bm: BipedModel, d: DemoStep, seed: int) -> str:
 
 def _round_trip(bm: BipedModel, p: np.ndarray, seed: int, tmp: Path) -> DemoStep:
     """The demo as it will be read back from its (rounded) TOML file."""
-    from biped.control.track.keyframe_pd import load_demo_step
+    from biped.control.open_loop.keyframe_pd import load_demo_step
 
     tmp.write_text(demo_toml(bm, make_demo(bm, p), seed))
     return load_demo_step(bm, tmp)

@@ -9,7 +9,7 @@ from biped.control.formats.gait_check import path_violations, resimulate_from, r
 from functools import lru_cache
 
 from biped.control.formats.gait import gait_from_dict, gait_from_result
-from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 from biped.dynamics.model import load_model
 from biped.dynamics.replay import simulate
 

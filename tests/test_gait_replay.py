@@ -2,7 +2,7 @@
 
 import pytest
 
-from biped.control.track.open_loop import GaitReplay
+from biped.control.open_loop.gait import GaitReplay
 from biped.control.formats.gait import GaitFileError, model_with_stiffness, read_gait
 from biped.dynamics.model import load_model
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from biped.control.track.keyframe_pd import DemoStepError, KeyframePD, leg_ik, load_demo_step
+from biped.control.open_loop.keyframe_pd import DemoStepError, KeyframePD, leg_ik, load_demo_step
 from biped.dynamics.model import load_model
 from biped.robots.generate import MECHANISMS
 

@@ -107,7 +107,7 @@ def test_each_member_of_a_committed_multi_mass_gait_is_a_gait_of_its_robot(name)
     with its link masses (the hybrid simulator detecting the events), completes the step at the
     member's phase times with its stride: the member's samples are that robot's dynamics. The
     members share the phase times and differ in their passive motion (the springs do not scale)."""
-    from biped.control.track.open_loop import GaitReplay
+    from biped.control.open_loop.gait import GaitReplay
     from biped.dynamics.replay import simulate
 
     g = read_gait(ROOT / "gaits" / "robust" / f"{name}.json")

@@ -205,7 +205,7 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
     # the light member as a gait file's member (biped optimize writes them): replayed open loop
     # on the x0.9 robot through the hybrid simulator, it completes the step at its own phase times
     from biped.control.optimize.export import export_gait, export_members
-    from biped.control.track.open_loop import GaitReplay
+    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import gait_from_dict, member_gaits
     from biped.dynamics.replay import simulate
 

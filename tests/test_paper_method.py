@@ -170,7 +170,9 @@ def test_checkpoint_resume_restores_completed_runs(tmp_path, monkeypatch):
 
     monkeypatch.setattr(pm, "optimize_run", no_optimizing)
     again = pm.run_baseline(bm, opts, checkpoint_dir=tmp_path, progress=None, guess=guess)
-    assert [r.figures() for r in again.records] == json.loads(json.dumps([r.figures() for r in first.records]))
+    from biped.control.formats.jsonio import strict
+
+    assert strict([r.figures() for r in again.records]) == strict([r.figures() for r in first.records])
     assert again.records[1].x == first.records[1].x
     # a checkpoint of another problem (other weights) is not restored
     assert pm.load_run(tmp_path, bm, lay, pm.BaselineOptions(speed_weight=1.0), 1) is None

@@ -484,7 +484,7 @@ def test_committed_springy_gaits_replay_their_step_through_the_rear_stop_strike_
     period, and the next step's single support starts on the front leg alone."""
     from pathlib import Path
 
-    from biped.control.track.open_loop import GaitReplay
+    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import model_for_gait, read_gait
 
     for mech in ("springy_shin", "semi_telescopic"):

@@ -34,7 +34,7 @@ def bm():
 @pytest.fixture(scope="module")
 def sim(bm):
     """The springy_shin demonstration step, simulated (1-2 s)."""
-    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.replay import simulate
 
     ctrl = KeyframePD(bm, load_demo_step(bm))

@@ -217,7 +217,7 @@ def motion_from_dict(data: Any, source: str = "<record>") -> Motion:
 def _motion_of_track(data: dict, source: str) -> Motion:
     """The measured walk of a ``biped-track/1`` record (validated by its own reader): its per-tick
     true q and the toe forces, one sample per controller tick."""
-    from biped.viz.tracking_figures import TrackRecordError, track_from_dict
+    from biped.control.formats.track_record import TrackRecordError, track_from_dict
 
     try:
         run = track_from_dict(data, source=source)

@@ -56,7 +56,8 @@ def register(subparsers) -> None:
 def cmd_baseline(args) -> int:
     from biped.control.formats.gait import write_gait
     from biped.control.optimize.baseline import BaselineOptions, layout_for, progress_document, run_baseline
-    from biped.control.optimize.baseline import accurate_gait, gait_guess, json_safe
+    from biped.control.formats.jsonio import write_text_atomic, strict
+    from biped.control.optimize.baseline import accurate_gait, gait_guess
     from biped.dynamics.model import load_model
     from biped.robots.params import load_params
     from biped.viz.progress_figure import write_progress_png
@@ -84,7 +85,7 @@ def cmd_baseline(args) -> int:
     doc = progress_document(bm, result, opts, final)
     doc["seed"] = args.seed
     doc["command_wall_time"] = time.perf_counter() - t0
-    (out / f"{bm.name}_progress.json").write_text(json.dumps(json_safe(doc), indent=1))
+    write_text_atomic(out / f"{bm.name}_progress.json", json.dumps(strict(doc), indent=1, allow_nan=False))
     png = write_progress_png(doc["runs"], out / f"{bm.name}_fig9.png",
                              title=f"{bm.name}: paper's method, successive optimizations")
     b = result.best

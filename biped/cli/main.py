@@ -85,7 +85,7 @@ def committed_gait(mechanism: str, params: str | None) -> str | None:
 
 
 def _cmd_simulate(args) -> int:
-    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.energy import cost_of_transport
     from biped.dynamics.model import load_model
     from biped.dynamics.replay import SimOptions, simulate
@@ -93,7 +93,7 @@ def _cmd_simulate(args) -> int:
     bm = load_model(args.mechanism, load_params(args.params))
     gait = args.gait if args.gait or args.demo is not None else committed_gait(args.mechanism, args.params)
     if gait:
-        from biped.control.track.open_loop import GaitReplay
+        from biped.control.open_loop.gait import GaitReplay
         from biped.control.formats.gait import model_for_gait, read_gait
 
         g = read_gait(gait)

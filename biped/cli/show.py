@@ -77,7 +77,7 @@ def _motion_and_model(args):
         from biped.viz.gait_forces import with_gait_forces
 
         return with_gait_forces(motion, bm, args.run), bm
-    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 
     bm = load_model(args.mechanism or "kneed", params)
     q0, _v0 = KeyframePD(bm, load_demo_step(bm)).initial_state()

@@ -53,6 +53,7 @@ from typing import Callable
 
 import numpy as np
 
+from biped.control.formats.jsonio import write_json
 from biped.control.formats.provenance import software_versions
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.replay import SimOptions, SimResult, simulate
@@ -330,7 +331,7 @@ def score(bm: BipedModel, q0, v0, q_end, v_end, work: float, period: float, opts
 # ------------------------------------------------------------------ initial guess
 def demo_guess(bm: BipedModel, layout: Layout, opts: BaselineOptions) -> tuple[np.ndarray, list[float]]:
     """(x, spans) from the demonstration step: its initial state and its PD torques at the knots."""
-    from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
+    from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 
     demo = load_demo_step(bm, None)
     ctrl = KeyframePD(bm, demo)
@@ -474,12 +475,7 @@ def _key(bm: BipedModel, layout: Layout, opts: BaselineOptions) -> dict:
 
 
 def save_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, rec: RunRecord) -> Path:
-    path = _checkpoint_path(directory, bm.name, rec.run)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"key": _key(bm, layout, opts), "record": asdict(rec)}))
-    tmp.replace(path)
-    return path
+    return write_json(_checkpoint_path(directory, bm.name, rec.run), {"key": _key(bm, layout, opts), "record": asdict(rec)})
 
 
 def load_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, run: int) -> RunRecord | None:
@@ -493,7 +489,11 @@ def load_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOpti
         return None
     if raw.get("key") != json.loads(json.dumps(_key(bm, layout, opts))):
         return None
-    return RunRecord(**raw["record"])
+    rec = raw["record"]
+    for name in ("objective_start", "objective", "error", "cot", "speed", "stride", "period"):
+        if rec.get(name) is None:  # written as null (strict JSON has no NaN): a run without that figure
+            rec[name] = math.nan
+    return RunRecord(**rec)
 
 
 @dataclass
@@ -599,14 +599,3 @@ def gait_guess(bm: BipedModel, layout: Layout, gait, opts: BaselineOptions) -> t
                     torques)
     lo, hi = bounds(bm, layout)
     return np.clip(x, lo, hi), spans
-
-
-def json_safe(obj):
-    """NaN and inf -> None, recursively (JSON has no NaN)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    return obj

@@ -1,3 +1,3 @@
 """Tracking control: the 1 kHz whole-body QP (wbc.py) on a gait reference (reference.py), the
-online mass estimate and schedule, the closed loop on a plant (loop.py), the controller in its own
-process, and the open-loop controllers of the replay simulator (open_loop.py, keyframe_pd.py)."""
+online mass estimate and schedule, the closed loop on a plant (loop.py) and the controller in its own
+process."""

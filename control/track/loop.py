@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from biped.control.track.controller_process import ControllerProcess
+from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
 from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
 from biped.control.track.mass_schedule import tracking_references
 from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
@@ -37,14 +38,6 @@ from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
 from biped.robots.params import RobotParams, load_params
 
-SCHEMA = "biped-track/1"
-
-
-def event_record(e) -> dict:
-    """A plant event (:class:`biped.dynamics.hybrid.Event`) as the run record keeps it (physical names)."""
-    return {"t": e.t, "step": e.step, "kind": e.kind, "target": e.target, "phase_before": e.phase_before,
-            "phase_after": e.phase_after, "impulse": [float(x) for x in e.impulse], "rows": list(e.rows),
-            "energy_loss": float(e.energy_loss)}
 
 
 @dataclass(frozen=True)
@@ -298,10 +291,3 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.transitions],
         "ticks": ticks,
     }
-
-
-def write_record(record: dict, path: str | Path) -> Path:
-    """Write a run record (strict JSON, atomically)."""
-    from biped.control.formats.jsonio import write_json
-
-    return write_json(path, record)
