@@ -224,6 +224,7 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
     from biped.control.formats.provenance import software_versions
     from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
+    from biped.control.optimize.options import upgrade_option_names
     from biped.dynamics.model import load_model
     from biped.robots.params import params_from_dict
 
@@ -244,8 +245,9 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
         # a stiff model's finer integrator in every stage, single stages' own, acceptance points
         stages = select_stages(names, substeps=options.get("substeps"), stage_substeps=options.get("stage_substeps"),
                                accept={k: tuple(v) for k, v in (options.get("accept") or {}).items()})
+        # (an older seed's or study's options may name a renamed option by its old name)
         opts = TranscriptionOptions(speed=float(speed), segments=int(options.get("segments", 10)),
-                                    **dict(options.get("transcription") or {}))
+                                    **upgrade_option_names(dict(options.get("transcription") or {})))
         z0 = None
         if warm_gait is not None:
             start = gait_from_dict(warm_gait, source="<warm start>")
@@ -291,6 +293,17 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _upgrade_config(config: dict) -> dict:
+    """A recorded study configuration with renamed transcription options under their new names
+    (an older ``study_config.json`` records ``impulse_margin``, now ``impulse_floor``)."""
+    from biped.control.optimize.options import upgrade_option_names
+
+    tr = (config.get("options") or {}).get("transcription")
+    if not isinstance(tr, dict):
+        return config
+    return {**config, "options": {**config["options"], "transcription": upgrade_option_names(tr)}}
+
+
 class ResultStore:
     """A study folder: one JSON record per finished point (``points/<id>.json``), the converged
     gaits (``gaits/<id>.json``), the tables ``study.csv`` / ``study.json`` and ``study_config.json``.
@@ -314,7 +327,7 @@ class ResultStore:
         or transcription) is refused rather than mixed."""
         path = self.dir / "study_config.json"
         if path.is_file():
-            old = json.loads(path.read_text())
+            old = _upgrade_config(json.loads(path.read_text()))
             diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
             if diff:
                 raise ValueError(f"{self.dir}: holds a study with another {', '.join(diff)}; "

@@ -3,23 +3,23 @@
 # committed file or one of its seeds (options are also recorded in each file, "options").
 # Interrupted runs resume from .checkpoints/. Run from the repository root: sh scripts/make_gaits.sh
 set -e
-biped optimize --mechanism kneed --clearance 0 --impulse-margin 1e-4
+biped optimize --mechanism kneed --clearance 0 --impulse-floor 1e-4
 # the robust kneed variant: forces and touch-down impulse inside 0.8 mu, 0.01 N s on the old toe
 # (README, "Tracking controller": it walks 10 % mass error and 1 N s pushes; COT 0.1467)
-biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --out gaits/robust/kneed.json
+biped optimize --mechanism kneed --clearance 0 --impulse-floor 0.01 --friction-margin 0.2 --out gaits/robust/kneed.json
 # the step-robust kneed variant, from the robust one: the swing toe touches down moving down at
 # least as fast as forward, so on a raised ground its early touch-down stays in the cone (README,
 # "Tracking controller"; COT 0.2846)
-biped optimize --mechanism kneed --impulse-margin 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
+biped optimize --mechanism kneed --impulse-floor 0.01 --friction-margin 0.2 --touchdown-steepness 1 \
     --warm-start gaits/robust/kneed.json --stages min_cot,refine --stage-substeps refine=16 --tracking-gain phase_variable=time \
     --out gaits/robust/kneed_steep.json
 # the push-ready kneed variant: at every single-support node a horizontal hip impulse of either
 # sign is admissible (a forward one holds the stance toe inside 0.95 mu, a backward one lifts it),
 # from the robust one (COT 0.1455) ...
-biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --push-ready 0.05 \
+biped optimize --mechanism kneed --clearance 0 --impulse-floor 0.01 --friction-margin 0.2 --push-ready 0.05 \
     --warm-start gaits/robust/kneed.json --out gaits/seeds/kneed_push_ready.json
 # ... then touching down with -v_z >= 0.5 |v_x| (README, "Tracking controller": the whole bar; COT 0.2001)
-biped optimize --mechanism kneed --clearance 0 --impulse-margin 0.01 --friction-margin 0.2 --push-ready 0.05 \
+biped optimize --mechanism kneed --clearance 0 --impulse-floor 0.01 --friction-margin 0.2 --push-ready 0.05 \
     --touchdown-steepness 0.5 --warm-start gaits/seeds/kneed_push_ready.json --stages min_cot,refine \
     --stage-substeps refine=16 --out gaits/robust/kneed_push_ready.json
 biped optimize --mechanism semi_compass

@@ -187,7 +187,7 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
 
     bm = load_model("kneed")
     stages = select_stages(["min_cot"], substeps=8)
-    opts = TranscriptionOptions(segments=10, substeps=8, impulse_margin=1e-4, swing_clearance=0.0)
+    opts = TranscriptionOptions(segments=10, substeps=8, impulse_floor=1e-4, swing_clearance=0.0)
     first = GaitNLP(bm, opts)
     make = multi_plant_factory(bm, (0.9,))
     z0 = make(opts).with_slacks(guess_from_gait(first, read_gait("gaits/kneed.json")), first)

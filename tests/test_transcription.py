@@ -430,7 +430,7 @@ def test_a_converged_checkpoint_is_returned_not_solved_again(tmp_path):
 
 @pytest.mark.parametrize("mechanism,margin", [("kneed", 1e-2), ("semi_compass", 1e-2), ("springy_shin", 0.0),
                                               ("semi_telescopic", 0.0)])
-def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, margin):
+def test_held_toe_impulse_floor_defaults_to_zero_behind_a_spring(mechanism, margin):
     """A springy leg's touch-down stops only the new leg's lower shin, so the held toe's impulse
     is about zero by design: a positive floor there would be infeasible (or force a contorted
     touch-down); rigid legs keep the 0.01 N s floor. An explicit option overrides either."""
@@ -439,16 +439,16 @@ def test_held_toe_impulse_margin_defaults_to_zero_behind_a_spring(mechanism, mar
     ends = {p.name: p.end.kind for p in bm.mechanism.phases}
     rows = [i for i, n in enumerate(nlp.row_names) if n.startswith("impulse_z[")]
     td = [i for i in rows if ends[nlp.row_names[i][len("impulse_z["):].split("]")[0]] == "touch_down"]
-    assert td and nlp.impulse_margin == margin
+    assert td and nlp.impulse_floor == margin
     assert all(nlp.cl[i] == margin for i in td)
     # a knee or spring stop strike's held toes: pulled by at most strike_pull_tol (N s), without
-    # the touch-down's margin; inside the simulator's tolerance, so a replay accepts them
+    # the touch-down's floor; inside the simulator's tolerance, so a replay accepts them
     strikes = [i for i in rows if i not in td]
     assert all(nlp.cl[i] == -OPTS.strike_pull_tol for i in strikes)
     assert 0 < OPTS.strike_pull_tol < SimOptions().impulse_tol
     strict = GaitNLP(bm, dataclasses.replace(OPTS, strike_pull_tol=0.0))
     assert all(strict.cl[i] == 0.0 for i in strikes)
-    assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_margin=3e-3)).impulse_margin == 3e-3
+    assert GaitNLP(bm, dataclasses.replace(OPTS, impulse_floor=3e-3)).impulse_floor == 3e-3
 
 
 # ---- the spring stiffness as a decision variable ----------------------------------------------
@@ -668,7 +668,9 @@ def test_a_min_cot_warm_started_from_its_own_gait_file_stays_at_its_optimum():
     gait = read_gait("gaits/semi_telescopic.json")
     bm = load_model("semi_telescopic")
     stage = dataclasses.replace(DEFAULT_STAGES[1], substeps=gait.extra["substeps"], max_iter=40, restarts=0)
-    opts = TranscriptionOptions(**gait.extra["options"])
+    from biped.control.optimize.options import upgrade_option_names
+
+    opts = TranscriptionOptions(**upgrade_option_names(gait.extra["options"]))  # the file records impulse_margin
     first = GaitNLP(bm, dataclasses.replace(opts, cot_weight=stage.cot_weight, torque_weight=stage.torque_weight,
                                             substeps=stage.substeps))
     z0 = first.with_slacks(guess_from_gait(first, gait))

@@ -188,7 +188,7 @@ def _cmd_optimize(args) -> int:
     bm = load_model(args.mechanism, load_params(args.params))
     tracking = _tracking_gains(args.tracking_gain)
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
-                                swing_clearance=args.clearance, impulse_margin=args.impulse_margin,
+                                swing_clearance=args.clearance, impulse_floor=args.impulse_floor,
                                 straight_clearance=args.straight_clearance,
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
@@ -353,9 +353,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
     p.add_argument("--substeps", type=int, default=None,
                    help="RK4 substeps per segment, at least this many in every stage (default: 3, then 8 to refine)")
-    p.add_argument("--impulse-margin", type=float, default=None,
-                   help="N s, least normal impulse of a toe held through an impact (default 0.01 for rigid "
-                        "shins, 0 for springy ones: their spring isolates the held toe from the touch-down)")
+    p.add_argument("--impulse-floor", type=float, default=None,
+                   help="N s, a floor on the normal impulse of a toe held through a touch-down (default 0.01 N s "
+                        "for rigid shins, 0 N s for springy ones: their spring isolates the held toe from the "
+                        "touch-down)")
     p.add_argument("--error-tol", type=float, default=1e-7,
                    help="refine the integrator (more RK4 substeps) until the exported gait's periodicity error, "
                         "recomputed by accurate re-integration, is below this (default %(default)s)")

@@ -31,9 +31,11 @@ def seed_options(seed: dict | None) -> dict:
     """The transcription options a seed gait file records (``options``), less the per-point ones:
     by default a study solves the seed's own NLP, so its first wave continues the seed."""
     from biped.control.optimize.nlp import TranscriptionOptions
+    from biped.control.optimize.options import upgrade_option_names
 
     known = {f.name for f in dataclasses.fields(TranscriptionOptions)}
-    rec = (seed or {}).get("options") or {}
+    # an older file records renamed options by their old names (impulse_margin: impulse_floor)
+    rec = upgrade_option_names((seed or {}).get("options") or {})
     return {k: v for k, v in rec.items() if k in known and k not in _PER_POINT}
 
 
