@@ -59,13 +59,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from biped.control.optimize.options import (  # noqa: F401  (re-exported: the public import path)
-    RENAMED_OPTIONS,
-    STIFFNESS_SCALE,
-    TranscriptionOptions,
-    check_stiffness_bounds,
-    upgrade_option_names,
-)
+from biped.control.optimize.options import STIFFNESS_SCALE, TranscriptionOptions, check_stiffness_bounds
 from biped.control.optimize.rows import (
     END_FAMILIES,
     NODE_FAMILIES,
@@ -77,7 +71,7 @@ from biped.control.optimize.rows import (
     SegmentSpec,
     segment_rows,
 )
-from biped.control.optimize.schedule import ScheduleMixin, _bump  # noqa: F401
+from biped.control.optimize.schedule import ScheduleMixin
 from biped.control.optimize.shooting import ShootingMixin
 from biped.dynamics.contact import FrictionCone
 from biped.dynamics.model import BipedModel
@@ -85,6 +79,10 @@ from biped.robots.mechanisms import Phase, swap_name as _swap
 
 _FD_EPS = 1e-6  # central differences of the small blocks without an analytic Jacobian
 _Block, _SegmentSpec = Block, SegmentSpec  # the former private names
+
+# the public import path of the NLP and its options (they live in .options, re-exported here)
+__all__ = ["GaitNLP", "TranscriptionOptions", "largest_violation", "worst_rows", "check_stiffness_bounds",
+           "STIFFNESS_SCALE", "RowBlock"]
 
 
 class GaitNLP(ScheduleMixin, ShootingMixin):

@@ -44,7 +44,7 @@ class NodePathRows(RowFamily):
 
     def build(self, asm: RowAssembler, p: int, i: int):
         nlp = self.nlp
-        bm, S, nx = nlp.bm, nlp.opts.segments, nlp.nx
+        S, nx = nlp.opts.segments, nlp.nx
         ph, X, U = nlp.phases[p], nlp.X_idx[p], nlp.U_idx[p]
         nm = len(nlp.motor_idx[p])
         cs = ph.constraints
