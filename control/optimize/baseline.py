@@ -491,8 +491,7 @@ def load_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOpti
         return None
     rec = raw["record"]
     for name in ("objective_start", "objective", "error", "cot", "speed", "stride", "period"):
-        if rec.get(name) is None:  # written as null (strict JSON has no NaN): a run without that figure
-            rec[name] = math.nan
+        rec[name] = math.nan if rec.get(name) is None else rec[name]  # null: strict JSON has no NaN
     return RunRecord(**rec)
 
 
