@@ -70,6 +70,10 @@ class FrictionCone:
         """|f_x| / f_z, the friction coefficient the force needs (inf when f_z <= 0)."""
         return self.ratio_of(fx, fz)
 
+    def bound(self, fz: Any) -> Any:
+        """mu_held f_z: the largest |f_x| the held cone allows at normal force f_z (N or N s)."""
+        return self.held * fz
+
     def contains(self, fx: float, fz: float, tol: float = 0.0) -> bool:
         """Whether (f_x, f_z) lies in the held cone, |f_x| <= mu_held max(f_z, 0) + tol."""
         return abs(fx) <= self.held * max(fz, 0.0) + tol

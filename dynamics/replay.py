@@ -77,6 +77,7 @@ class SimResult:
     mechanism: str
     joint_names: tuple[str, ...]
     motors: tuple[str, ...]
+    friction: float  # the Coulomb coefficient of the simulated robot
     segments: list[Segment] = field(default_factory=list)
     events: list[EventRecord] = field(default_factory=list)
     flags: list[Flag] = field(default_factory=list)
@@ -197,7 +198,7 @@ def simulate(
     # a joint that starts the phase on the stop that ends it rests there until it is released
     held = resting_at_stop(bm, mech.phases[start_phase], q, v, tol=opts.tol.rest_tol)
     core = HybridCore(bm, data, opts.tol, unilateral=False, k=start_phase, held=held)
-    result = SimResult(bm.name, bm.joint_names, bm.motors)
+    result = SimResult(bm.name, bm.joint_names, bm.motors, bm.friction)
     work = np.zeros(len(bm.motors))
     no_force = np.zeros(bm.nv)
     t = t0

@@ -435,3 +435,24 @@ def test_a_gait_file_is_shown_with_the_ground_forces_of_its_samples():
     assert np.all(f[:, 1] >= -1e-9) and np.all(np.abs(f[:, 0]) <= bm.friction * f[:, 1] + 1e-9)
     weight = bm.total_mass * bm.gravity
     assert 0.5 * weight < float(np.mean(f[:, 1])) < 1.5 * weight
+
+
+def test_the_ground_force_figure_takes_mu_from_the_motion_own_robot(tmp_path, monkeypatch):
+    """A record of a robot with mu = 0.5 is drawn against its own cone, not the default robot's 0.8;
+    a record that does not say its mu (and no model given) is an error naming the field."""
+    import dataclasses
+    from pathlib import Path
+
+    from biped.viz import figures
+    from biped.viz.trajectory import TrajectoryError, motion_from_dict
+
+    data = json.loads((Path(__file__).resolve().parents[1] / "gaits" / "semi_compass.json").read_text())
+    data["friction"] = 0.5
+    m = motion_from_dict(data, "low-mu")
+    assert m.friction == 0.5
+    titles = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: titles.append(fig.axes[0].get_title()) or Path(path))
+    figures.ground_forces(m, tmp_path / "f.png")
+    assert "mu = 0.5)" in titles[0]
+    with pytest.raises(TrajectoryError, match="friction"):
+        figures.ground_forces(dataclasses.replace(m, friction=None), tmp_path / "g.png")

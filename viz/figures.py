@@ -34,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
+from biped.dynamics.contact import FrictionCone  # noqa: E402
 from biped.dynamics.model import BipedModel, load_model  # noqa: E402
 from biped.viz.trajectory import Motion, TrajectoryError, load_motion, motion_from_dict  # noqa: E402
 
@@ -187,7 +188,7 @@ def draw_friction_time(ax, t: np.ndarray, forces: dict[str, np.ndarray], contact
         c = SIDE_COLORS.get(side_of(toe))
         on = contact.get(toe, np.ones(len(t), dtype=bool))
         fx = np.where(on, np.abs(f[:, 0]), np.nan)
-        fz = np.where(on, mu * f[:, 1], np.nan)
+        fz = np.where(on, FrictionCone(mu).bound(f[:, 1]), np.nan)
         ax.plot(t, fz, "--", color=c, lw=1.3, label=f"{toe}: mu f_z")
         ax.plot(t, fx, "-", color=c, lw=1.5, label=f"{toe}: |f_x|")
     draw_boundaries(ax, boundaries, label=False)
@@ -199,9 +200,10 @@ def draw_friction_cone(ax, forces: dict[str, np.ndarray], contact: dict[str, np.
     """f_x against f_z (N) of each toe in contact, inside the shaded cone |f_x| <= mu f_z."""
     on = {toe: contact.get(toe, np.ones(len(f), dtype=bool)) for toe, f in forces.items()}
     fz_max = 1.1 * max([float(f[on[toe], 1].max()) for toe, f in forces.items() if on[toe].any()] + [1.0])
-    ax.fill([0, fz_max, fz_max], [0, mu * fz_max, -mu * fz_max], color="0.9", zorder=0, label=f"cone mu = {mu:g}")
-    ax.plot([0, fz_max], [0, mu * fz_max], color="0.5", lw=0.8)
-    ax.plot([0, fz_max], [0, -mu * fz_max], color="0.5", lw=0.8)
+    edge = FrictionCone(mu).bound(fz_max)
+    ax.fill([0, fz_max, fz_max], [0, edge, -edge], color="0.9", zorder=0, label=f"cone mu = {mu:g}")
+    ax.plot([0, fz_max], [0, edge], color="0.5", lw=0.8)
+    ax.plot([0, fz_max], [0, -edge], color="0.5", lw=0.8)
     for toe, f in forces.items():
         if on[toe].any():
             ax.plot(np.where(on[toe], f[:, 1], np.nan), np.where(on[toe], f[:, 0], np.nan), "-", lw=1.5,
@@ -266,12 +268,16 @@ def thigh_phase_portrait(record: Any, path: str | Path, joints: Sequence[str] = 
 
 
 def ground_forces(record: Any, path: str | Path, mu: float | None = None, bm: BipedModel | None = None) -> Path:
-    """PNG: each toe's ground force against the friction cone (mu from the model unless given)."""
+    """PNG: each toe's ground force against the friction cone. mu: given, else the motion's own robot's
+    (the record's ``friction``), else the model ``bm``'s; never a default robot's."""
     m = as_motion(record)
     if not m.forces:
         raise TrajectoryError(f"{m.source}: the motion has no ground forces")
     if mu is None:
-        mu = (bm if bm is not None else load_model(m.mechanism)).friction
+        mu = m.friction if m.friction is not None else (bm.friction if bm is not None else None)
+    if mu is None:
+        raise TrajectoryError(f"{m.source}: friction: the record does not say its robot's friction coefficient "
+                              "(simulate it again, or pass the model)")
     keep = ~m.instant if m.instant is not None else np.ones(len(m), dtype=bool)
     contact = {toe: c & keep for toe, c in m.contact.items()}
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 4.5), gridspec_kw={"width_ratios": [1.6, 1.0]})

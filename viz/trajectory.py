@@ -84,6 +84,7 @@ class Motion:
     motors: tuple[str, ...] = ()
     schema: str = SIM_SCHEMA
     source: str = "<memory>"
+    friction: float | None = None  # the Coulomb coefficient of the motion's own robot (None: not recorded)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -207,10 +208,13 @@ def motion_from_dict(data: Any, source: str = "<record>") -> Motion:
     forces = {toe: np.vstack([fp.get(toe, np.zeros((n, 2))) for n, fp in force_parts]) for toe in toes}
     contact = {toe: np.concatenate([np.full(n, toe in cs) for n, cs in contact_parts]) for toe in toes}
     instant = np.concatenate([np.full(len(t), t[-1] == t[0]) for t in ts])
+    friction = data.get("friction")  # a gait file's (required there), a simulation record's (since 0.2)
+    if friction is not None and not (_is_number(friction) and friction > 0):
+        raise where.error("friction", f"must be a positive Coulomb coefficient, got {friction!r}")
     return Motion(
         mechanism=mechanism, joints=tuple(joints), t=np.concatenate(ts), q=np.vstack(qs), v=np.vstack(vs),
         tau=np.vstack(taus), forces=forces, contact=contact, instant=instant, phases=_merge_spans(spans), motors=motors,
-        schema=schema, source=source,
+        schema=schema, source=source, friction=None if friction is None else float(friction),
     )
 
 
@@ -227,7 +231,7 @@ def _motion_of_track(data: dict, source: str) -> Motion:
         raise TrajectoryError(f"{source}: ticks.q: required field is missing (a record of an older biped track)")
     contact = run.contact()
     return Motion(mechanism=run.mechanism, joints=run.joints, t=run.t, q=run.q, forces=run.toe_forces(),
-                  contact=contact, motors=run.motors, schema=TRACK_SCHEMA, source=source,
+                  contact=contact, motors=run.motors, schema=TRACK_SCHEMA, source=source, friction=run.friction,
                   phases=(PhaseSpan("tracked walk", float(run.t[0]), float(run.t[-1]), ()),))
 
 

@@ -100,7 +100,7 @@ def path_violations(bm: BipedModel, gait: Gait) -> dict[str, float]:
     """Largest violation of each path constraint over all samples (0 where it holds)."""
     bm = model_for_gait(bm, gait)
     data = bm.create_data()
-    mu = bm.friction
+    cone = bm.cone  # the physical cone of the file's robot
     out = {"normal_force": 0.0, "friction_cone": 0.0, "toe_height": 0.0, "torque": 0.0, "rate": 0.0,
            "joint_range": 0.0}
     mot = bm.motor_indices
@@ -117,7 +117,7 @@ def path_violations(bm: BipedModel, gait: Gait) -> dict[str, float]:
                 fx, fz = acc.forces[2 * i], acc.forces[2 * i + 1]
                 out["normal_force"] = max(out["normal_force"], -fz)
                 if not (last and sched.end.kind == "take_off" and sched.end.target == toe):
-                    out["friction_cone"] = max(out["friction_cone"], abs(fx) - mu * fz)
+                    out["friction_cone"] = max(out["friction_cone"], -cone.margin_of(fx, fz))
             for toe in bm.toe_frame:
                 if toe not in cset.contacts:
                     out["toe_height"] = max(out["toe_height"], -float(bm.toe_position(data, q, toe)[1]))

@@ -6,6 +6,7 @@ A record is one JSON object (physical joint names; SI units: s, m, rad, m/s, rad
     schema           "biped-sim/1"
     mechanism        kneed | springy_shin | semi_telescopic | semi_compass
     joints, motors   names in q/v order; the actuated joints
+    friction         the Coulomb coefficient of the simulated robot (its parameters' environment.friction)
     steps_completed  steps whose closing event was applied
     fell             true when the run ended in a failure flag
     work             J per motor (Eq. 11), in the order of ``motors``
@@ -40,6 +41,7 @@ def sim_record(result: SimResult) -> dict[str, Any]:
         "mechanism": result.mechanism,
         "joints": list(result.joint_names),
         "motors": list(result.motors),
+        "friction": result.friction,
         "steps_completed": result.steps_completed,
         "fell": result.fell,
         "work": arr(result.work) if result.work is not None else None,
