@@ -65,3 +65,30 @@ def test_co_optimizing_the_stiffness_from_the_committed_gait_converges_and_expor
     assert [s["stiffness"] for s in g.springs] == [k, k]
     err = resimulation_error(bm, g, every=100)  # run on the file's k, not the model's 2000 N/m
     assert err.position < 1e-4 and err.velocity < 1e-3
+
+
+def test_a_checkpoint_of_another_robot_is_never_resumed(tmp_path):
+    """Issue 26, case 1: the checkpoint key is the content of the loaded parameters and schedule,
+    not a file name: the same NLP size for a robot with friction 0.3, or one link heavier, does
+    not resume (nor return as finished) the other robot's stage."""
+    from biped.control.optimize.solve import OptimizationResult, problem_key
+    from biped.robots.variants import variant
+
+    bm = load_model("semi_compass")
+    opts = TranscriptionOptions(segments=2, substeps=1)
+    nlp = GaitNLP(bm, opts)
+    z = np.linspace(0.0, 1.0, nlp.n)
+    path = tmp_path / "ck.npz"
+    done = OptimizationResult(z=z, status=0, message="solved", iterations=3, wall_time=0.1, cot=0.05, violation=0.0)
+    save_checkpoint(path, z, nlp, done)
+    assert np.array_equal(load_checkpoint(path, nlp), z)
+    slippery = GaitNLP(load_model("semi_compass", variant(bm.params, friction=0.3)), opts)
+    heavy = GaitNLP(load_model("semi_compass", variant(bm.params, mass_scale=1.01)), opts)
+    for other in (slippery, heavy):
+        assert other.n == nlp.n and problem_key(other) != problem_key(nlp)
+        assert load_checkpoint(path, other) is None
+    # a file written by another parameter FILE with the same numbers is the same problem
+    import dataclasses as dc
+
+    same = GaitNLP(load_model("semi_compass", dc.replace(bm.params, source="elsewhere.toml")), opts)
+    assert problem_key(same) == problem_key(nlp) and load_checkpoint(path, same) is not None

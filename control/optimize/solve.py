@@ -108,7 +108,7 @@ def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP, result: "Optimizati
         extra = {"status": result.status, "message": result.message, "iterations": result.iterations,
                  "wall_time": result.wall_time, "cot": result.cot}
     np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments,
-             stiffness_bounds=_bounds_record(nlp), options=_options_record(nlp), **extra)
+             stiffness_bounds=_bounds_record(nlp), options=_options_record(nlp), problem=problem_key(nlp), **extra)
     tmp.replace(path)
 
 
@@ -123,6 +123,20 @@ def _options_record(nlp: GaitNLP) -> str:
                       sort_keys=True, default=str)
 
 
+def problem_key(nlp: GaitNLP) -> str:
+    """A content hash of everything that defines the problem: every member robot's parameters (the
+    loaded values, not the file's name), its phase schedule, the transcription options and the
+    NLP's tag (an NLP of several plants). A checkpoint of another problem is never resumed."""
+    import dataclasses
+    import hashlib
+    import json
+
+    members = getattr(nlp, "members", None) or [nlp]
+    doc = {"tag": getattr(nlp, "tag", nlp.bm.name), "options": dataclasses.asdict(nlp.opts),
+           "robots": [{"params": m.bm.params.as_dict(), "schedule": repr(m.bm.mechanism.phases)} for m in members]}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def _bounds_record(nlp: GaitNLP) -> np.ndarray:
     """N/m, the optimized stiffness's bounds, or [model k, model k] when k is fixed (empty without springs)."""
     if nlp.stiffness_bounds is not None:
@@ -132,7 +146,8 @@ def _bounds_record(nlp: GaitNLP) -> np.ndarray:
 
 def load_checkpoint(path: Path, nlp: GaitNLP) -> np.ndarray | None:
     """The saved iterate, or None if there is none for this NLP (other mechanism, size, spring
-    stiffness: a fixed k or the bounds of an optimized one, or other transcription options)."""
+    stiffness: a fixed k or the bounds of an optimized one, other transcription options, or another
+    robot or schedule: :func:`problem_key`)."""
     found = _load(path, nlp)
     return None if found is None else found[0]
 
@@ -145,7 +160,9 @@ def _load(path: Path, nlp: GaitNLP):
             return None
         if "stiffness_bounds" in d.files and not np.array_equal(d["stiffness_bounds"], _bounds_record(nlp)):
             return None
-        if "options" in d.files and str(d["options"]) != _options_record(nlp):  # older files have none
+        if "options" in d.files and str(d["options"]) != _options_record(nlp):
+            return None
+        if "problem" not in d.files or str(d["problem"]) != problem_key(nlp):  # another robot or schedule
             return None
         done = None
         if "status" in d.files and int(d["status"]) in SOLVED:
