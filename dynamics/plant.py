@@ -43,6 +43,7 @@ from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
 from biped.robots.mechanisms import Phase, swap_name
+from biped.robots import validate
 from biped.robots.params import RobotParams, load_params
 from biped.robots.variants import variant
 
@@ -81,6 +82,11 @@ class PlantOptions:
     release_pulling_toe: bool = True
     # the hybrid system's tolerances (impulse_tol, rest_tol, hop_tol, ...): biped.dynamics.hybrid.Tolerances
     tol: Tolerances = field(default_factory=Tolerances)
+
+    def __post_init__(self) -> None:
+        validate.positive("plant dt", self.dt, "s")
+        validate.number("fall_height", self.fall_height, "m")
+        validate.positive("event_tol", self.event_tol, "s")
 
 
 def plant_model(mechanism: str, params: RobotParams | None = None, mass_scale: float = 1.0) -> BipedModel:

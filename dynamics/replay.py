@@ -29,6 +29,7 @@ from biped.dynamics.hybrid import Event, Flag, HybridCore, Tolerances, physical_
 from biped.dynamics.impact import ImpactError
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics, row_names
+from biped.robots import validate
 from biped.robots.mechanisms import Phase, swap_name
 
 TorqueFn = Callable[[float, np.ndarray, np.ndarray, Phase, int], np.ndarray]
@@ -51,6 +52,11 @@ class SimOptions:
     baumgarte: tuple[float, float] | None = None  # (kp 1/s^2, kd 1/s) constraint stabilization
     # the hybrid system's tolerances (impulse_tol, rest_tol, ...), shared with the plant
     tol: Tolerances = field(default_factory=Tolerances)
+
+    def __post_init__(self) -> None:
+        for name, unit in (("rtol", ""), ("atol", ""), ("max_step", "s"), ("sample_dt", "s"), ("max_phase_time", "s")):
+            validate.positive(name, getattr(self, name), unit)
+        validate.number("fall_height", self.fall_height, "m")
 
 
 @dataclass
@@ -188,6 +194,7 @@ def simulate(
     """
     opts = options or SimOptions()
     mech = bm.mechanism
+    validate.count("steps", steps)
     if not 0 <= start_phase < len(mech.phases):
         raise ValueError(f"start_phase must be in [0, {len(mech.phases)})")
     q, v = bm.check_state(q0, v0)

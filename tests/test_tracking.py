@@ -70,7 +70,7 @@ def test_track_command_writes_the_record(tmp_path, capsys):
 def test_track_command_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert main(["track", "-m", "kneed", "--gait", str(GAIT), "--mass-scale", "-1", "--out", str(tmp_path / "x.json")]) == 2
     err = capsys.readouterr().err
-    assert "mass scale" in err and "Traceback" not in err
+    assert "mass_scale" in err and "Traceback" not in err
     assert main(["track", "-m", "semi_compass", "--gait", str(GAIT), "--out", str(tmp_path / "x.json")]) == 2
     assert "kneed gait" in capsys.readouterr().err
 

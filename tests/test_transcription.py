@@ -344,10 +344,10 @@ def test_touchdown_approach_extends_the_steepness_to_the_last_nodes_of_the_touch
         r = nlp.row_names.index(f"approach-[{ph.name},{i}].{toe}")
         assert c[r] == pytest.approx(-vel[2] + 1.5 * vel[0], abs=1e-12)
         assert nlp.cl[r] == 0.0 and nlp.cu[r] == np.inf
-    for bad, match in ((dataclasses.replace(base, touchdown_approach=1.0), "touchdown_approach"),
-                       (dataclasses.replace(OPTS, touchdown_approach=0.2), "touchdown_steepness")):
-        with pytest.raises(ValueError, match=match):
-            GaitNLP(bm, bad)
+    with pytest.raises(ValueError, match="touchdown_approach"):  # refused when the options are made
+        dataclasses.replace(base, touchdown_approach=1.0)
+    with pytest.raises(ValueError, match="touchdown_steepness"):
+        GaitNLP(bm, dataclasses.replace(OPTS, touchdown_approach=0.2))
 
 
 def test_approach_impulse_keeps_an_early_touch_downs_impulse_in_the_cone_at_every_approach_node():
@@ -734,8 +734,7 @@ def test_push_ready_rows_hold_the_push_response_at_every_single_support_node_onl
             r = push_response(bm, data, z[nlp.X_idx[p][i]][: bm.nv], ph.constraints, toe)
             got = [c[nlp.row_names.index(f"{kind}[{ph.name},{i}].{toe}")] for kind in ("push_cone+", "push_cone-", "push_lift")]
             assert got == pytest.approx([mu * r.held[1] - r.held[0], mu * r.held[1] + r.held[0], -r.free_vz], abs=1e-12)
-    for bad, match in ((dataclasses.replace(base, push_ready=1.0), "push_ready"),):
-        with pytest.raises(ValueError, match=match):
-            GaitNLP(bm, bad)
+    with pytest.raises(ValueError, match="push_ready"):  # refused when the options are made
+        dataclasses.replace(base, push_ready=1.0)
     with pytest.raises(ValueError, match="push_ready.*spring"):
         GaitNLP(load_model("springy_shin"), dataclasses.replace(base, push_ready=0.1))

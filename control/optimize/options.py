@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from biped.robots import validate
+
 import numpy as np
 
 from biped.dynamics.model import BipedModel
@@ -101,6 +103,28 @@ class TranscriptionOptions:
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
     stiffness_bounds: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        """Every field checked when the options are made (:mod:`biped.robots.validate`)."""
+        validate.positive("speed", self.speed, "m/s")
+        validate.count("segments", self.segments)
+        validate.count("substeps", self.substeps)
+        validate.positive("min_duration", self.min_duration, "s")
+        validate.positive("max_duration", self.max_duration, "s")
+        if not self.min_duration <= self.max_duration:
+            raise validate.SettingError(f"min_duration: must not exceed max_duration ({self.max_duration} s), "
+                                 f"got {self.min_duration} s")
+        validate.positive("min_short_duration", self.min_short_duration, "s")
+        validate.positive("max_short_duration", self.max_short_duration, "s")
+        for name in ("cot_weight", "torque_weight", "release_acceleration", "lock_margin", "spring_margin",
+                     "strike_pull_tol", "knee_margin", "swing_clearance", "straight_clearance", "touchdown_steepness"):
+            validate.nonnegative(name, getattr(self, name))
+        validate.fraction("friction_margin", self.friction_margin)
+        validate.fraction("touchdown_approach", self.touchdown_approach)
+        if self.impulse_floor is not None:
+            validate.nonnegative("impulse_floor", self.impulse_floor, "N s")
+        if self.push_ready is not None:
+            validate.fraction("push_ready", self.push_ready)
 
 
 

@@ -36,6 +36,7 @@ from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
+from biped.robots import validate
 from biped.robots.params import RobotParams, load_params
 
 
@@ -51,6 +52,26 @@ class Disturbances:
     noise: float = 0.0  # std of the q measurement noise (m, rad)
     noise_rate: float | None = None  # std of the v noise (m/s, rad/s); default 10 x noise / (1 s)
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        """Every field checked when the disturbances are made (:mod:`biped.robots.validate`)."""
+        validate.in_range("mass_scale", self.mass_scale, 0.1, 10.0)  # a plant 10 x lighter or heavier is another robot
+        if self.push_time is not None:
+            validate.nonnegative("push_time", self.push_time, "s")
+        validate.number("push_impulse", self.push_impulse, "N s")
+        if self.push_impulse != 0.0 and self.push_time is None:
+            raise validate.SettingError("push_impulse: needs push_time (s), when the push happens")
+        validate.nonnegative("push_duration", self.push_duration, "s")
+        if not (self.ground_step_x == math.inf or math.isfinite(self.ground_step_x)):
+            raise validate.SettingError(f"ground_step_x: must be a finite position (m) or inf (no step), got {self.ground_step_x!r}")
+        validate.in_range("ground_step_height", self.ground_step_height, -0.1, 0.1, "m")
+        if self.ground_step_height != 0.0 and self.ground_step_x == math.inf:
+            raise validate.SettingError("ground_step_height: needs ground_step_x (m), where the ground changes height")
+        validate.nonnegative("noise", self.noise, "m, rad")
+        if self.noise_rate is not None:
+            validate.nonnegative("noise_rate", self.noise_rate, "m/s, rad/s")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise validate.SettingError(f"seed: must be an integer, got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -71,6 +92,17 @@ class TrackOptions:
     start_phase: str | None = None
     # None: the gait file's tracking_gains over the WBCGains defaults (gaitfile.tracking_gains)
     gains: WBCGains | None = None
+
+    def __post_init__(self) -> None:
+        """Every field checked when the options are made (:mod:`biped.robots.validate`)."""
+        validate.count("steps", self.steps)
+        validate.positive("control_dt", self.control_dt, "s")
+        validate.positive("plant_dt", self.plant_dt, "s")
+        if self.plant_dt > self.control_dt:
+            raise validate.SettingError(f"plant_dt: must not exceed control_dt ({self.control_dt} s), got {self.plant_dt} s")
+        if self.max_time is not None:
+            validate.positive("max_time", self.max_time, "s")
+        validate.nonnegative("hop_tol", self.hop_tol, "m")
 
 
 def push_force(dist: Disturbances, t: float, dt: float) -> float:
@@ -95,14 +127,14 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
     opts = options or TrackOptions()
     dist = disturbances or Disturbances()
-    if opts.steps < 1:
-        raise ValueError(f"steps must be >= 1, got {opts.steps}")
-    if not opts.control_dt > 0 or not opts.plant_dt > 0 or opts.plant_dt > opts.control_dt:
-        raise ValueError(f"need 0 < plant dt ({opts.plant_dt}) <= control dt ({opts.control_dt})")
-    if dist.push_duration < 0 or (dist.push_duration > 0 and round(dist.push_duration / opts.control_dt) < 1):
-        raise ValueError(f"push duration must be 0 (an impulse) or at least one tick, got {dist.push_duration} s")
-    if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
-        raise ValueError("noise must be >= 0")
+    if dist.push_duration > 0 and round(dist.push_duration / opts.control_dt) < 1:
+        raise ValueError(f"push_duration: must be 0 (an impulse) or at least one tick ({opts.control_dt} s), "
+                         f"got {dist.push_duration} s")
+    if not gait.period > 0:
+        raise ValueError(f"{gait.mechanism} gait: period: must be > 0 s, got {gait.period}")
+    horizon = opts.max_time if opts.max_time is not None else 1.5 * opts.steps * gait.period + 0.5
+    if dist.push_time is not None and dist.push_time >= horizon:
+        raise ValueError(f"push_time: {dist.push_time} s is after the run ends ({horizon:.3f} s of walking at most)")
     params = _params_for_gait(gait, params if params is not None else load_params())
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
