@@ -19,7 +19,8 @@ mu (1 - 0.125) (``WBCGains.friction_margin``). mu comes from the robot of the mo
 Expressions are written once here: :meth:`FrictionCone.margin` (mu f_z - |f_x|, >= 0 inside),
 :meth:`FrictionCone.rows` (the two linear rows mu f_z -+ f_x >= 0 that an optimizer or QP holds; they
 are linear, so the same call maps force derivatives to row derivatives), :meth:`FrictionCone.ratio`
-(|f_x| / f_z, the friction a force demands) and :meth:`FrictionCone.contains`.
+(|f_x| / f_z, the friction a force demands) and :meth:`FrictionCone.contains`;
+:meth:`FrictionCone.bounded_rows` gives the rows as f_x -+ mu f_z, the form of the controller's QP rows.
 """
 
 from __future__ import annotations
@@ -68,6 +69,13 @@ class FrictionCone:
     def contains(self, fx: float, fz: float, tol: float = 0.0) -> bool:
         """Whether (f_x, f_z) lies in the held cone, |f_x| <= mu_held max(f_z, 0) + tol."""
         return abs(fx) <= self.held * max(fz, 0.0) + tol
+
+    def bounded_rows(self, fx: Any, fz: Any) -> tuple[Any, Any]:
+        """(f_x - mu_held f_z, f_x + mu_held f_z): inside the held cone the first is <= 0 and the
+        second >= 0. The two rows of :meth:`rows` with f_x's coefficient +1, as a QP's two-sided rows
+        l <= C x <= u hold them (the whole-body controller's); linear, like :meth:`rows`."""
+        mu = self.held
+        return fx - mu * fz, fx + mu * fz
 
 
 def robot_cone(friction: float, margin: float = 0.0) -> FrictionCone:
