@@ -21,6 +21,7 @@ from biped.control.formats.gait import Gait, GaitPhase
 from biped.control.track.reference import GaitReference, PhaseTracker
 from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.constraints import constraint_jacobian
+from biped.dynamics.contact import FrictionCone
 from biped.dynamics.impact import impact_map
 from biped.dynamics.phase import forward_dynamics
 
@@ -106,7 +107,7 @@ def test_qp_solution_is_the_constrained_dynamics_inside_the_cone(item):
         assert np.max(np.abs(tau)) <= bm.torque_limit * (1 + 1e-9)
         for c in range(len(cset.contacts)):
             fx, fz = f[2 * c], f[2 * c + 1]
-            assert fz >= -1e-8 and abs(fx) <= (mu - ctrl.gains.friction_margin) * fz + 1e-8
+            assert fz >= -1e-8 and abs(fx) <= mu * (1.0 - ctrl.gains.friction_margin) * fz + 1e-8
         # the plant under this torque has the QP's accelerations and forces
         acc = forward_dynamics(bm, data, q, v, tau, cset)
         assert acc.qdd == pytest.approx(qdd, abs=1e-6)
@@ -224,7 +225,7 @@ def test_the_cone_holds_at_the_tick_end_for_the_drift_of_the_last_tick(name):
     k = 0
     cset = bm.mechanism.phases[k].constraints
     ctrl = controller_in_phase(name, k)
-    mu = bm.friction - ctrl.gains.friction_margin
+    mu = FrictionCone(bm.friction, ctrl.gains.friction_margin).held
     data = bm.create_data()
     q, v = random_state(bm, k, np.random.default_rng(5))
     sensed = frozenset(cset.contacts), frozenset(cset.locked)
@@ -255,7 +256,7 @@ def test_a_touch_down_within_the_tick_keeps_the_next_modes_cone():
     post = bm.mechanism.next_constraints(k)
     v_plus = impact_map(bm, data, q, v, bm.mechanism.impact_constraints(k)).v_plus
     f = forward_dynamics(bm, data, q, v_plus, tau, post).forces
-    mu = bm.friction - ctrl.gains.friction_margin
+    mu = FrictionCone(bm.friction, ctrl.gains.friction_margin).held
     for c in range(len(post.contacts)):
         assert f[2 * c + 1] >= -1e-6 and abs(f[2 * c]) <= mu * f[2 * c + 1] + 1e-6
 
@@ -293,9 +294,13 @@ def test_gains_come_from_the_file_under_the_command_line_and_bad_ones_are_named(
     name is an error naming tracking_gains.NAME; a bad item names the item."""
     from biped.control.track.wbc import parse_gains
 
-    g = parse_gains(["kp=500"], {"friction_margin": 0.2, "phase_variable": "time", "kp": 300})
-    assert (g.friction_margin, g.phase_variable, g.kp, g.kd) == (0.2, "time", 500.0, WBCGains().kd)
+    g = parse_gains(["kp=500"], {"friction_margin": 0.25, "phase_variable": "time", "kp": 300})
+    assert (g.friction_margin, g.phase_variable, g.kp, g.kd) == (0.25, "time", 500.0, WBCGains().kd)
     assert parse_gains([], {"max_iter": 100}).max_iter == 100
+    # the former absolute impulse_margin is named with what it is now
+    with pytest.raises(ValueError, match="--gain 'impulse_margin=0.02': impulse_margin is now impulse_friction_margin"):
+        parse_gains(["impulse_margin=0.02"])
+    assert parse_gains(["impulse_friction_margin=0.05"]).impulse_friction_margin == 0.05
     for base, match in (({"friction_margin": "0.2"}, "tracking_gains.friction_margin"),
                         ({"phase_variable": 1.0}, "tracking_gains.phase_variable"),
                         ({"frictoin_margin": 0.2}, "tracking_gains.frictoin_margin")):
@@ -356,3 +361,83 @@ def test_a_stance_toe_off_the_ground_is_not_held_and_stops_sliding(item):
 def test_a_bad_landing_rate_is_named():
     with pytest.raises(ValueError, match="landing_rate"):
         controller_in_phase("kneed", 0, WBCGains(landing_rate=-1.0))
+
+
+# ---- the QP's row blocks and its friction cone --------------------------------------------------
+def _all_modes(name: str) -> list:
+    ctrl = WholeBodyController(model(name), constant_reference(name), WBCGains(landing_rate=100.0))
+    return list(ctrl.modes.values()) + list(ctrl.air_modes.values())
+
+
+@pytest.mark.parametrize("name", ["kneed", "springy_shin", "semi_compass", "semi_telescopic"])
+def test_the_row_blocks_cover_the_inequality_rows_once_each_without_gaps(name):
+    """Every mode's inequality rows are the named blocks in ROW_BLOCKS order, consecutive from row 0
+    to the last row of C (a block may be empty), each the size its rows need."""
+    from biped.control.track.mode_qp import CONE_ROWS, ROW_BLOCKS
+
+    for mode in _all_modes(name):
+        blocks = list(mode.blocks)
+        assert [b.name for b in blocks] == list(ROW_BLOCKS)
+        assert blocks[0].start == 0 and blocks[-1].stop == mode.n_in == mode.C.shape[0] == len(mode.l) == len(mode.u)
+        for a, b in zip(blocks, blocks[1:]):
+            assert a.stop == b.start and a.size >= 0
+        covered = np.concatenate([np.arange(mode.n_in)[b.rows] for b in blocks])
+        assert covered.tolist() == list(range(mode.n_in))  # each row once, in order
+        post = 0 if mode.post_set is None else CONE_ROWS * len(mode.post_set.contacts)
+        impulse = 0 if mode.new_toe is None else CONE_ROWS + len(mode.impact_set.contacts) - 1
+        sizes = {b.name: b.size for b in blocks}
+        assert sizes == {"cone": CONE_ROWS * mode.nc, "torque": mode.nm, "knee": len(mode.free_knees),
+                         "lift": 2 * len(mode.swing_toes), "event": post, "impulse": impulse,
+                         "landing": len(mode.airborne)}
+    from biped.control.track.mode_qp import RowLayout
+
+    with pytest.raises(ValueError, match="row blocks"):
+        RowLayout({"torque": 1, "cone": 3})
+
+
+@pytest.mark.parametrize("name", ["kneed", "semi_telescopic"])
+def test_the_qp_cone_rows_hold_exactly_the_held_cone_and_the_margin_moves_it(name):
+    """The cone rows of C carry mu (1 - friction_margin) (a FrictionCone of the robot's mu), and a
+    reference asking for a horizontal toe force far outside the cone puts the solved force on
+    that cone's edge, |f_x| = mu (1 - margin) f_z to the solver's tolerance: a larger margin
+    moves the edge in by mu times the margin's change."""
+    from biped.control.track.mode_qp import CONE_ROWS
+
+    bm, k = model(name), 0
+    ref0 = constant_reference(name)
+    nv = bm.nv
+    tables = [tab.copy() for tab in ref0.table]
+    for kk, tab in enumerate(tables):
+        f = tab[:, 4 * nv:]
+        for c in range(len(bm.mechanism.phases[kk].contacts)):
+            f[:, 2 * c] = 3.0 * bm.friction * np.abs(f[:, 2 * c + 1]) + 5.0  # N
+    ref = GaitReference.from_tables(bm, ref0.gait, ref0.t, tables, ref0.rows)
+    cset = bm.mechanism.phases[k].constraints
+    q, v = random_state(bm, k, np.random.default_rng(3))
+    ratios = {}
+    for margin in (0.125, 0.3):
+        ctrl = WholeBodyController(bm, ref, WBCGains(friction_margin=margin, w_force=10.0))
+        ctrl.tracker.k = k
+        ctrl.compute(0.0, q, v, frozenset(cset.contacts), frozenset(cset.locked))
+        assert ctrl.info.ok, ctrl.info.status
+        held = FrictionCone(bm.friction, margin).held
+        for mode in ctrl.modes.values():
+            assert mode.cone == FrictionCone(bm.friction, margin)
+            f0 = mode.nv + mode.nm
+            cone = mode.blocks["cone"]
+            for c, r in enumerate(range(cone.start, cone.stop, CONE_ROWS)):
+                ix, iz = f0 + 2 * c, f0 + 2 * c + 1
+                assert (mode.C[r + 1, ix], mode.C[r + 1, iz], mode.u[r + 1]) == (1.0, -held, 0.0)
+                assert (mode.C[r + 2, ix], mode.C[r + 2, iz], mode.l[r + 2]) == (1.0, held, 0.0)
+        fx, fz = ctrl.info.forces[0], ctrl.info.forces[1]
+        assert fz > 1.0 and abs(fx) <= held * fz + 1e-8
+        ratios[margin] = abs(fx) / fz
+        assert ratios[margin] == pytest.approx(held, abs=1e-8)  # on the edge: the cone row is active
+    assert ratios[0.125] - ratios[0.3] == pytest.approx(bm.friction * (0.3 - 0.125), abs=1e-8)
+
+
+def test_a_margin_outside_0_1_is_named():
+    for gains, field in ((WBCGains(friction_margin=1.0), "friction_margin"),
+                         (WBCGains(impulse_friction_margin=-0.1), "impulse_friction_margin")):
+        with pytest.raises(ValueError, match=f"{field} is a fraction of mu"):
+            controller_in_phase("kneed", 0, gains)
