@@ -27,7 +27,7 @@ biped optimize --mechanism semi_compass
 # the kneed swing into the straight swing (no dip at the knee lock) and touches down steeply
 # (README, "Tracking controller": it walks a 1 cm step up and down; COT 0.0577)
 biped optimize --mechanism semi_compass --touchdown-steepness 1 --straight-clearance 0.01 \
-    --warm-start gaits/semi_compass.json --tracking-gain friction_margin=0.2 --out gaits/robust/semi_compass_step.json
+    --warm-start gaits/semi_compass.json --tracking-gain friction_margin=0.25 --out gaits/robust/semi_compass_step.json
 # semi_telescopic: the cold start (COT 0.27) ...
 biped optimize --mechanism semi_telescopic --out gaits/seeds/semi_telescopic_cold.json
 # ... its spring stiffness co-optimized (k 2870 N/m, COT 0.0401), which leaves the cold start's basin ...

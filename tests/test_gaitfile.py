@@ -3,13 +3,14 @@
 import copy
 import json
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from biped.control.formats.gait import (
     SCHEMA, GaitFileError, check_claims, file_stiffness, gait_from_dict, gait_from_result, model_for_gait, read_gait,
-    recompute_error, spring_mismatch, write_gait,
+    recompute_error, spring_mismatch, tracking_gains, write_gait,
 )
 from biped.control.track.keyframe_pd import KeyframePD, load_demo_step
 from biped.dynamics.periodicity import periodic_error, relabelled_end_state
@@ -80,12 +81,42 @@ def test_a_tampered_claim_is_caught():
     (lambda d: d.update(tracking_gains=[0.2]), "tracking_gains"),
     (lambda d: d.update(tracking_gains={"friction_margin": None}), r"tracking_gains\.friction_margin"),
     (lambda d: d.update(tracking_gains={"friction_margin": float("nan")}), r"tracking_gains\.friction_margin"),
+    # the friction margins: a fraction of mu in [0, 1) once read, in the convention the file names
+    (lambda d: d.update(cone_margins="absolute"), "cone_margins"),
+    (lambda d: d.update(tracking_gains={"friction_margin": 0.9}), r"tracking_gains\.friction_margin.*absolute"),
+    (lambda d: d.update(tracking_gains={"friction_margin": 1.0}, cone_margins="relative"),
+     r"tracking_gains\.friction_margin"),
+    (lambda d: d.update(tracking_gains={"friction_margin": "tight"}), r"tracking_gains\.friction_margin"),
+    (lambda d: d.update(tracking_gains={"impulse_margin": 0.02}, cone_margins="relative"),
+     r"tracking_gains\.impulse_margin.*impulse_friction_margin"),
+    (lambda d: d.update(tracking_gains={"impulse_friction_margin": 0.02}), r"tracking_gains\.impulse_friction_margin"),
 ])
 def test_malformed_files_name_the_field(edit, field):
     d = raw()
     edit(d)
     with pytest.raises(GaitFileError, match=field):
         gait_from_dict(d)
+
+
+def test_a_file_without_cone_margins_has_absolute_controller_margins_converted_when_read():
+    """The files written before the relative convention (no ``cone_margins``) asked for the QP's cone
+    mu - margin: read, friction_margin 0.2 at mu 0.8 is the relative 0.25 (0.6 either way) and
+    impulse_margin 0.02 the impulse_friction_margin 0.025; a file marked ``"cone_margins":
+    "relative"`` (as biped optimize --tracking-gain writes) is read as it is."""
+    d = raw()
+    assert d["friction"] == 0.8
+    d["tracking_gains"] = {"friction_margin": 0.2, "impulse_margin": 0.02, "kp": 300.0, "phase_variable": "time"}
+    old = tracking_gains(gait_from_dict(copy.deepcopy(d)))
+    assert old == {"friction_margin": 0.25, "impulse_friction_margin": pytest.approx(0.025, abs=1e-15),
+                   "kp": 300.0, "phase_variable": "time"}
+    assert old["friction_margin"] == 0.2 / 0.8 and old["impulse_friction_margin"] == 0.02 / 0.8
+    d["tracking_gains"] = {"friction_margin": 0.25, "impulse_friction_margin": 0.025}
+    d["cone_margins"] = "relative"
+    assert tracking_gains(gait_from_dict(d)) == {"friction_margin": 0.25, "impulse_friction_margin": 0.025}
+    # the committed step-ready semi_compass gait is marked: its 0.6 mu cone is 0.25 relative
+    step = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
+    assert step.extra["cone_margins"] == "relative" and tracking_gains(step) == {"friction_margin": 0.25}
+    assert step.friction * (1 - 0.25) == step.friction - 0.2  # the cone it held before, exactly
 
 
 def test_read_errors(tmp_path):

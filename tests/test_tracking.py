@@ -271,14 +271,14 @@ def test_the_step_ready_semi_compass_gait_walks_up_a_1_cm_step_where_the_min_cot
 def test_the_step_ready_semi_compass_gait_walks_a_lighter_plant_with_the_qp_cone_at_0_6_mu():
     """On a 10 % lighter plant the step-ready semi_compass gait slips right after its first knee
     lock with the default QP cone (0.7 mu): the swing hip's torque steps to its limit and the
-    stance toe unloads. With friction_margin 0.2 (0.6 mu), which its file asks for
+    stance toe unloads. With friction_margin 0.25 (0.6 mu), which its file asks for
     (tracking_gains) and so the walk uses unless told otherwise, the stance hip keeps the toe's
     force in the cone and it walks on."""
     from biped.control.formats.gait import tracking_gains
     from biped.control.track.loop import Disturbances
 
     gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / "robust" / "semi_compass_step.json")
-    assert tracking_gains(gait) == {"friction_margin": 0.2}
+    assert tracking_gains(gait) == {"friction_margin": 0.25}
     light = Disturbances(mass_scale=0.9)
     s = run_tracking(gait, TrackOptions(steps=3, gains=WBCGains()), light)["summary"]
     assert s["fell"] and s["failure"]["name"].startswith("slip") and s["steps_completed"] == 1, s["failure"]
@@ -286,8 +286,8 @@ def test_the_step_ready_semi_compass_gait_walks_a_lighter_plant_with_the_qp_cone
     s = rec["summary"]
     assert s["steps_completed"] == 3 and not s["fell"], s["failure"]
     assert s["max_friction_ratio"] <= s["friction"]
-    assert rec["options"]["gains"]["friction_margin"] == 0.2
-    assert rec["options"]["gait_tracking_gains"] == {"friction_margin": 0.2}
+    assert rec["options"]["gains"]["friction_margin"] == 0.25
+    assert rec["options"]["gait_tracking_gains"] == {"friction_margin": 0.25}
 
 
 def test_track_command_takes_the_gait_file_s_gains_under_its_own(tmp_path, capsys):
@@ -299,9 +299,9 @@ def test_track_command_takes_the_gait_file_s_gains_under_its_own(tmp_path, capsy
     out = tmp_path / "run.json"
     args = ["track", "-m", "semi_compass", "--gait", str(gait), "--steps", "1", "--out", str(out)]
     main(args)
-    assert json.loads(out.read_text())["options"]["gains"]["friction_margin"] == 0.2
-    main(args + ["--gain", "friction_margin=0.15"])
-    assert json.loads(out.read_text())["options"]["gains"]["friction_margin"] == 0.15
+    assert json.loads(out.read_text())["options"]["gains"]["friction_margin"] == 0.25
+    main(args + ["--gain", "friction_margin=0.1875"])
+    assert json.loads(out.read_text())["options"]["gains"]["friction_margin"] == 0.1875
     capsys.readouterr()
     raw = json.loads(gait.read_text())
     raw["tracking_gains"] = {"frictoin_margin": 0.2}

@@ -177,7 +177,7 @@ def _cmd_optimize(args) -> int:
 
     from biped.control.optimize.export import export_gait
     from biped.control.formats.gait_check import path_violations, resimulation_error
-    from biped.control.formats.gait import write_gait
+    from biped.control.formats.gait import RELATIVE_CONE_MARGINS, write_gait
     from biped.control.optimize.solve import OptimizationFailed, optimize_gait
     from biped.control.formats.provenance import software_versions
     from biped.control.optimize.nlp import TranscriptionOptions
@@ -280,6 +280,7 @@ def _cmd_optimize(args) -> int:
     })
     if tracking:
         gait.extra["tracking_gains"] = tracking
+        gait.extra["cone_margins"] = RELATIVE_CONE_MARGINS  # its friction margins are fractions of mu
     resim = resimulation_error(bm, gait)
     viol = path_violations(bm, gait)
     gait.extra["resimulation_error"] = {"position": resim.position, "velocity": resim.velocity}
@@ -307,7 +308,8 @@ def _exported(nlp, z):
 
 def _tracking_gains(items: list[str]) -> dict:
     """``--tracking-gain NAME=VALUE`` items as the gait file's ``tracking_gains`` (checked now,
-    before the solve: a bad name or value is an error naming it)."""
+    before the solve: a bad name or value is an error naming it). The friction margins are
+    fractions of mu, as ``WBCGains`` takes them: the file is marked ``"cone_margins": "relative"``."""
     from biped.control.track.wbc import parse_gains
 
     chosen = parse_gains(items)
@@ -384,7 +386,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: off; rigid stance legs only)")
     p.add_argument("--tracking-gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain the gait is to be tracked with (a WBCGains field, as biped track "
-                        "--gain), written to the file's tracking_gains; repeatable")
+                        "--gain; its friction margins are fractions of mu), written to the file's tracking_gains "
+                        "(the file marked \"cone_margins\": \"relative\"); repeatable")
     p.add_argument("--knee-margin", type=float, default=TranscriptionOptions.knee_margin,
                    help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
     p.add_argument("--strike-pull-tol", type=float, default=TranscriptionOptions.strike_pull_tol,

@@ -16,10 +16,13 @@ A gait file is one periodic step (left leg in stance, as the phase schedules) in
                   tau full length (zero on unactuated joints), linearly interpolated between
                   samples; the first sample of a phase is the state after the event that starts it.
 
-Optional fields are kept as they are (``Gait.extra``: solver info, options, ...); one of them is
+Optional fields are kept as they are (``Gait.extra``: solver info, options, ...); some of them are
 read: ``tracking_gains``, {name: number or name}, controller gains (``WBCGains`` fields) the gait was
 measured with, which ``biped track`` uses unless ``--gain`` overrides them (a step-ready gait
-that needs a stricter QP friction cone says so itself). ``members`` (written by ``biped optimize
+that needs a stricter QP friction cone says so itself). Its friction margins are fractions of mu
+(mu (1 - margin)) when the file says ``"cone_margins": "relative"``, as ``biped optimize
+--tracking-gain`` writes; without that field (the files written before) they are absolute
+(mu - margin) and :func:`tracking_gains` converts them. ``members`` (written by ``biped optimize
 --mass-scales``), [{mass_scale, energy, cot, error, phases}], is validated on load like the
 file's own phases: the same gait (shared phase times and motor trajectories) on the robot with
 every link mass x mass_scale, its own states and torques; :func:`member_gaits` reads them.
@@ -159,8 +162,8 @@ def gait_from_dict(raw: Any, source: str = "<dict>") -> Gait:
             _num(s, key, f"{source}: springs[{i}]")
     phases = _phases(raw.get("phases"), source, joints, actuated)
     extra = {k: v for k, v in raw.items() if k not in _KNOWN}
-    if "tracking_gains" in extra:
-        _check_tracking_gains(extra["tracking_gains"], source)
+    if "tracking_gains" in extra or "cone_margins" in extra:
+        _check_tracking_gains(extra.get("tracking_gains", {}), source, nums["friction"], extra.get("cone_margins"))
     if "members" in extra:
         _check_members(extra["members"], source, joints, actuated, [p.name for p in phases])
     return Gait(raw["mechanism"], raw["urdf"], joints=joints, actuated=actuated, springs=springs,
@@ -248,20 +251,59 @@ def member_record(gait: Gait, scale: float) -> dict[str, Any]:
             "phases": [p.to_dict() for p in gait.phases]}
 
 
-def _check_tracking_gains(gains: Any, source: str) -> None:
+#: ``cone_margins``: how the file's controller margins are meant. "relative" (every file written since the
+#: relative convention): fractions of mu, mu (1 - margin). Absent (the files written before): absolute,
+#: mu - margin, converted when read (:func:`tracking_gains`).
+RELATIVE_CONE_MARGINS = "relative"
+#: a file's absolute controller margin -> the relative WBCGains field it becomes (value / friction)
+_ABSOLUTE_MARGINS = {"friction_margin": "friction_margin", "impulse_margin": "impulse_friction_margin"}
+
+
+def _check_tracking_gains(gains: Any, source: str, friction: float, cone_margins: Any = None) -> None:
+    """``tracking_gains``: gain name -> number or name; the friction margins fractions of mu in [0, 1)
+    once read (:func:`tracking_gains`), in the convention ``cone_margins`` names (absent: absolute)."""
     if not isinstance(gains, dict):
         raise GaitFileError(f"{source}: tracking_gains: expected an object of gain name -> number or name")
+    if cone_margins not in (None, RELATIVE_CONE_MARGINS):
+        raise GaitFileError(f"{source}: cone_margins: expected {RELATIVE_CONE_MARGINS!r} (or no field: the "
+                            f"controller margins are absolute, mu - margin), got {cone_margins!r}")
+    relative = cone_margins == RELATIVE_CONE_MARGINS
     for name, value in gains.items():
         if isinstance(value, str):
+            if name in _ABSOLUTE_MARGINS.values() or (not relative and name in _ABSOLUTE_MARGINS):
+                raise GaitFileError(f"{source}: tracking_gains.{name}: expected a number, got {value!r}")
             continue  # a choice (e.g. phase_variable "time"): checked against the gain where used
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
             raise GaitFileError(f"{source}: tracking_gains.{name}: expected a number or a name, got {value!r}")
+    if relative:
+        if "impulse_margin" in gains:
+            raise GaitFileError(f"{source}: tracking_gains.impulse_margin: a file with relative cone_margins "
+                                f"names it impulse_friction_margin (a fraction of mu)")
+        margins = {n: gains[n] for n in _ABSOLUTE_MARGINS.values() if n in gains}
+    else:
+        if "impulse_friction_margin" in gains:
+            raise GaitFileError(f"{source}: tracking_gains.impulse_friction_margin is a relative margin: the "
+                                f"file must say \"cone_margins\": {RELATIVE_CONE_MARGINS!r}")
+        margins = {n: gains[n] / friction for n in _ABSOLUTE_MARGINS if n in gains}
+    for name, margin in margins.items():
+        if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
+            how = "" if relative else f" (absolute, mu - {gains[name]!r} with mu {friction!r}: the file has no cone_margins)"
+            raise GaitFileError(f"{source}: tracking_gains.{name}: the cone held is mu (1 - margin), the margin a "
+                                f"fraction of mu in [0, 1); got {margin!r}{how}")
 
 
 def tracking_gains(gait: Gait) -> dict[str, float | str]:
-    """The controller gains the gait file asks for (``tracking_gains``; {} if none). Their names
-    are checked against the controller's gains where they are used (:func:`biped.control.track.wbc.parse_gains`)."""
-    return dict(gait.extra.get("tracking_gains", {}))
+    """The controller gains the gait file asks for (``tracking_gains``; {} if none), with the friction
+    margins as ``WBCGains`` takes them: fractions of mu. A file without ``"cone_margins": "relative"``
+    (written before the relative convention) gives absolute margins, mu - margin: its ``friction_margin``
+    is read as friction_margin / friction and its ``impulse_margin`` as ``impulse_friction_margin`` =
+    impulse_margin / friction (``friction``: the file's). The names are checked against the controller's
+    gains where they are used (:func:`biped.control.track.gains.parse_gains`)."""
+    gains = dict(gait.extra.get("tracking_gains", {}))
+    if gait.extra.get("cone_margins") == RELATIVE_CONE_MARGINS:
+        return gains
+    return {(_ABSOLUTE_MARGINS[name] if name in _ABSOLUTE_MARGINS else name):
+            (value / gait.friction if name in _ABSOLUTE_MARGINS else value) for name, value in gains.items()}
 
 
 def read_gait(path: str | Path) -> Gait:
