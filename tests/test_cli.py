@@ -84,8 +84,9 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
 
 def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
     """--tracking-gain NAME=VALUE lands in the written file's tracking_gains (as the controller's
-    type), where biped track reads it; a warm start from the converged step-ready semi_compass
-    gait with its own options converges in a few iterations."""
+    type), where biped track reads it, the file marked ``"cone_margins": "relative"`` (its friction
+    margins fractions of mu, read as they are); a warm start from the converged step-ready
+    semi_compass gait with its own options converges in a few iterations."""
     from biped.control.formats.gait import read_gait, tracking_gains
 
     out = tmp_path / "g.json"
@@ -95,6 +96,7 @@ def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
                  "--out", str(out), "--checkpoint-dir", str(tmp_path / "ck")]) == 0
     gait = read_gait(out)
     assert tracking_gains(gait) == {"friction_margin": 0.2, "lift_below": 5.0}
+    assert gait.extra["cone_margins"] == "relative"
     # the file names the numerical stack it was made with (control/provenance.py)
     assert gait.extra["software"]["numpy"] == np.__version__ and "pin" in gait.extra["software"]
 

@@ -287,7 +287,8 @@ def _check_tracking_gains(gains: Any, source: str, friction: float, cone_margins
         margins = {n: gains[n] / friction for n in _ABSOLUTE_MARGINS if n in gains}
     for name, margin in margins.items():
         if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
-            how = "" if relative else f" (absolute, mu - {gains[name]!r} with mu {friction!r}: the file has no cone_margins)"
+            how = "" if relative else (f" (absolute, mu - {gains[name]!r} with mu {friction!r}: "
+                                       f"the file has no cone_margins)")
             raise GaitFileError(f"{source}: tracking_gains.{name}: the cone held is mu (1 - margin), the margin a "
                                 f"fraction of mu in [0, 1); got {margin!r}{how}")
 
@@ -302,8 +303,12 @@ def tracking_gains(gait: Gait) -> dict[str, float | str]:
     gains = dict(gait.extra.get("tracking_gains", {}))
     if gait.extra.get("cone_margins") == RELATIVE_CONE_MARGINS:
         return gains
-    return {(_ABSOLUTE_MARGINS[name] if name in _ABSOLUTE_MARGINS else name):
-            (value / gait.friction if name in _ABSOLUTE_MARGINS else value) for name, value in gains.items()}
+    read = {}
+    for name, value in gains.items():
+        if name in _ABSOLUTE_MARGINS:  # mu - value == mu (1 - value / mu)
+            name, value = _ABSOLUTE_MARGINS[name], value / gait.friction
+        read[name] = value
+    return read
 
 
 def read_gait(path: str | Path) -> Gait:

@@ -5,8 +5,8 @@ Both friction margins are **fractions** of the robot's Coulomb coefficient mu
 (:class:`biped.dynamics.contact.FrictionCone`): the QP holds its ground forces inside
 mu (1 - ``friction_margin``) and a predicted touch-down impulse inside
 mu (1 - ``impulse_friction_margin``). A gait file written before this convention asked for
-absolute margins (mu - margin); :func:`biped.control.formats.gait.tracking_gains` converts those
-when it reads them.
+absolute margins (the cone mu less the margin);
+:func:`biped.control.formats.gait.tracking_gains` converts those when it reads them.
 
 This module imports neither Pinocchio nor ProxQP: the command line checks its gains with it.
 """
