@@ -177,7 +177,7 @@ class ModeQP:
         self.C = np.zeros((n_in, n))
         self.l = np.full(n_in, -_INF)
         self.u = np.full(n_in, _INF)
-        mu = self.cone.held
+        mu = self.mu_held = self.cone.held  # kept as a float: the tick's cone bounds use it
         unloading = end.target if end.kind == "take_off" and end.target in contacts else None
         self.unloading = contacts.index(unloading) if unloading else None
         self.f_floor = np.array([0.0 if toe == unloading else gains.f_min for toe in contacts])
@@ -283,7 +283,7 @@ class ModeQP:
     def set_cone_bounds(self, drift: list[float], ahead: float) -> None:
         """Friction cone on each held toe at the tick's start and at its predicted end, the forces
         drifted ``ahead`` times ``drift`` (N); the normal-force floor rows are constant (set in __init__)."""
-        mu = self.cone.held
+        mu = self.mu_held
         lo, up = self.l, self.u
         for c, r in enumerate(self.cone_rows):
             dx, dz = drift[2 * c] * ahead, drift[2 * c + 1] * ahead
