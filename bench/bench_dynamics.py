@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from biped.data import gaits_dir
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
@@ -84,8 +85,8 @@ def main() -> None:
     for mech in MECHANISMS:
         bm = load_model(mech)
         runs = [("demo step (PD)", KeyframePD(bm, load_demo_step(bm)))]
-        if Path(f"gaits/{mech}.json").is_file():
-            runs.append((f"gaits/{mech}.json", GaitReplay(bm, read_gait(f"gaits/{mech}.json"))))
+        if (gaits_dir() / f"{mech}.json").is_file():
+            runs.append((f"gaits/{mech}.json", GaitReplay(bm, read_gait(gaits_dir() / f"{mech}.json"))))
         for label, ctl in runs:
             q0, v0 = ctl.initial_state()
             t0 = time.perf_counter()

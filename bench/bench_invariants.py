@@ -25,6 +25,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from biped.control.formats.gait import read_gait
+from biped.data import gaits_dir
 from biped.dynamics.constraints import anchors_of, constraint_residual
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import SingularConstraintError, forward_dynamics
@@ -63,13 +64,13 @@ def passive_drift(bm, cset, q0: np.ndarray, v0: np.ndarray, duration: float) -> 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--time", type=float, default=1.0, help="s of passive motion per phase (default 1)")
-    ap.add_argument("--gaits", default="gaits", help="folder of the gait files (default gaits)")
+    ap.add_argument("--gaits", default=None, help="folder of the gait files (default: the committed gaits/)")
     args = ap.parse_args()
     print(f"{'mechanism':<16} {'phase':<26} {'t (s)':>6} {'energy drift':>13} {'toe drift m':>12} "
           f"{'lock drift':>11} {'KE swing J':>11}")
     for mech in MECHANISMS:
         bm = load_model(mech)
-        gait = read_gait(Path(args.gaits) / f"{mech}.json")
+        gait = read_gait(Path(args.gaits or gaits_dir()) / f"{mech}.json")
         for ph in bm.mechanism.phases:
             sample = next((p for p in gait.phases if p.name == ph.name), None)
             if sample is None:

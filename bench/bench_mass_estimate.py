@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from biped.control.formats.gait import read_gait, tracking_gains
+from biped.data import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController, parse_gains
 from biped.dynamics.model import load_model
@@ -44,7 +45,7 @@ def record(gait, gains, steps: int, mass_scale: float):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--gait", default="gaits/robust/springy_shin_step.json")
+    ap.add_argument("--gait", default=str(committed("robust/springy_shin_step.json")))
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--rate", type=float, default=2.0, help="mass_rate of the estimating controller, 1/s")
     ap.add_argument("--mass-scale", type=float, default=1.0, help="the recorded walk's plant masses x this")

@@ -36,6 +36,7 @@ import proxsuite
 import scipy.sparse as sp
 
 from biped.control.formats.gait import read_gait
+from biped.data import committed_gait
 from biped.control.track.reference import GaitReference
 from biped.control.track.loop import TrackOptions, run_tracking
 from biped.control.track.wbc import WholeBodyController
@@ -69,7 +70,7 @@ def reference_workload(repeats: int = 20000) -> float:
 
 def closed_loop(mechanism: str, steps: int):
     bm = load_model(mechanism)
-    ref = GaitReference(bm, read_gait(f"gaits/{mechanism}.json"))
+    ref = GaitReference(bm, read_gait(committed_gait(mechanism)))
     ctrl = WholeBodyController(bm, ref)
     ctrl.recorded = []
     plant = Plant(bm, *ref.initial_state())

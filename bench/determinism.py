@@ -18,6 +18,7 @@ import argparse
 import numpy as np
 
 from biped.control.formats.gait import read_gait
+from biped.data import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
@@ -52,7 +53,7 @@ def compare(name: str, a: np.ndarray, b: np.ndarray) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--gait", default="gaits/robust/kneed_steep.json")
+    ap.add_argument("--gait", default=str(committed("robust/kneed_steep.json")))
     ap.add_argument("--time", type=float, default=2.0, help="s of walking (default 2)")
     args = ap.parse_args()
     gait = read_gait(args.gait)

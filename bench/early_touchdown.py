@@ -14,10 +14,11 @@ Run:  python bench/early_touchdown.py [GAIT ...]   (default: the committed gaits
 from __future__ import annotations
 
 import argparse
-import glob
 
 import numpy as np
 import pinocchio as pin
+
+from biped.data import committed_gaits
 
 HEIGHTS = (0.0, 0.0025, 0.005, 0.01)  # m
 
@@ -67,7 +68,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("gaits", nargs="*", help="gait files (default gaits/*.json and gaits/robust/*.json)")
     args = ap.parse_args()
-    paths = args.gaits or sorted(glob.glob("gaits/*.json")) + sorted(glob.glob("gaits/robust/*.json"))
+    paths = args.gaits or [str(p) for p in committed_gaits()]
     print("| gait | H mm | ms before | toe v (m/s) | new toe abs(Lx)/Lz | new toe Lz N s | old toe Lz N s |")
     print("|---|---|---|---|---|---|---|")
     for path in paths:

@@ -31,7 +31,6 @@ Run:  python bench/push_admissibility.py [--impulse P] [GAIT ...]   (default: 0.
 from __future__ import annotations
 
 import argparse
-import glob
 import math
 import sys
 from collections import Counter
@@ -40,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+
+from biped.data import committed_gaits
 
 
 def sliding_push(bm, data, q, v, cset, toe: str, impulse: float):
@@ -212,7 +213,7 @@ def main() -> None:
     ap.add_argument("--walk-steps", type=int, default=10, help="steps per walk (--walk-every)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the walks")
     args = ap.parse_args()
-    paths = args.gaits or sorted(glob.glob("gaits/*.json")) + sorted(glob.glob("gaits/robust/*.json"))
+    paths = args.gaits or [str(p) for p in committed_gaits()]
     print(f"pushes of +-{args.impulse:g} N s on the hip at each sample of each single support")
     print(f"{'gait':40s} {'phase':24s} {'samples':>7s} {'+ ok':>5s} {'- ok':>5s} {'both':>5s}  "
           f"pressing |Lx|/|Lz| min / median  held |L| max  Coulomb slide max  free shin from vertical, max   failures")

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from biped.data import committed_gait
+
 
 def speeds_from(spec: str) -> list[float]:
     try:
@@ -48,7 +50,7 @@ def main() -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    start = Path(args.start or f"gaits/{args.mechanism}.json")
+    start = Path(args.start) if args.start else committed_gait(args.mechanism)
     speeds = speeds_from(args.speeds)
     # march outwards from the start gait's speed, so each point starts from a converged neighbour
     c0 = read_gait(start).velocity

@@ -162,11 +162,15 @@ def main() -> int:
     ap.add_argument("--out", default="bench/stiffness_optimum", help="output folder (default %(default)s)")
     ap.add_argument("--bounds", default="500:8000", help="stiffness bounds LO:HI, N/m (default %(default)s)")
     ap.add_argument("--mechanisms", default=",".join(SPRINGY), help="comma-separated (default %(default)s)")
-    ap.add_argument("--start-dir", default="gaits", help="folder of the start gaits <mechanism>.json (default %(default)s)")
+    ap.add_argument("--start-dir", default=None,
+                    help="folder of the start gaits <mechanism>.json (default: the committed gaits/)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds, Path(args.start_dir))]
+    from biped.data import gaits_dir
+
+    start_dir = Path(args.start_dir) if args.start_dir else gaits_dir()
+    rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds, start_dir)]
     write_tables(rows, out)
     print((out / "stiffness_optimum.md").read_text())
     return 0 if all(r["status"] == "converged" for r in rows) else 1

@@ -32,11 +32,12 @@ def _g(x, fmt=".4g"):
     return NOT_YET if x is None else format(x, fmt)
 
 
-def baseline_row(mech: str, directory: Path, run_missing: Callable[[str, Path], None] | None = None) -> dict:
+def baseline_row(mech: str, directory: Path | None, run_missing: Callable[[str, Path], None] | None = None) -> dict:
     """The baseline cells of one mechanism; ``run_missing(mech, directory)`` is called first when
-    the progress file is missing (``bench/table1.py`` runs ``biped baseline`` there)."""
-    path = Path(directory) / f"{mech}_progress.json"
-    if not path.is_file() and run_missing is not None:
+    the progress file is missing (``bench/table1.py`` runs ``biped baseline`` there). ``directory``
+    None: no baseline folder (every cell :data:`NOT_YET`)."""
+    path = Path(directory) / f"{mech}_progress.json" if directory is not None else Path()
+    if directory is not None and not path.is_file() and run_missing is not None:
         run_missing(mech, Path(directory))
     if not path.is_file():
         return {"baseline COT": NOT_YET, "baseline error": NOT_YET, "baseline speed m/s": NOT_YET,
@@ -53,9 +54,12 @@ def baseline_row(mech: str, directory: Path, run_missing: Callable[[str, Path], 
             "baseline wall s": f"{wall:.0f}"}
 
 
-def ours_row(mech: str, directory: Path) -> dict:
-    """Our cells of one mechanism, from its gait file in ``directory``."""
-    path = Path(directory) / f"{mech}.json"
+def ours_row(mech: str, directory: Path | None = None) -> dict:
+    """Our cells of one mechanism, from its gait file in ``directory`` (None: the committed gaits,
+    :func:`biped.data.gaits_dir`)."""
+    from biped.data import gaits_dir
+
+    path = Path(directory if directory is not None else gaits_dir()) / f"{mech}.json"
     if not path.is_file():
         return {k: NOT_YET for k in COLUMNS if k.startswith("ours")}
     g = json.loads(path.read_text())
@@ -82,8 +86,9 @@ def replay_cell(mech: str, path: Path) -> str:
     return f"flagged at {f.t:.4f} s: {f.name}"
 
 
-def table(baseline_dir: Path, gaits: Path, run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:
-    """All rows (one per mechanism, then the paper's reference COTs), each a dict over :data:`COLUMNS`."""
+def table(baseline_dir: Path | None, gaits: Path | None = None, run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:
+    """All rows (one per mechanism, then the paper's reference COTs), each a dict over :data:`COLUMNS`;
+    ``gaits`` None: the committed gaits, ``baseline_dir`` None: no baseline figures."""
     rows = []
     for m in MECHANISMS:
         cot, err = PAPER[m]

@@ -244,10 +244,14 @@ class _Builder:
                 self.miss(sec, f"{title}: the table", f"no {md} (write it with: {command})")
 
     # ---- baseline: Fig. 9
-    def progress_figure(self, sec: Section, path: Path, folder: Path) -> None:
+    def progress_figure(self, sec: Section, path: Path | None, folder: Path) -> None:
         from biped.viz.progress_figure import write_progress_png
 
         m = sec.mechanism
+        if path is None:
+            self.miss(sec, "Fig. 9 (paper's method, successive runs)",
+                      "no baseline folder (the package is not a source checkout: give --baseline-dir DIR)")
+            return
         if not path.is_file():
             self.miss(sec, "Fig. 9 (paper's method, successive runs)",
                       f"no {path} (write it with: biped baseline --mechanism {m})")
@@ -344,17 +348,21 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
     ]
 
 
-def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path = "gaits",
-                 baseline_dir: str | Path = "bench/baseline", runs: str | Path | None = "runs",
-                 bench: str | Path | None = "bench",
+def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path | None = None,
+                 baseline_dir: str | Path | None = None, runs: str | Path | None = "runs",
+                 bench: str | Path | bool | None = True,
                  track_steps: int | None = None, snapshots: bool = True, params: str | Path | None = None, fps: float = 60.0,
                  progress: Callable[[str], None] = print) -> Report:
     """Build the report folder ``out`` (see the module docstring) and return what it holds.
 
-    ``runs`` is searched for tracking records (None: do not look); ``track_steps`` runs a fresh
-    ``biped track`` of that many steps per mechanism instead (in a child process). ``bench`` is the
-    folder whose robustness grids (:data:`ROBUSTNESS_FIGURES`) make the last section (None: no such
-    section). ``params`` is a robot parameter file (default TARMER). Writes ``out/index.html`` last.
+    ``gaits`` is the folder of the gait files (default: the committed gaits, :func:`biped.data.gaits_dir`);
+    ``baseline_dir`` that of the baseline's progress files (default: the repository's
+    ``bench/baseline`` when the package runs from a source checkout, :func:`biped.data.bench_dir`;
+    else none, listed as not available). ``runs`` is searched for tracking records (None: do not
+    look; a relative path is the working directory's); ``track_steps`` runs a fresh ``biped track``
+    of that many steps per mechanism instead (in a child process). ``bench`` is the folder whose
+    robustness grids (:data:`ROBUSTNESS_FIGURES`) make the last section (True: the repository's
+    ``bench/``, as ``baseline_dir``; None or False: no such section). ``params`` is a robot parameter file (default TARMER). Writes ``out/index.html`` last.
     """
     from biped.viz.report_html import render
 
@@ -363,7 +371,17 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         raise ValueError(f"unknown mechanism {unknown[0]!r}; mechanisms are {', '.join(MECHANISMS)}")
     if track_steps is not None and track_steps < 1:
         raise ValueError(f"--track-steps must be >= 1, got {track_steps}")
-    out, gaits, baseline_dir = Path(out), Path(gaits), Path(baseline_dir)
+    from biped.data import bench_dir, gaits_dir
+
+    committed_bench = bench_dir()
+    if baseline_dir is None and committed_bench is not None:
+        baseline_dir = committed_bench / "baseline"
+    if bench is True:
+        bench = committed_bench
+    elif bench is False:
+        bench = None
+    out, gaits = Path(out), Path(gaits) if gaits is not None else gaits_dir()
+    baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
     runs = Path(runs) if runs is not None else None
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(out, Path(params) if params is not None else None, progress, snapshots, fps)
@@ -383,7 +401,7 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         folder.mkdir(parents=True, exist_ok=True)
         gait_path = gaits / f"{m}.json"
         b.gait(sec, gait_path, folder)
-        b.progress_figure(sec, baseline_dir / f"{m}_progress.json", folder)
+        b.progress_figure(sec, baseline_dir / f"{m}_progress.json" if baseline_dir is not None else None, folder)
         if track_steps is not None:
             record, reason = b.run_track(sec, gait_path, track_steps, folder)
         elif runs is None:

@@ -571,7 +571,9 @@ def accurate_gait(bm: BipedModel, result: BaselineResult, opts: BaselineOptions)
     ev, res = evaluate(bm, result.layout, best.x, best.spans, opts, sim=SimOptions(), keep=True)
     if not ev.completed:
         return None, ev
-    gait = gait_from_result(bm, res, f"robots/urdf/{bm.name}.urdf", extra={
+    from biped.data import urdf_record
+
+    gait = gait_from_result(bm, res, urdf_record(bm.name), extra={
         "solver": f"paper's method: single shooting, scipy {opts.method}, {opts.runs} successive runs",
         "baseline_run": best.run, "knot_spans": best.spans, "software": software_versions(),
     })
