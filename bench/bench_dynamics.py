@@ -20,7 +20,6 @@ import argparse
 import platform
 import time
 import timeit
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin

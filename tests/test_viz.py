@@ -372,10 +372,12 @@ def test_figures_take_simple_arrays_and_motions(tmp_path, bm):
 # ---------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
 def parser():
-    from biped.cli.show import register
+    from biped.cli import figures, show
 
     ap = argparse.ArgumentParser(prog="biped")
-    register(ap.add_subparsers(dest="command", required=True))
+    sub = ap.add_subparsers(dest="command", required=True)
+    show.register(sub)
+    figures.register(sub)
     return ap
 
 

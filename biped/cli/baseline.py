@@ -16,7 +16,7 @@ import json
 import time
 from pathlib import Path
 
-from biped.robots.generate import MECHANISMS
+from biped.cli._common import add_mechanism, add_params
 
 
 def _positive(kind):
@@ -37,8 +37,8 @@ def register(subparsers) -> None:
 
     d = BaselineOptions()
     p = subparsers.add_parser("baseline", help="the paper's method: FOH torques, single shooting, successive runs")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+    add_params(p)
+    add_mechanism(p)
     p.add_argument("--runs", type=_positive(int), default=d.runs, help=f"successive optimizations (default {d.runs})")
     p.add_argument("--out", default="bench/baseline", metavar="DIR", help="output folder (default bench/baseline)")
     p.add_argument("--checkpoint-dir", default=".checkpoints/baseline", metavar="D",
@@ -50,10 +50,10 @@ def register(subparsers) -> None:
     p.add_argument("--method", default=d.method, choices=METHODS, help=f"scipy optimizer (default {d.method})")
     p.add_argument("--seed", default="demo", metavar="demo|FILE",
                    help="initial guess: the demonstration step (default) or a biped-gait/1 file")
-    p.set_defaults(func=cmd_baseline)
+    p.set_defaults(func=run)
 
 
-def cmd_baseline(args) -> int:
+def run(args) -> int:
     from biped.control.formats.gait import write_gait
     from biped.control.optimize.baseline import BaselineOptions, layout_for, progress_document, run_baseline
     from biped.control.optimize.baseline import accurate_gait, gait_guess, json_safe

@@ -1,16 +1,20 @@
 """``biped report``: build the report folder with its index page (see :mod:`biped.viz.report`).
 
     biped report --out DIR [--mechanisms M ...] [--no-snapshots] [--gaits DIR] [--baseline-dir DIR]
-                 [--runs DIR | --track-steps N] [--bench DIR] [--params FILE]
+                 [--runs DIR | --track-steps N] [--bench DIR] [--params FILE] [--allow-missing-gaits]
 
-Prints one line per artefact (and per input that is not available, with the reason); exit 0
-when ``DIR/index.html`` is written, 2 on bad input.
+The gaits default to the committed ones (installed with the package), the baseline's progress
+files and the benches' grids to the repository's ``bench/`` when the package runs from a source
+checkout. Prints one line per artefact (and per input that is not available, with the reason);
+exit 0 when ``DIR/index.html`` is written, 2 on bad input: among it a gait folder holding none of
+the mechanisms' gait files (``--allow-missing-gaits`` builds the report without them).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from biped.cli._common import add_params
 from biped.robots.generate import MECHANISMS
 
 
@@ -21,30 +25,41 @@ def register(subparsers) -> None:
     p.add_argument("--mechanisms", nargs="+", default=list(MECHANISMS), choices=MECHANISMS, metavar="M",
                    help=f"mechanisms to show (default all: {' '.join(MECHANISMS)})")
     p.add_argument("--no-snapshots", action="store_true", help="no Chromium PNG snapshots (the HTML animations stay)")
-    p.add_argument("--gaits", default="gaits", metavar="DIR", help="folder of the gait files <mechanism>.json (default gaits)")
-    p.add_argument("--baseline-dir", default="bench/baseline", metavar="DIR",
-                   help="folder of the baseline's <mechanism>_progress.json (default bench/baseline)")
+    p.add_argument("--gaits", default=None, metavar="DIR",
+                   help="folder of the gait files <mechanism>.json (default: the committed gaits)")
+    p.add_argument("--allow-missing-gaits", action="store_true",
+                   help="build the report even when the gait folder holds none of the mechanisms' gait files")
+    p.add_argument("--baseline-dir", default=None, metavar="DIR",
+                   help="folder of the baseline's <mechanism>_progress.json (default: the repository's bench/baseline)")
     p.add_argument("--runs", default=None, metavar="DIR",
-                   help="folder searched for biped-track/1 run records (default runs, if it exists)")
+                   help="folder searched for biped-track/1 run records (default runs in the working directory, if it exists)")
     p.add_argument("--track-steps", type=int, default=None, metavar="N",
                    help="run biped track for N steps per mechanism instead of looking for records")
-    p.add_argument("--bench", default="bench", metavar="DIR",
-                   help="folder of the robustness benches' committed grids (default bench)")
+    p.add_argument("--bench", default=None, metavar="DIR",
+                   help="folder of the robustness benches' committed grids (default: the repository's bench)")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of the HTML animations (default 60)")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.set_defaults(func=cmd_report)
+    add_params(p)
+    p.set_defaults(func=run)
 
 
-def cmd_report(args) -> int:
+def run(args) -> int:
+    from biped.data import MissingInput, gaits_dir
     from biped.viz.report import build_report
 
     if args.runs is not None and args.track_steps is not None:
         raise ValueError("give --runs DIR or --track-steps N, not both")
     if args.runs is not None and not Path(args.runs).is_dir():
-        raise ValueError(f"--runs {args.runs}: no such folder")
-    report = build_report(args.out, mechanisms=args.mechanisms, gaits=args.gaits, baseline_dir=args.baseline_dir,
+        raise MissingInput(f"--runs {args.runs}: no such folder")
+    gaits = Path(args.gaits) if args.gaits is not None else gaits_dir()
+    if not any((gaits / f"{m}.json").is_file() for m in args.mechanisms) and not args.allow_missing_gaits:
+        raise MissingInput(f"no gait file of {', '.join(args.mechanisms)} in {gaits} (give --gaits DIR, or "
+                           "--allow-missing-gaits to build the report without them)")
+    for option, value in (("--baseline-dir", args.baseline_dir), ("--bench", args.bench)):
+        if value is not None and not Path(value).is_dir():
+            raise MissingInput(f"{option} {value}: no such folder")
+    report = build_report(args.out, mechanisms=args.mechanisms, gaits=gaits, baseline_dir=args.baseline_dir,
                           runs=args.runs if args.runs is not None else "runs", track_steps=args.track_steps,
-                          bench=args.bench,
+                          bench=args.bench if args.bench is not None else True,
                           snapshots=not args.no_snapshots, params=args.params, fps=args.fps,
                           progress=lambda s: print(s, flush=True))
     print(f"open {Path(report.out) / 'index.html'}")

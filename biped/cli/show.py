@@ -1,4 +1,4 @@
-"""The ``biped show`` and ``biped figures`` subcommands (added to the ``biped`` parser by :func:`register`).
+"""``biped show``: the robot in meshcat (live, HTML or PNG).
 
 - ``biped show [--mechanism NAME] [--run FILE] [--html OUT.html] [--png OUT.png] [--time T]
   [--params FILE]``: the robot in meshcat. ``--run`` plays a run record or gait file (its
@@ -7,11 +7,6 @@
   writes a picture of the instant ``--time`` (s, default the first sample) rendered by headless
   Chromium. With neither, a live meshcat viewer opens (its URL is printed) and the motion plays
   at real speed, looping, until Ctrl-C.
-- ``biped figures --run FILE --out DIR [--params FILE]``: the stick diagram with the CoM path,
-  the motor torques, the thigh phase portrait and the ground forces against the friction cone,
-  one PNG each; prints their paths. For a tracked walk (``biped-track/1``, ``biped track``): the
-  joints against their reference, the tracking errors, the ground forces against the friction
-  cone and the per-tick compute histogram (:mod:`biped.viz.tracking_figures`).
 """
 
 from __future__ import annotations
@@ -22,10 +17,8 @@ import io
 import signal
 import sys
 import time
-from pathlib import Path
 
-from biped.robots.generate import MECHANISMS
-from biped.robots.params import load_params
+from biped.cli._common import add_mechanism, add_params
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -39,11 +32,10 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(subparsers) -> None:
-    """Add ``show``, ``figures`` and ``report`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
+    """Add ``show`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
     p = subparsers.add_parser("show", help="view a mechanism or a run in meshcat (live, HTML or PNG)")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--mechanism", "-m", default=None, choices=MECHANISMS,
-                   help="leg mechanism (default kneed; with --run, the run's)")
+    add_params(p)
+    add_mechanism(p, default=None, help="leg mechanism (default kneed; with --run, the run's)")
     p.add_argument("--run", "--gait", default=None, metavar="FILE", dest="run",
                    help="run record (biped-sim/1), gait file (biped-gait/1) or tracked walk (biped-track/1)")
     p.add_argument("--html", default=None, metavar="OUT", help="write a self-contained HTML file (animated)")
@@ -51,20 +43,13 @@ def register(subparsers) -> None:
     p.add_argument("--time", type=float, default=None, metavar="T", help="instant of the PNG / live still, s")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of playback and animation (default 60)")
     p.add_argument("--size", type=_size, default=(960, 540), metavar="WxH", help="PNG size in px (default 960x540)")
-    p.set_defaults(func=cmd_show)
+    p.set_defaults(func=run)
 
-    p = subparsers.add_parser("figures", help="write the paper's figures of a run as PNG files")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--run", required=True, metavar="FILE",
-                   help="run record (biped-sim/1 or biped-track/1) or gait file (biped-gait/1)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(func=cmd_figures)
-    from biped.cli.report import register as register_report
-    register_report(subparsers)
 
 
 def _motion_and_model(args):
     from biped.dynamics.model import load_model
+    from biped.robots.params import load_params
     from biped.viz.figures import model_for
     from biped.viz.trajectory import load_motion, still
 
@@ -93,7 +78,7 @@ def _instant(motion, t: float | None) -> float:
     return t
 
 
-def cmd_show(args) -> int:
+def run(args) -> int:
     from biped.viz.meshcat_view import RobotScene
 
     motion, bm = _motion_and_model(args)
@@ -141,17 +126,4 @@ def _show(scene, args, motion, bm, t: float, live: bool) -> int:
                     time.sleep(0.5)
             except KeyboardInterrupt:
                 pass
-    return 0
-
-
-def cmd_figures(args) -> int:
-    from biped.viz.figures import write_all
-    from biped.viz.tracking_figures import figures_command, is_track_file
-
-    if is_track_file(args.run):  # a biped-track/1 record: the tracked-walk figures
-        return figures_command(args.run, Path(args.out))
-
-    motion, bm = _motion_and_model(argparse.Namespace(params=args.params, run=args.run, mechanism=None))
-    for path in write_all(motion, Path(args.out), bm=bm):
-        print(path)
     return 0

@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-from biped.robots.generate import MECHANISMS
+from biped.cli._common import add_mechanism, add_params
 
 
 # set by the study and its stages (a study's stiffness is its grid axis: a seed that co-optimized
@@ -69,10 +69,11 @@ def _check_seed(bm, gait, path) -> None:
         raise ValueError(f"--seed-gait {path}: not a start for {bm.name}: {exc}") from None
 
 
-def cmd_study(args) -> int:
+def run(args) -> int:
     from biped.control.formats.gait import read_gait
-    from biped.cli.main import accept_point, per_stage_option
+    from biped.cli.optimize import accept_point, per_stage_option
     from biped.control.optimize.solve import DEFAULT_STAGES, select_stages
+    from biped.data import gait_label, gaits_dir
     from biped.experiments.study import StudySpec, make_grid, run_on_dask
     from biped.dynamics.model import load_model
     from biped.robots.params import load_params
@@ -87,11 +88,11 @@ def cmd_study(args) -> int:
     stage_substeps = per_stage_option(args.stage_substeps, "--stage-substeps", int)
     accept = per_stage_option(args.accept, "--accept", accept_point)
     select_stages(stages, substeps=args.substeps, stage_substeps=stage_substeps, accept=accept)  # checks them
-    seed_path = args.seed_gait if args.seed_gait is not None else f"gaits/{args.mechanism}.json"
+    seed_path = args.seed_gait if args.seed_gait is not None else gaits_dir() / f"{args.mechanism}.json"
     seed, source = None, "cold"
     if seed_path != "cold" and (args.seed_gait is not None or Path(seed_path).is_file()):
         _check_seed(bm, read_gait(seed_path), seed_path)
-        seed, source = json.loads(Path(seed_path).read_text()), str(seed_path)
+        seed, source = json.loads(Path(seed_path).read_text()), gait_label(seed_path)
     inherited = seed_options(seed)
     nlp = _nlp_options(args.nlp_option or [], inherited)
     if inherited:
@@ -130,8 +131,8 @@ def cmd_study(args) -> int:
 def register(subparsers) -> None:
     """Add ``study`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
     p = subparsers.add_parser("study", help="COT over a stiffness x speed grid, one optimization per point (Dask)")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
+    add_params(p)
+    add_mechanism(p)
     p.add_argument("--stiffness", default=None, metavar="RANGE",
                    help="spring stiffness, N/m: start:stop:count or one value (springy mechanisms only; "
                         "default the parameter file's)")
@@ -141,7 +142,7 @@ def register(subparsers) -> None:
                    help="an existing Dask cluster (tcp://host:port); default: a local cluster")
     p.add_argument("--workers", type=int, default=None, help="local cluster worker processes (default: all cores)")
     p.add_argument("--seed-gait", default=None, metavar="GAIT|cold",
-                   help="gait the first wave starts from (default gaits/<mechanism>.json if it exists, else cold)")
+                   help="gait the first wave starts from (default the committed gaits/<mechanism>.json, else cold)")
     p.add_argument("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
     p.add_argument("--stages", default=None, help="comma-separated solve stages (default feasible,min_cot,refine)")
     p.add_argument("--substeps", type=int, default=None,
@@ -154,4 +155,4 @@ def register(subparsers) -> None:
                    help="another TranscriptionOptions field for every point, e.g. friction_margin=0.05")
     p.add_argument("--retry-failed", action="store_true", help="recompute the points that failed before")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.set_defaults(func=cmd_study)
+    p.set_defaults(func=run)

@@ -4,7 +4,8 @@
     biped track -m kneed --mass-scale 1.1 --push-time 0.5 --push-impulse 0.5 --ground-step-x 1.0 --ground-step-height 0.01
 
 Prints the run's summary; exit 0 when the asked steps were walked, 1 when the robot fell (the
-record is written either way), 2 on bad input.
+record is written either way), 2 on bad input. The default gait is the mechanism's committed one
+(installed with the package); the record goes to ``--out`` (relative: the working directory's).
 """
 
 from __future__ import annotations
@@ -12,16 +13,16 @@ from __future__ import annotations
 import math
 import time
 
-from biped.robots.generate import MECHANISMS
-from biped.robots.params import load_params
+from biped.cli._common import add_mechanism, add_params
 
 
 def register(subparsers) -> None:
     """Add ``track`` to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("track", help="walk a gait file in closed loop with the QP controller (1 kHz)")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
-    p.add_argument("--gait", default=None, metavar="FILE", help="gait file (default gaits/<mechanism>.json)")
+    add_params(p)
+    add_mechanism(p)
+    p.add_argument("--gait", default=None, metavar="FILE",
+                   help="gait file (default the mechanism's committed gait, gaits/<mechanism>.json)")
     p.add_argument("--steps", type=int, default=20, help="steps to walk (default 20)")
     p.add_argument("--out", default="runs/{mechanism}_track.json", help="run record (default runs/<mechanism>_track.json)")
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="plant link masses x S (controller unaware)")
@@ -53,7 +54,7 @@ def register(subparsers) -> None:
     p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
                    help="m: a toe an impact releases that would rise and slide less than this before landing "
                         "again is held instead, with its small pull (default 1e-6; 0: every such toe hops)")
-    p.set_defaults(func=cmd_track)
+    p.set_defaults(func=run)
 
 
 def parse_gains(items: list[str], base: dict | None = None):
@@ -63,12 +64,14 @@ def parse_gains(items: list[str], base: dict | None = None):
     return parse(items, base)
 
 
-def cmd_track(args) -> int:
+def run(args) -> int:
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
+    from biped.data import committed_gait
+    from biped.robots.params import load_params
 
     params = load_params(args.params)
-    gait = read_gait(args.gait or f"gaits/{args.mechanism}.json")
+    gait = read_gait(args.gait or committed_gait(args.mechanism))
     if gait.mechanism != args.mechanism:
         raise ValueError(f"{args.gait}: a {gait.mechanism} gait, not {args.mechanism} (use --mechanism {gait.mechanism})")
     if args.push_time is None and args.push_impulse != 0.0:

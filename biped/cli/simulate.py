@@ -1,0 +1,49 @@
+"""``biped simulate --mechanism NAME``: simulate step(s) and write the trajectory (``biped-sim/1`` JSON).
+
+By default the mechanism's committed optimal gait (``gaits/NAME.json``, installed with the
+package) is replayed open loop from its first sample; ``--gait FILE`` replays another gait file;
+``--demo [FILE]`` runs the keyframe PD demonstration step. The committed gaits are for the
+default robot: with ``--params`` give ``--gait FILE`` or ``--demo``. Exit 1 when the run is
+flagged (a fall, a slip, ...; the record is written either way).
+"""
+
+from __future__ import annotations
+
+from biped.cli._common import add_common
+
+
+def register(subparsers) -> None:
+    from biped.api import DEMO_DEFAULT
+
+    p = subparsers.add_parser("simulate", help="simulate steps of a mechanism: its optimal gait, or the PD demo step")
+    add_common(p)
+    p.add_argument("--steps", type=int, default=1, help="number of steps (default 1)")
+    p.add_argument("--out", default=None, help="trajectory JSON (default runs/<mechanism>_step.json)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--gait", default=None, metavar="FILE",
+                     help="replay this gait file open loop (its first sample, its torques); default the "
+                          "mechanism's committed gait (gaits/<mechanism>.json, for the default robot only)")
+    src.add_argument("--demo", nargs="?", const=DEMO_DEFAULT, default=None, metavar="FILE",
+                     help="run the keyframe PD demonstration step instead (initial state + PD keyframes; "
+                          "default file robots/demo_steps/<mechanism>.toml)")
+    p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from biped.api import run_simulation
+
+    def say(s: str) -> None:
+        print(s, flush=True)
+
+    sim = run_simulation(args.mechanism, args.params, gait=args.gait, demo=args.demo, steps=args.steps,
+                         sample_dt=args.sample_dt, progress=say)
+    out = sim.to_json(args.out or f"runs/{args.mechanism}_step.json")
+    stride, duration = sim.distance, sim.duration
+    print(f"  simulated {duration:.3f} s in {sim.wall_time:.2f} s wall; {sim.steps} step(s) completed")
+    print(f"  hip advance {stride:.4f} m, mean speed {sim.speed:.3f} m/s")
+    print(f"  motor work (Eq. 11) {sim.work:.4f} J" + (f", COT (Eq. 12) {sim.cot:.4f}" if stride > 0 else ""))
+    for f in sim.flags:
+        print(f"  FLAG {f.name} at t = {f.t:.4f} s in {f.phase}: {f.message}")
+    print(f"  wrote {out}")
+    return 1 if sim.fell else 0

@@ -1,0 +1,25 @@
+"""``biped urdf [--out DIR]``: regenerate the four URDF files from a parameter file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from biped.cli._common import add_common
+
+
+def register(subparsers) -> None:
+    from biped.robots.generate import URDF_DIR
+
+    p = subparsers.add_parser("urdf", help="regenerate the URDF files from a parameter file")
+    add_common(p, mechanism=False)
+    p.add_argument("--out", default=str(URDF_DIR), help="output folder (default: the package's robots/urdf)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from biped.robots.generate import write_all
+    from biped.robots.params import load_params
+
+    for path in write_all(load_params(args.params), Path(args.out)):
+        print(path)
+    return 0
