@@ -14,12 +14,13 @@ the shin: try ``gaits/springy_shin.json``.
 
 import sys
 
+from biped.data import committed
 from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 
-path = sys.argv[1] if len(sys.argv) > 1 else "gaits/robust/kneed_push_ready.json"
+path = sys.argv[1] if len(sys.argv) > 1 else committed("robust/kneed_push_ready.json")  # the committed gait
 fraction = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
 impulse = float(sys.argv[3]) if len(sys.argv) > 3 else 0.5
 gait = read_gait(path)

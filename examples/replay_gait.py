@@ -9,13 +9,14 @@ events, the COT of the simulated step (Eq. 11-12) and the COT the file claims.
 
 import sys
 
+from biped.data import committed
 from biped.control.track.open_loop import GaitReplay
 from biped.control.formats.gait import read_gait
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.replay import simulate
 
-path = sys.argv[1] if len(sys.argv) > 1 else "gaits/semi_compass.json"
+path = sys.argv[1] if len(sys.argv) > 1 else committed("semi_compass.json")  # the committed gait
 gait = read_gait(path)
 bm = load_model(gait.mechanism)
 first = gait.phases[0]

@@ -9,10 +9,11 @@ Prints the run summary (steps, falls, tick times, QP failures, tracked COT).
 
 import sys
 
+from biped.data import committed
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 
-path = sys.argv[1] if len(sys.argv) > 1 else "gaits/semi_compass.json"
+path = sys.argv[1] if len(sys.argv) > 1 else committed("semi_compass.json")  # the committed gait
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 5
 record = run_tracking(read_gait(path), TrackOptions(steps=steps), Disturbances(mass_scale=1.05))
 s = record["summary"]
