@@ -175,3 +175,35 @@ def test_simulate_replays_a_gait_of_another_stiffness_on_the_files_springs(tmp_p
     moved.write_text(json.dumps(raw))
     assert main(["simulate", "-m", "semi_telescopic", "--gait", str(moved), "--out", str(tmp_path / "r.json")]) == 2
     assert "springs[0].damping" in capsys.readouterr().err
+
+
+def test_a_solver_failure_is_exit_3_with_the_resume_hint(monkeypatch, tmp_path, capsys):
+    """IPOPT not converging is exit 3, one line (and where the last iterate is, for a resume);
+    a failed refinement names itself."""
+    from biped.control.optimize import pipeline
+
+    def fail(exc):
+        def optimize_to_gait(*args, **kwargs):
+            raise exc
+        return optimize_to_gait
+
+    argv = ["optimize", "-m", "semi_compass", "--checkpoint-dir", str(tmp_path), "--out", str(tmp_path / "g.json")]
+    monkeypatch.setattr(pipeline, "optimize_to_gait", fail(pipeline.OptimizationFailed("min_cot: no convergence", None)))
+    assert main(argv) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["biped: optimization failed: min_cot: no convergence",
+                   f"  the last iterate is in {tmp_path}; run the same command again to resume"]
+    monkeypatch.setattr(pipeline, "optimize_to_gait", fail(pipeline.RefinementFailed("refine16: no convergence", None)))
+    assert main(argv) == 3
+    assert capsys.readouterr().err.splitlines() == ["biped: refinement failed: refine16: no convergence"]
+    assert not (tmp_path / "g.json").exists()
+
+
+def test_a_missing_input_file_is_a_one_line_error(tmp_path, capsys):
+    for argv in (["simulate", "-m", "kneed", "--gait", str(tmp_path / "nope.json")],
+                 ["track", "-m", "kneed", "--gait", str(tmp_path / "nope.json")],
+                 ["optimize", "-m", "kneed", "--warm-start", str(tmp_path / "nope.json"),
+                  "--checkpoint-dir", str(tmp_path)]):
+        assert main(argv + ["--out", str(tmp_path / "x.json")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "nope.json: no such gait file" in err, argv
