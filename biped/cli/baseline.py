@@ -12,10 +12,6 @@ from its last completed run. Exit 0 when the best point completes a step, 1 when
 
 from __future__ import annotations
 
-import json
-import time
-from pathlib import Path
-
 from biped.cli._common import add_mechanism, add_params
 
 
@@ -54,45 +50,19 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from biped.control.formats.gait import write_gait
-    from biped.control.optimize.baseline import BaselineOptions, layout_for, progress_document, run_baseline
-    from biped.control.optimize.baseline import accurate_gait, gait_guess, json_safe
-    from biped.dynamics.model import load_model
-    from biped.robots.params import load_params
-    from biped.viz.progress_figure import write_progress_png
+    from biped.api import load_robot
+    from biped.control.optimize.baseline import BaselineOptions
+    from biped.experiments.baseline import baseline_experiment
 
-    bm = load_model(args.mechanism, load_params(args.params))
+    bm = load_robot(args.mechanism, args.params)
     opts = BaselineOptions(runs=args.runs, evals_per_run=args.evals, run_time=args.run_time, method=args.method)
-    guess = None
-    if args.seed != "demo":
-        from biped.control.formats.gait import read_gait
-
-        guess = gait_guess(bm, layout_for(bm, opts.knots), read_gait(args.seed), opts)
-    ck = Path(args.checkpoint_dir) / (args.mechanism if args.seed == "demo" else f"{args.mechanism}-seeded")
-    t0 = time.perf_counter()
-    result = run_baseline(bm, opts, checkpoint_dir=ck, progress=lambda s: print(s, flush=True), guess=guess)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    gait, ev = accurate_gait(bm, result, opts)
-    final = None
-    if gait is not None:
-        path = write_gait(gait, out / f"{bm.name}_baseline.json")
-        final = {"gait_file": str(path), "cot": gait.cot, "error": gait.error, "speed": gait.velocity,
-                 "stride": gait.stride, "period": gait.period, "energy": gait.energy,
-                 "durations": {p.name: float(p.t[-1] - p.t[0]) for p in gait.phases},
-                 "objective": ev.objective}
-    doc = progress_document(bm, result, opts, final)
-    doc["seed"] = args.seed
-    doc["command_wall_time"] = time.perf_counter() - t0
-    (out / f"{bm.name}_progress.json").write_text(json.dumps(json_safe(doc), indent=1))
-    png = write_progress_png(doc["runs"], out / f"{bm.name}_fig9.png",
-                             title=f"{bm.name}: paper's method, successive optimizations")
-    b = result.best
+    res = baseline_experiment(bm, opts, args.out, args.checkpoint_dir, seed=args.seed,
+                              progress=lambda s: print(s, flush=True))
+    final, b = res.final, res.result.best
     print(f"{bm.name}: best run {b.run}: " + (
         f"COT {final['cot']:.4f}, error {final['error']:.3e}, speed {final['speed']:.3f} m/s "
         f"(re-simulated at full accuracy; stride {final['stride']:.4f} m, period {final['period']:.4f} s)"
         if final else f"no completed step ({b.message})"))
-    print(f"  {len(result.records) - 1} runs, {doc['wall_time']:.1f} s of optimization")
-    print(f"  wrote {out / (bm.name + '_progress.json')}, {png}" + (f", {final['gait_file']}" if final else ""))
+    print(f"  {len(res.result.records) - 1} runs, {res.document['wall_time']:.1f} s of optimization")
+    print(f"  wrote {res.progress_file}, {res.figure}" + (f", {final['gait_file']}" if final else ""))
     return 0 if final else 1
-
