@@ -24,7 +24,7 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
-from biped.data import gaits_dir
+from biped.robots.paths import gaits_dir
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics

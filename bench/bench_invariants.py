@@ -25,7 +25,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from biped.control.formats.gait import read_gait
-from biped.data import gaits_dir
+from biped.robots.paths import gaits_dir
 from biped.dynamics.constraints import anchors_of, constraint_residual
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import SingularConstraintError, forward_dynamics

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from biped.control.formats.gait import read_gait, tracking_gains
-from biped.data import committed
+from biped.robots.paths import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController, parse_gains
 from biped.dynamics.model import load_model

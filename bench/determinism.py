@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 from biped.control.formats.gait import read_gait
-from biped.data import committed
+from biped.robots.paths import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model

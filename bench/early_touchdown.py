@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 import pinocchio as pin
 
-from biped.data import committed_gaits
+from biped.robots.paths import committed_gaits
 
 HEIGHTS = (0.0, 0.0025, 0.005, 0.01)  # m
 

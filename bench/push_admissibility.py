@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from biped.data import committed_gaits
+from biped.robots.paths import committed_gaits
 
 
 def sliding_push(bm, data, q, v, cset, toe: str, impulse: float):

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biped.data import committed_gait
+from biped.robots.paths import committed_gait
 
 
 def speeds_from(spec: str) -> list[float]:

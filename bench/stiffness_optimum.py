@@ -167,7 +167,7 @@ def main() -> int:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    from biped.data import gaits_dir
+    from biped.robots.paths import gaits_dir
 
     start_dir = Path(args.start_dir) if args.start_dir else gaits_dir()
     rows = [r for m in args.mechanisms.split(",") for r in run(m, out, args.bounds, start_dir)]

@@ -3,7 +3,7 @@
 The code lives in sub-packages that map to the repository's top-level folders:
 ``biped.robots`` (robots/), ``biped.dynamics`` (dynamics/), ``biped.control`` (control/),
 ``biped.experiments`` (experiments/), ``biped.viz`` (viz/) and the committed gait files
-``biped.gaits`` (gaits/, found through :mod:`biped.data`). The main entry points are here,
+``biped.gaits`` (gaits/, found through :mod:`biped.robots.paths`). The main entry points are here,
 imported when first used (``import biped`` stays cheap; see :mod:`biped.api`):
 
     biped.load_robot(mechanism, params=None)    # the Pinocchio model

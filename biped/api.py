@@ -169,7 +169,7 @@ def read_gait(path_or_mechanism: str | Path):
 
 
 def _gait_path(gait: str | Path) -> Path:
-    from biped.data import MECHANISMS, committed_gait
+    from biped.robots.paths import MECHANISMS, committed_gait
 
     return committed_gait(gait) if isinstance(gait, str) and gait in MECHANISMS else Path(gait)
 
@@ -210,7 +210,7 @@ def simulate(gait, steps: int = 1, params: str | Path | None = None, sample_dt: 
     """Replay ``gait`` (a :class:`~biped.control.formats.gait.Gait`, a gait file, or a mechanism's
     name: its committed gait) open loop from its first sample for ``steps`` steps through the
     hybrid simulator (events detected, not taken from the file)."""
-    from biped.data import gait_label
+    from biped.robots.paths import gait_label
 
     label = gait_label(_gait_path(gait)) if not hasattr(gait, "phases") else "the gait"
     g = _as_gait(gait)
@@ -222,9 +222,9 @@ def run_simulation(mechanism: str, params: str | Path | None = None, gait: str |
                    progress: Callable[[str], None] | None = None) -> Simulation:
     """``biped simulate``: ``steps`` steps of ``mechanism``, from the gait file ``gait`` replayed open
     loop; or with ``demo`` (True / :data:`DEMO_DEFAULT`: the mechanism's demo file, else a file) the
-    keyframe PD demonstration step; with neither the committed gait (:func:`biped.data.committed_gait`),
-    which is for the default robot only: with ``params`` a :class:`biped.data.MissingInput`."""
-    from biped.data import MissingInput, committed_gait, gait_label
+    keyframe PD demonstration step; with neither the committed gait (:func:`biped.robots.paths.committed_gait`),
+    which is for the default robot only: with ``params`` a :class:`biped.robots.paths.MissingInput`."""
+    from biped.robots.paths import MissingInput, committed_gait, gait_label
     from biped.robots.params import load_params
 
     if gait is not None and demo not in (None, False):

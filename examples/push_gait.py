@@ -14,7 +14,7 @@ the shin: try ``gaits/springy_shin.json``.
 
 import sys
 
-from biped.data import committed
+from biped.robots.paths import committed
 from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model

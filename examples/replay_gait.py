@@ -9,7 +9,7 @@ events, the COT of the simulated step (Eq. 11-12) and the COT the file claims.
 
 import sys
 
-from biped.data import committed
+from biped.robots.paths import committed
 from biped.control.open_loop.gait import GaitReplay
 from biped.control.formats.gait import read_gait
 from biped.dynamics.energy import cost_of_transport

@@ -9,7 +9,7 @@ Prints the run summary (steps, falls, tick times, QP failures, tracked COT).
 
 import sys
 
-from biped.data import committed
+from biped.robots.paths import committed
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 

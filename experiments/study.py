@@ -252,7 +252,7 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
             z0 = first.with_slacks(guess_from_gait(first, start, time_scale=start.velocity / float(speed)))
         nlp, z, results = optimize_gait(bm, opts, stages=stages, z0=z0, checkpoint_dir=checkpoint_dir, progress=keep)
         wall = time.perf_counter() - t0
-        from biped.data import urdf_record
+        from biped.robots.paths import urdf_record
 
         gait, _defect = export_gait(nlp, z, urdf_record(bm.name), extra={
             "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names,

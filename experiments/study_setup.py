@@ -3,7 +3,7 @@
 The grid (:func:`biped.experiments.study.make_grid`), the solve stages (checked), the seed gait
 (default the mechanism's committed gait, checked once against the NLP) and the transcription
 options it records (inherited; ``nlp_options`` override them), the study on Dask
-(:func:`biped.experiments.study.run_on_dask`, resumable) and its plots.
+(:func:`biped.experiments.study.run_on_dask`, resumable); its plots are the viz package's.
 """
 
 from __future__ import annotations
@@ -67,7 +67,6 @@ def check_seed(bm, gait, path) -> None:
 @dataclass
 class StudyOutcome:
     rows: dict  # point id -> its row (status, cot, ...)
-    figures: list = field(default_factory=list)  # the plots written
 
     @property
     def converged(self) -> int:
@@ -84,14 +83,14 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
                  speed: str = "0.6", segments: int = 10, stages: list[str] | None = None, substeps: int | None = None,
                  stage_substeps: dict | None = None, accept: dict | None = None, seed_gait: str | Path | None = None,
                  nlp_option: list[str] | None = None, scheduler: str | None = None, workers: int | None = None,
-                 retry_failed: bool = False, plots: bool = True,
+                 retry_failed: bool = False,
                  progress: Callable[[str], None] | None = print) -> StudyOutcome:
     """One gait optimization per (stiffness, speed) grid point (ranges ``start:stop:count`` or one
     value) of ``mechanism``, into ``out`` (a rerun resumes it). ``seed_gait``: the gait the first
     wave starts from (default the committed gait, when there is one; "cold": none)."""
     from biped.control.formats.gait import read_gait
     from biped.control.optimize.solve import DEFAULT_STAGES, select_stages
-    from biped.data import gait_label, gaits_dir
+    from biped.robots.paths import gait_label, gaits_dir
     from biped.dynamics.model import load_model
     from biped.experiments.study import StudySpec, make_grid, run_on_dask
     from biped.robots.params import load_params
@@ -125,9 +124,4 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
         options["accept"] = {k: list(v) for k, v in accept.items()}
     spec = StudySpec(mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     rows = run_on_dask(spec, out, scheduler=scheduler, workers=workers, retry_failed=retry_failed)
-    figures = []
-    if plots:
-        from biped.viz.study_figures import write_study_figures
-
-        figures = write_study_figures(Path(out) / "study.json", Path(out))
-    return StudyOutcome(rows, list(figures))
+    return StudyOutcome(rows, [])

@@ -56,8 +56,8 @@ def baseline_row(mech: str, directory: Path | None, run_missing: Callable[[str, 
 
 def ours_row(mech: str, directory: Path | None = None) -> dict:
     """Our cells of one mechanism, from its gait file in ``directory`` (None: the committed gaits,
-    :func:`biped.data.gaits_dir`)."""
-    from biped.data import gaits_dir
+    :func:`biped.robots.paths.gaits_dir`)."""
+    from biped.robots.paths import gaits_dir
 
     path = Path(directory if directory is not None else gaits_dir()) / f"{mech}.json"
     if not path.is_file():

@@ -1,2 +1,2 @@
 """The committed gait files (package data): ``<mechanism>.json`` (each mechanism's optimum for the
-default robot), ``robust/*.json`` and ``seeds/*.json``. Find them through :mod:`biped.data`."""
+default robot), ``robust/*.json`` and ``seeds/*.json``. Find them through :mod:`biped.robots.paths`."""

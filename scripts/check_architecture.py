@@ -7,7 +7,8 @@ Rules (docs/architecture.md):
 1. **Layers.** Every module of the package belongs to a layer; a module may import modules of its
    own layer and of lower layers only:
 
-       0 biped.robots            parameters, schedules, URDF export, variants
+       0 biped.robots            parameters, schedules, URDF export, variants, the package's data
+         biped.gaits             (the committed gait files, package data)
        1 biped.dynamics          model, contact, phase dynamics, impacts, events, hybrid core,
                                  the replay simulator and the plant
        2 biped.control.formats   file formats (writer, reader, validator) and their checks
@@ -33,9 +34,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # package -> source folder (pyproject.toml's [tool.setuptools.package-dir])
 PACKAGES = {"biped": "biped", "biped.robots": "robots", "biped.dynamics": "dynamics", "biped.control": "control",
-            "biped.experiments": "experiments", "biped.viz": "viz"}
+            "biped.experiments": "experiments", "biped.viz": "viz", "biped.gaits": "gaits"}
 LAYERS = [
-    ("biped.robots",),
+    ("biped.robots", "biped.gaits"),
     ("biped.dynamics",),
     ("biped.control.formats",),
     ("biped.control.open_loop",),
@@ -57,7 +58,7 @@ def modules() -> dict[str, Path]:
             rel = path.relative_to(base).with_suffix("")
             parts = [p for p in rel.parts if p != "__init__"]
             name = ".".join([pkg, *parts])
-            if pkg == "biped" and parts and parts[0] in ("robots", "dynamics", "control", "experiments", "viz"):
+            if pkg == "biped" and parts and parts[0] in ("robots", "dynamics", "control", "experiments", "viz", "gaits"):
                 continue
             out[name] = path
     return out

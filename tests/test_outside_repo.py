@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from biped.cli.main import main
-from biped.data import committed_gait, gaits_dir
+from biped.robots.paths import committed_gait, gaits_dir
 
 
 def biped_cli(cwd: Path, *argv: str) -> subprocess.CompletedProcess:

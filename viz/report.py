@@ -355,9 +355,9 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
                  progress: Callable[[str], None] = print) -> Report:
     """Build the report folder ``out`` (see the module docstring) and return what it holds.
 
-    ``gaits`` is the folder of the gait files (default: the committed gaits, :func:`biped.data.gaits_dir`);
+    ``gaits`` is the folder of the gait files (default: the committed gaits, :func:`biped.robots.paths.gaits_dir`);
     ``baseline_dir`` that of the baseline's progress files (default: the repository's
-    ``bench/baseline`` when the package runs from a source checkout, :func:`biped.data.bench_dir`;
+    ``bench/baseline`` when the package runs from a source checkout, :func:`biped.robots.paths.bench_dir`;
     else none, listed as not available). ``runs`` is searched for tracking records (None: do not
     look; a relative path is the working directory's); ``track_steps`` runs a fresh ``biped track``
     of that many steps per mechanism instead (in a child process). ``bench`` is the folder whose
@@ -371,7 +371,7 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         raise ValueError(f"unknown mechanism {unknown[0]!r}; mechanisms are {', '.join(MECHANISMS)}")
     if track_steps is not None and track_steps < 1:
         raise ValueError(f"--track-steps must be >= 1, got {track_steps}")
-    from biped.data import bench_dir, gaits_dir
+    from biped.robots.paths import bench_dir, gaits_dir
 
     committed_bench = bench_dir()
     if baseline_dir is None and committed_bench is not None:

@@ -43,7 +43,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from biped.data import MissingInput, gaits_dir
+    from biped.robots.paths import MissingInput, gaits_dir
     from biped.viz.report import build_report
 
     if args.runs is not None and args.track_steps is not None:

@@ -32,7 +32,7 @@ def run(args) -> int:
                            stage_substeps=per_stage_option(args.stage_substeps, "--stage-substeps", int),
                            accept=per_stage_option(args.accept, "--accept", accept_point),
                            seed_gait=args.seed_gait, nlp_option=args.nlp_option, scheduler=args.scheduler,
-                           workers=args.workers, retry_failed=args.retry_failed, plots=not args.no_plots)
+                           workers=args.workers, retry_failed=args.retry_failed)
     except KeyboardInterrupt:
         print(f"biped study: interrupted; the finished points are in {out / 'study.csv'}, the running "
               "ones keep their checkpoints: run the same command again to resume", file=sys.stderr)
@@ -42,8 +42,11 @@ def run(args) -> int:
     if best is not None:
         k = "" if best["stiffness"] is None else f"k = {best['stiffness']:g} N/m, "
         print(f"  lowest COT {best['cot']:.4f} at {k}speed {best['speed']:g} m/s ({best['point']})")
-    for path in res.figures:
-        print(f"  wrote {path}")
+    if not args.no_plots:
+        from biped.viz.study_figures import write_study_figures
+
+        for path in write_study_figures(out / "study.json", out):
+            print(f"  wrote {path}")
     return 0 if res.converged == len(res.rows) else 1
 
 

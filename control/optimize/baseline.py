@@ -10,12 +10,11 @@ Method, as the paper describes it:
   speed at 0.6 m/s:  ``J = w_e error + w_c COT + w_v (speed - 0.6)^2``, with ``error`` the 2-norm
   periodicity error (:mod:`biped.dynamics.periodicity`) and COT of Eq. 12.
 - **Single shooting**: every evaluation simulates one step through the hybrid simulator
-  (:func:`biped.dynamics.replay.simulate`); the phase durations are whatever the events make
-  them.
+  (:func:`biped.dynamics.replay.simulate`); the phase durations are whatever the events make them.
 - **Successive optimizations** (Fig. 9): each run restarts the optimizer from the previous run's
   optimum; the progression (error, COT, speed, objective, wall time) is recorded per run.
 
-Choices the paper leaves open (documented in the README):
+Choices the paper leaves open (docs/guide/baseline.md):
 
 - weights: ``w_e = w_c = 1`` (the paper's "sum"), ``w_v = 100 s^2/m^2``;
 - the state variables are every leg joint that the first phase leaves free (for the springy
@@ -57,7 +56,10 @@ from biped.control.formats.jsonio import write_json
 from biped.control.formats.provenance import software_versions
 from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.replay import SimOptions, SimResult, simulate
+from biped.dynamics.energy import cost_of_transport
+from biped.dynamics.periodicity import periodic_error
 from biped.robots.mechanisms import Phase
+from biped.robots.paths import urdf_record
 
 METHODS = ("Nelder-Mead", "Powell", "SLSQP")
 
@@ -313,8 +315,6 @@ def score(bm: BipedModel, q0, v0, q_end, v_end, work: float, period: float, opts
     names, stance = left), ``work`` the motor work of Eq. 11 (J), ``period`` the step time (s).
     ``J = w_e error + w_c COT + w_v (speed - target)^2``.
     """
-    from biped.dynamics.periodicity import periodic_error
-    from biped.dynamics.energy import cost_of_transport
 
     ix = bm.idx("base_x")
     stride = float(q_end[ix] - q0[ix])
@@ -570,8 +570,6 @@ def accurate_gait(bm: BipedModel, result: BaselineResult, opts: BaselineOptions)
     ev, res = evaluate(bm, result.layout, best.x, best.spans, opts, sim=SimOptions(), keep=True)
     if not ev.completed:
         return None, ev
-    from biped.data import urdf_record
-
     gait = gait_from_result(bm, res, urdf_record(bm.name), extra={
         "solver": f"paper's method: single shooting, scipy {opts.method}, {opts.runs} successive runs",
         "baseline_run": best.run, "knot_spans": best.spans, "software": software_versions(),

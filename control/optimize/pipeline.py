@@ -54,7 +54,7 @@ def optimize_to_gait(bm, opts, stages, *, warm_start: str | Path | None = None,
     from biped.control.formats.provenance import software_versions
     from biped.control.optimize.export import export_gait
     from biped.control.optimize.solve import optimize_gait, refine_until
-    from biped.data import urdf_record
+    from biped.robots.paths import urdf_record
 
     say = progress or (lambda s: None)
     names = [st.name for st in stages]

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-MECHANISMS = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")  # as biped.robots.generate
+from biped.robots.generate import MECHANISMS
+from biped.robots.generate import urdf_path as _urdf_path
 
 
 class MissingInput(ValueError):
@@ -62,9 +63,7 @@ def gait_label(path: str | Path) -> str:
 
 def urdf_path(mechanism: str) -> Path:
     """The committed URDF file of ``mechanism`` (default parameters), in the installed package."""
-    from biped.robots.generate import urdf_path as path
-
-    return path(mechanism)
+    return _urdf_path(mechanism)
 
 
 def urdf_record(mechanism: str) -> str:
