@@ -24,11 +24,11 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
-from biped.robots.paths import gaits_dir
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
 from biped.robots.generate import MECHANISMS
+from biped.robots.paths import gaits_dir
 
 
 def _median_us(fn, repeat: int, number: int = 200) -> float:
@@ -74,11 +74,10 @@ def main() -> None:
             t_im = _median_us(lambda: impact_map(bm, data, q, v, cs), args.repeat)
             print(f"{mech:<16} {ph.name:<24} {cs.rows:>4} {t_raw:>9.1f} {t_aba:>7.1f} {t_fd:>9.1f} {t_im:>8.1f}")
     print()
+    from biped.control.formats.gait import read_gait
+    from biped.control.open_loop.gait import GaitReplay
     from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
     from biped.dynamics.replay import simulate
-
-    from biped.control.open_loop.gait import GaitReplay
-    from biped.control.formats.gait import read_gait
 
     print(f"{'mechanism':<16} {'step':<27} {'wall (s)':>9} {'sim time (s)':>12} {'events':>7} {'completed':>9}")
     for mech in MECHANISMS:

@@ -25,11 +25,11 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from biped.control.formats.gait import read_gait
-from biped.robots.paths import gaits_dir
 from biped.dynamics.constraints import anchors_of, constraint_residual
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import SingularConstraintError, forward_dynamics
 from biped.robots.generate import MECHANISMS
+from biped.robots.paths import gaits_dir
 
 
 def _energy(bm, data, q, v) -> float:

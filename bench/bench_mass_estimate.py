@@ -20,11 +20,11 @@ import time
 import numpy as np
 
 from biped.control.formats.gait import read_gait, tracking_gains
-from biped.robots.paths import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController, parse_gains
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant, plant_model
+from biped.robots.paths import committed
 
 
 def record(gait, gains, steps: int, mass_scale: float):

@@ -21,8 +21,8 @@ from scipy.optimize import minimize
 from scipy.sparse import coo_matrix
 
 from biped.control.optimize.initial_guess import kinematic_guess
-from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
+from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize
 from biped.dynamics.model import load_model
 
 

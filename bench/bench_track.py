@@ -36,12 +36,12 @@ import proxsuite
 import scipy.sparse as sp
 
 from biped.control.formats.gait import read_gait
-from biped.robots.paths import committed_gait
-from biped.control.track.reference import GaitReference
 from biped.control.track.loop import TrackOptions, run_tracking
+from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
+from biped.robots.paths import committed_gait
 
 INF = 1e20
 

@@ -18,11 +18,11 @@ import argparse
 import numpy as np
 
 from biped.control.formats.gait import read_gait
-from biped.robots.paths import committed
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
+from biped.robots.paths import committed
 
 
 def closed_loop(bm, ref, duration: float):

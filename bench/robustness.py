@@ -35,15 +35,15 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
-from collections import Counter
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
-from biped.control.formats.gait import read_gait, tracking_gains
 from biped.cli.track import parse_gains
+from biped.control.formats.gait import read_gait, tracking_gains
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
 from biped.viz.robustness_figure import robustness_figure

@@ -194,7 +194,8 @@ def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress) -> Sim
 
 
 def _run(bm, controller, source: str, steps: int, sample_dt: float, progress) -> Simulation:
-    from biped.dynamics.replay import SimOptions, simulate as sim
+    from biped.dynamics.replay import SimOptions
+    from biped.dynamics.replay import simulate as sim
 
     q0, v0 = controller.initial_state()
     if progress:
@@ -224,8 +225,8 @@ def run_simulation(mechanism: str, params: str | Path | None = None, gait: str |
     loop; or with ``demo`` (True / :data:`DEMO_DEFAULT`: the mechanism's demo file, else a file) the
     keyframe PD demonstration step; with neither the committed gait (:func:`biped.robots.paths.committed_gait`),
     which is for the default robot only: with ``params`` a :class:`biped.robots.paths.MissingInput`."""
-    from biped.robots.paths import MissingInput, committed_gait, gait_label
     from biped.robots.params import load_params
+    from biped.robots.paths import MissingInput, committed_gait, gait_label
 
     if gait is not None and demo not in (None, False):
         raise ValueError("give a gait file or the demo step, not both")

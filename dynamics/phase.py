@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv as _dgesv, dgetrf as _dgetrf, dgetri as _dgetri
+from scipy.linalg.lapack import dgesv as _dgesv
+from scipy.linalg.lapack import dgetrf as _dgetrf
+from scipy.linalg.lapack import dgetri as _dgetri
 
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian, constraint_residual
 from biped.dynamics.model import BipedModel, StateError

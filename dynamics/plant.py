@@ -38,12 +38,12 @@ import numpy as np
 import pinocchio as pin
 
 from biped.dynamics.events import Evaluation, Guard, guard_values
-from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances, swap_sides
+from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances
 from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
-from biped.robots.mechanisms import Phase, swap_name
 from biped.robots import validate
+from biped.robots.mechanisms import Phase, swap_name
 from biped.robots.params import RobotParams, load_params
 from biped.robots.variants import variant
 

@@ -14,11 +14,11 @@ the shin: try ``gaits/springy_shin.json``.
 
 import sys
 
-from biped.robots.paths import committed
 from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
+from biped.robots.paths import committed
 
 path = sys.argv[1] if len(sys.argv) > 1 else committed("robust/kneed_push_ready.json")  # the committed gait
 fraction = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5

@@ -9,12 +9,12 @@ events, the COT of the simulated step (Eq. 11-12) and the COT the file claims.
 
 import sys
 
-from biped.robots.paths import committed
-from biped.control.open_loop.gait import GaitReplay
 from biped.control.formats.gait import read_gait
+from biped.control.open_loop.gait import GaitReplay
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.replay import simulate
+from biped.robots.paths import committed
 
 path = sys.argv[1] if len(sys.argv) > 1 else committed("semi_compass.json")  # the committed gait
 gait = read_gait(path)

@@ -9,9 +9,9 @@ Prints the run summary (steps, falls, tick times, QP failures, tracked COT).
 
 import sys
 
-from biped.robots.paths import committed
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
+from biped.robots.paths import committed
 
 path = sys.argv[1] if len(sys.argv) > 1 else committed("semi_compass.json")  # the committed gait
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 5

@@ -29,8 +29,7 @@ def baseline_experiment(bm, opts, out: str | Path, checkpoint_dir: str | Path, s
     are checkpointed in ``checkpoint_dir/<mechanism>[-seeded]`` (a rerun resumes)."""
     from biped.control.formats.gait import read_gait, write_gait
     from biped.control.formats.jsonio import strict, write_text_atomic
-    from biped.control.optimize.baseline import accurate_gait, gait_guess, layout_for, progress_document
-    from biped.control.optimize.baseline import run_baseline
+    from biped.control.optimize.baseline import accurate_gait, gait_guess, layout_for, progress_document, run_baseline
 
     guess = None
     if str(seed) != "demo":

@@ -212,14 +212,14 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     peak |torque| N m, wall_time s), ``worker``, ``iterations``, ``log`` (stage lines) and
     ``gait`` (the exported gait mapping, or None).
     """
-    from biped.control.optimize.export import export_gait
-    from biped.control.formats.gait_check import path_violations, resimulation_error
     from biped.control.formats.gait import gait_from_dict
-    from biped.control.optimize.initial_guess import guess_from_gait
-    from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
+    from biped.control.formats.gait_check import path_violations, resimulation_error
     from biped.control.formats.provenance import software_versions
+    from biped.control.optimize.export import export_gait
+    from biped.control.optimize.initial_guess import guess_from_gait
     from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
     from biped.control.optimize.options import upgrade_option_names
+    from biped.control.optimize.solve import DEFAULT_STAGES, OptimizationFailed, optimize_gait, select_stages
     from biped.dynamics.model import load_model
     from biped.robots.params import params_from_dict
 

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
-
 
 # set by the study and its stages (a study's stiffness is its grid axis: a seed that co-optimized
 # its stiffness, ``stiffness_bounds``, does not make every point co-optimize it)
@@ -90,10 +89,10 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
     wave starts from (default the committed gait, when there is one; "cold": none)."""
     from biped.control.formats.gait import read_gait
     from biped.control.optimize.solve import DEFAULT_STAGES, select_stages
-    from biped.robots.paths import gait_label, gaits_dir
     from biped.dynamics.model import load_model
     from biped.experiments.study import StudySpec, make_grid, run_on_dask
     from biped.robots.params import load_params
+    from biped.robots.paths import gait_label, gaits_dir
 
     params = load_params(params)
     bm = load_model(mechanism, params)
@@ -124,4 +123,4 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
         options["accept"] = {k: list(v) for k, v in accept.items()}
     spec = StudySpec(mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     rows = run_on_dask(spec, out, scheduler=scheduler, workers=workers, retry_failed=retry_failed)
-    return StudyOutcome(rows, [])
+    return StudyOutcome(rows)

@@ -71,8 +71,8 @@ def ours_row(mech: str, directory: Path | None = None) -> dict:
 
 def replay_cell(mech: str, path: Path) -> str:
     """The gait file replayed open loop for one step: "step completes" or its first flag."""
-    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import model_for_gait, read_gait
+    from biped.control.open_loop.gait import GaitReplay
     from biped.dynamics.model import load_model
     from biped.dynamics.replay import simulate
 

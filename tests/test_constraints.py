@@ -7,12 +7,25 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from states import (
-    all_phases, double_support_state, generic_torque, impact_events, model, phase_id, phase_state, project_velocity,
+    all_phases,
+    double_support_state,
+    generic_torque,
+    impact_events,
+    model,
+    phase_id,
+    phase_state,
+    project_velocity,
     single_support_state,
 )
 
 from biped.dynamics.constraints import (
-    anchors_of, constraint_drift, constraint_jacobian, constraint_residual, dof, jacobian_at, velocity_residual,
+    anchors_of,
+    constraint_drift,
+    constraint_jacobian,
+    constraint_residual,
+    dof,
+    jacobian_at,
+    velocity_residual,
 )
 from biped.dynamics.phase import forward_dynamics, row_names
 from biped.robots.mechanisms import ConstraintSet

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biped.control.track.controller_process import ControllerProcess, ControllerProcessError
 from biped.control.formats.gait import read_gait
-from biped.control.track.reference import GaitReference
+from biped.control.track.controller_process import ControllerProcess, ControllerProcessError
 from biped.control.track.loop import TrackOptions, run_tracking
+from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from states import all_phases, generic_torque, phase_id, phase_state
 
 from biped.dynamics.derivatives import forward_dynamics_derivatives
 from biped.dynamics.phase import forward_dynamics
-
-from states import all_phases, generic_torque, phase_id, phase_state
 
 PHASES = all_phases()
 

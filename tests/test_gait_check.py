@@ -1,14 +1,13 @@
 """Re-simulation and path checks of gait files, on a gait whose samples are the simulator's own."""
 
 import copy
+from functools import lru_cache
 
 import numpy as np
 import pytest
 
-from biped.control.formats.gait_check import path_violations, resimulate_from, resimulation_error
-from functools import lru_cache
-
 from biped.control.formats.gait import gait_from_dict, gait_from_result
+from biped.control.formats.gait_check import path_violations, resimulate_from, resimulation_error
 from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 from biped.dynamics.model import load_model
 from biped.dynamics.replay import simulate

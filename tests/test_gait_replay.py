@@ -2,8 +2,8 @@
 
 import pytest
 
-from biped.control.open_loop.gait import GaitReplay
 from biped.control.formats.gait import GaitFileError, model_with_stiffness, read_gait
+from biped.control.open_loop.gait import GaitReplay
 from biped.dynamics.model import load_model
 
 

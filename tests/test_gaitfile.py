@@ -9,12 +9,22 @@ import numpy as np
 import pytest
 
 from biped.control.formats.gait import (
-    SCHEMA, GaitFileError, check_claims, file_stiffness, gait_from_dict, gait_from_result, model_for_gait, read_gait,
-    recompute_error, spring_mismatch, tracking_gains, write_gait,
+    SCHEMA,
+    GaitFileError,
+    check_claims,
+    file_stiffness,
+    gait_from_dict,
+    gait_from_result,
+    model_for_gait,
+    read_gait,
+    recompute_error,
+    spring_mismatch,
+    tracking_gains,
+    write_gait,
 )
 from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
-from biped.dynamics.periodicity import periodic_error, relabelled_end_state
 from biped.dynamics.model import load_model
+from biped.dynamics.periodicity import periodic_error, relabelled_end_state
 from biped.dynamics.replay import simulate
 
 

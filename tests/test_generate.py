@@ -12,12 +12,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from lagrangian import SPRINGY, joint_names
 
 from biped.dynamics.model import load_model
 from biped.robots.generate import MECHANISMS, urdf_path, urdf_string, write_all
 from biped.robots.params import DEFAULT_PARAMS, load_params
-
-from lagrangian import SPRINGY, joint_names
 
 ALL = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
 REPO = Path(__file__).resolve().parents[1]

@@ -10,12 +10,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from states import (
-    TD_JOINTS, impact_events, lock_state, model, phase_id, project_velocity, stop_strike_state, toe_velocity,
+    TD_JOINTS,
+    impact_events,
+    lock_state,
+    model,
+    phase_id,
+    project_velocity,
+    stop_strike_state,
+    toe_velocity,
     touch_down_state,
 )
 
-from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.impact import ImpactError, impact_map, lock_map, release_pulled_toes, touch_down_map
 from biped.dynamics.phase import row_names
 

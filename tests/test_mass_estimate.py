@@ -12,8 +12,8 @@ from states import all_phases, generic_torque, model, phase_id, phase_state
 from biped.control.track.mass_estimate import MassScaleEstimator
 from biped.dynamics.model import load_model
 from biped.dynamics.phase import forward_dynamics
-from biped.robots.variants import variant
 from biped.robots.params import load_params
+from biped.robots.variants import variant
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 SINGLE = [item for item in all_phases() if len(model(item[0]).mechanism.phases[item[1]].contacts) == 1]

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from biped.control.formats.gait import GaitFileError, gait_from_dict, member_gaits, member_record, read_gait
-from biped.control.track.mass_schedule import MassScheduledReference, mass_schedule
 from biped.control.optimize.multi_plant import mass_scaled_models
+from biped.control.track.mass_schedule import MassScheduledReference, mass_schedule
 from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WBCGains, WholeBodyController
 from biped.dynamics.model import load_model

@@ -13,13 +13,12 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from lagrangian import SPRINGY, PlanarBiped, joint_names
 
 from biped.dynamics.constraints import dof
 from biped.dynamics.initial import stance_state
 from biped.dynamics.model import TOES, BipedModel, StateError, load_model
 from biped.robots.mechanisms import PHASES_DIR, ScheduleError, schedule_from_dict
-
-from lagrangian import SPRINGY, PlanarBiped, joint_names
 
 ALL = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
 N_STATES = 4

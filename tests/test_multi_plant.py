@@ -10,8 +10,13 @@ import numpy as np
 import pytest
 
 from biped.control.optimize.initial_guess import kinematic_guess
-from biped.control.optimize.multi_plant import (MultiPlantNLP, check_mass_scales, mass_scaled_models, multi_plant_factory,
-                                       parse_mass_scales)
+from biped.control.optimize.multi_plant import (
+    MultiPlantNLP,
+    check_mass_scales,
+    mass_scaled_models,
+    multi_plant_factory,
+    parse_mass_scales,
+)
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 from biped.dynamics.model import load_model
 
@@ -204,9 +209,9 @@ def test_a_rigid_robots_gait_for_lighter_plants_is_its_own_optimum(tmp_path):
     assert list(tmp_path.glob("kneed.mass-0.9-1.*.npz")), "checkpoints named by the scales"
     # the light member as a gait file's member (biped optimize writes them): replayed open loop
     # on the x0.9 robot through the hybrid simulator, it completes the step at its own phase times
-    from biped.control.optimize.export import export_gait, export_members
-    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import gait_from_dict, member_gaits
+    from biped.control.open_loop.gait import GaitReplay
+    from biped.control.optimize.export import export_gait, export_members
     from biped.dynamics.replay import simulate
 
     g, nominal_defect = export_gait(mp.nominal, nominal, "robots/urdf/kneed.urdf")

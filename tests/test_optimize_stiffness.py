@@ -7,8 +7,8 @@ import pytest
 
 from biped.cli.main import main
 from biped.control.formats.gait import model_with_stiffness
-from biped.control.optimize.solve import load_checkpoint, save_checkpoint
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
+from biped.control.optimize.solve import load_checkpoint, save_checkpoint
 from biped.dynamics.model import load_model
 
 
@@ -47,9 +47,9 @@ def test_a_checkpoint_is_resumed_only_by_the_nlp_of_its_stiffness(tmp_path):
 def test_co_optimizing_the_stiffness_from_the_committed_gait_converges_and_exports_it(tmp_path):
     """The staged solve with the stiffness free (semi_telescopic, ~3 min): it converges, k stays
     within its bounds, and the exported file records k and is the dynamics of that k."""
-    from biped.control.optimize.export import export_gait
-    from biped.control.formats.gait_check import resimulation_error
     from biped.control.formats.gait import read_gait
+    from biped.control.formats.gait_check import resimulation_error
+    from biped.control.optimize.export import export_gait
     from biped.control.optimize.initial_guess import guess_from_gait
     from biped.control.optimize.solve import DEFAULT_STAGES, optimize_gait
 

@@ -6,8 +6,8 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from biped.control.optimize import baseline as pm
 from biped.control.formats.gait import read_gait
+from biped.control.optimize import baseline as pm
 from biped.dynamics.model import load_model
 from biped.dynamics.replay import SimOptions, simulate
 from biped.robots.generate import MECHANISMS

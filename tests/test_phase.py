@@ -9,8 +9,16 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import root
 from states import (
-    MECHANISMS, WEIGHT, all_phases, double_support_state, generic_torque, model, phase_id, phase_state,
-    single_support_state, zero_torque_budgeted,
+    MECHANISMS,
+    WEIGHT,
+    all_phases,
+    double_support_state,
+    generic_torque,
+    model,
+    phase_id,
+    phase_state,
+    single_support_state,
+    zero_torque_budgeted,
 )
 
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at

@@ -11,13 +11,13 @@ import pinocchio as pin
 import pytest
 from states import model, single_support_state
 
-from biped.dynamics.hybrid import Tolerances
 from biped.control.formats.gait import read_gait
 from biped.dynamics.constraints import jacobian_at
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
-from biped.robots.variants import variant
 from biped.dynamics.replay import simulate
 from biped.robots.params import load_params
+from biped.robots.variants import variant
 
 # a fixed kneed gait (the first one the optimizer wrote), so these tests do not move when
 # gaits/kneed.json is regenerated

@@ -8,9 +8,6 @@
 
 from __future__ import annotations
 
-from biped.dynamics.hybrid import Tolerances
-from biped.control.formats.sim_record import sim_record, write_sim_record
-
 import dataclasses
 import json
 from functools import lru_cache
@@ -20,12 +17,24 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 from states import (
-    DS_JOINTS, JOINTS, RATES, all_phases, budgeted, double_support_state, energy, model, phase_id,
-    single_support_state, toe_velocity, touch_down_state,
+    DS_JOINTS,
+    JOINTS,
+    RATES,
+    all_phases,
+    budgeted,
+    double_support_state,
+    energy,
+    model,
+    phase_id,
+    single_support_state,
+    toe_velocity,
+    touch_down_state,
     zero_torque_budgeted,
 )
 
+from biped.control.formats.sim_record import sim_record, write_sim_record
 from biped.dynamics.constraints import anchors_of, constraint_residual, jacobian_at
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.phase import forward_dynamics
 from biped.dynamics.replay import SimOptions, SimResult, simulate
 
@@ -484,8 +493,8 @@ def test_committed_springy_gaits_replay_their_step_through_the_rear_stop_strike_
     period, and the next step's single support starts on the front leg alone."""
     from pathlib import Path
 
-    from biped.control.open_loop.gait import GaitReplay
     from biped.control.formats.gait import model_for_gait, read_gait
+    from biped.control.open_loop.gait import GaitReplay
 
     for mech in ("springy_shin", "semi_telescopic"):
         gait = read_gait(Path(__file__).resolve().parents[1] / "gaits" / f"{mech}.json")

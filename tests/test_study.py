@@ -10,8 +10,23 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from biped.experiments.study import (Grid, Point, ResultStore, StudySpec, choose_start, make_grid, ordered, parent,
-                                 parse_range, run_on_dask, run_study, seed_box, seed_location, solve_point, wave)
+from biped.experiments.study import (
+    Grid,
+    Point,
+    ResultStore,
+    StudySpec,
+    choose_start,
+    make_grid,
+    ordered,
+    parent,
+    parse_range,
+    run_on_dask,
+    run_study,
+    seed_box,
+    seed_location,
+    solve_point,
+    wave,
+)
 from biped.robots.params import load_params
 
 PARAMS = load_params()
@@ -72,7 +87,8 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
 
 
 def test_a_study_solves_the_seed_gaits_own_nlp_unless_told_otherwise():
-    from biped.experiments.study_setup import nlp_options as _nlp_options, seed_options
+    from biped.experiments.study_setup import nlp_options as _nlp_options
+    from biped.experiments.study_setup import seed_options
 
     seed = {"options": {"speed": 0.6, "segments": 10, "substeps": 8, "friction_margin": 0.1, "not_a_field": 1}}
     assert seed_options(seed) == {"friction_margin": 0.1}
@@ -325,7 +341,8 @@ def test_solve_point_reports_a_bad_warm_start_as_a_failed_point():
 def test_a_study_seeded_with_a_co_optimized_gait_keeps_its_stiffness_axis():
     """A seed whose options co-optimized the stiffness does not make every grid point optimize it
     (the stiffness is the study's axis), and --nlp-option cannot turn it on either."""
-    from biped.experiments.study_setup import nlp_options as _nlp_options, seed_options
+    from biped.experiments.study_setup import nlp_options as _nlp_options
+    from biped.experiments.study_setup import seed_options
 
     seed = {"options": {"stiffness_bounds": [500.0, 8000.0], "friction_margin": 0.1}}
     assert seed_options(seed) == {"friction_margin": 0.1}

@@ -16,8 +16,16 @@ import numpy as np
 import pytest
 
 from biped.viz.tracking_figures import (
-    TICK_MEDIAN_TARGET_US, TICK_P99_TARGET_US, TrackRecordError, draw_compute_histogram, is_track_file,
-    joint_tracking, load_track, missing_figures, track_from_dict, write_all,
+    TICK_MEDIAN_TARGET_US,
+    TICK_P99_TARGET_US,
+    TrackRecordError,
+    draw_compute_histogram,
+    is_track_file,
+    joint_tracking,
+    load_track,
+    missing_figures,
+    track_from_dict,
+    write_all,
 )
 
 GAIT = Path(__file__).resolve().parents[1] / "gaits" / "kneed.json"

@@ -5,11 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from biped.dynamics.hybrid import Tolerances
 from biped.control.optimize.initial_guess import kinematic_guess
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
+from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.model import load_model
-from biped.dynamics.replay import SimOptions
 
 OPTS = TranscriptionOptions(segments=4, substeps=2, torque_weight=1e-2)
 
@@ -542,8 +541,8 @@ def test_stiffness_bounds_need_springs():
 
 def test_the_exported_gait_records_and_runs_the_optimized_stiffness():
     """Export of the stiffness variable at k = the export of the fixed-k NLP of the model with k."""
-    from biped.control.optimize.export import export_gait
     from biped.control.formats.gait import model_with_stiffness
+    from biped.control.optimize.export import export_gait
 
     nlp, z = _stiffness_problem("springy_shin", (500.0, 8000.0), 4200.0)
     other = GaitNLP(model_with_stiffness(nlp.bm, 4200.0), dataclasses.replace(nlp.opts, stiffness_bounds=None))

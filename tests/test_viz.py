@@ -6,8 +6,6 @@ outside; the browser test renders with the local headless Chromium (skipped with
 
 from __future__ import annotations
 
-from biped.control.formats.sim_record import sim_record, write_sim_record
-
 import argparse
 import base64
 import copy
@@ -17,9 +15,17 @@ import re
 import numpy as np
 import pytest
 
+from biped.control.formats.sim_record import write_sim_record
 from biped.dynamics.model import load_model
 from biped.viz.trajectory import (
-    GAIT_SCHEMA, Motion, TrajectoryError, frame_times, load_motion, motion_from_dict, resample, still,
+    GAIT_SCHEMA,
+    Motion,
+    TrajectoryError,
+    frame_times,
+    load_motion,
+    motion_from_dict,
+    resample,
+    still,
 )
 
 MECH = "springy_shin"

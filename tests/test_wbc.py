@@ -14,8 +14,16 @@ from functools import cache
 import numpy as np
 import pinocchio as pin
 import pytest
-from states import (DS_JOINTS, JOINTS, all_phases, double_support_state, model, phase_id, single_support_state,
-                    touch_down_state)
+from states import (
+    DS_JOINTS,
+    JOINTS,
+    all_phases,
+    double_support_state,
+    model,
+    phase_id,
+    single_support_state,
+    touch_down_state,
+)
 
 from biped.control.formats.gait import Gait, GaitPhase
 from biped.control.track.reference import GaitReference, PhaseTracker

@@ -14,8 +14,8 @@ import copy
 
 import numpy as np
 
-from biped.dynamics.phase import forward_dynamics, row_names
 from biped.dynamics.model import BipedModel
+from biped.dynamics.phase import forward_dynamics, row_names
 
 
 def needs_forces(data: dict) -> bool:

@@ -28,8 +28,6 @@ per tick), got 1276``.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -40,7 +38,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biped.control.formats.track_record import (  # noqa: E402,F401  (the reader, re-exported for the figures' users)
-    TRACK_SCHEMA, TrackRecordError, TrackRun, as_track, is_track_file, load_track, track_from_dict)
+    TRACK_SCHEMA,
+    TrackRecordError,
+    TrackRun,
+    as_track,
+    is_track_file,
+    load_track,
+    track_from_dict,
+)
 from biped.viz.figures import SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, side_of  # noqa: E402
 
 TICK_MEDIAN_TARGET_US = 100.0  # issue 4: median per-tick compute

@@ -67,8 +67,8 @@ def parse_gains(items: list[str], base: dict | None = None):
 def run(args) -> int:
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
-    from biped.robots.paths import committed_gait
     from biped.robots.params import load_params
+    from biped.robots.paths import committed_gait
 
     params = load_params(args.params)
     gait = read_gait(args.gait or committed_gait(args.mechanism))

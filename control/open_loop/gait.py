@@ -19,7 +19,6 @@ from biped.control.formats.gait import Gait, GaitFileError, spring_mismatch
 from biped.dynamics.model import BipedModel
 from biped.robots.mechanisms import Phase
 
-
 EXTRAPOLATE = 1e-3  # s
 
 

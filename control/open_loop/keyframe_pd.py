@@ -33,7 +33,6 @@ from biped.dynamics.model import BipedModel
 from biped.robots.mechanisms import Phase
 
 
-
 class DemoStepError(ValueError):
     """A demo-step file is malformed; the message names the bad field."""
 

@@ -54,10 +54,10 @@ import numpy as np
 
 from biped.control.formats.jsonio import write_json
 from biped.control.formats.provenance import software_versions
-from biped.dynamics.model import BipedModel, StateError
-from biped.dynamics.replay import SimOptions, SimResult, simulate
 from biped.dynamics.energy import cost_of_transport
+from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.periodicity import periodic_error
+from biped.dynamics.replay import SimOptions, SimResult, simulate
 from biped.robots.mechanisms import Phase
 from biped.robots.paths import urdf_record
 

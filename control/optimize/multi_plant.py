@@ -48,7 +48,6 @@ import numpy as np
 from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions, largest_violation, worst_rows
 from biped.dynamics.model import BipedModel, mass_scaled_models
 
-
 # what the members share besides the phase times: "motors", every actuated joint in single
 # support; "all", in double support too; "swing", only the swing leg's (the stance hip then free
 # per member: it carries the body on the springy stance leg)

@@ -75,7 +75,8 @@ from biped.control.optimize.schedule import ScheduleMixin
 from biped.control.optimize.shooting import ShootingMixin
 from biped.dynamics.contact import FrictionCone
 from biped.dynamics.model import BipedModel
-from biped.robots.mechanisms import Phase, swap_name as _swap
+from biped.robots.mechanisms import Phase
+from biped.robots.mechanisms import swap_name as _swap
 
 _FD_EPS = 1e-6  # central differences of the small blocks without an analytic Jacobian
 _Block, _SegmentSpec = Block, SegmentSpec  # the former private names

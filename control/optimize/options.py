@@ -9,11 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from biped.robots import validate
-
 import numpy as np
 
 from biped.dynamics.model import BipedModel
+from biped.robots import validate
 
 STIFFNESS_SCALE = 1e3  # N/m per unit of the stiffness variable (k = 500-8000 N/m is 0.5-8)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 from biped.control.optimize.solve import OptimizationFailed
 
@@ -25,7 +25,13 @@ class RefinementFailed(OptimizationFailed):
     what = "refinement"
 
 
-def exported(nlp, z):
+if TYPE_CHECKING:
+    import numpy as np
+
+    from biped.control.optimize.nlp import GaitNLP
+
+
+def exported(nlp, z: np.ndarray) -> tuple[GaitNLP, np.ndarray]:
     """(the GaitNLP, its z) a gait file is written from: a MultiPlantNLP's nominal member."""
     if hasattr(nlp, "member_z"):
         return nlp.nominal, nlp.member_z(z)

@@ -8,9 +8,16 @@ NLP's ``bm``, ``opts``, ``phases`` and ``instant``.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from biped.robots.mechanisms import Phase, swap_name as _swap
+from biped.robots.mechanisms import Phase
+from biped.robots.mechanisms import swap_name as _swap
+
+if TYPE_CHECKING:
+    from biped.control.optimize.options import TranscriptionOptions
+    from biped.dynamics.model import BipedModel
 
 
 def _bump(s):
@@ -23,6 +30,12 @@ def _bump(s):
 
 class ScheduleMixin:
     """Phase bookkeeping and the floors of the path rows (see the module docstring)."""
+
+    # the NLP's attributes this part reads (set by GaitNLP.__init__)
+    bm: BipedModel
+    opts: TranscriptionOptions
+    phases: tuple[Phase, ...]
+    instant: list[bool]
 
     def previous(self, p: int) -> int:
         """Index of the phase whose end state phase p effectively starts from: the one before it,

@@ -13,6 +13,8 @@ joints).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Callable
+
 import numpy as np
 import pinocchio as pin
 
@@ -20,9 +22,27 @@ from biped.dynamics.derivatives import forward_dynamics_derivatives
 from biped.dynamics.impact import impact_map
 from biped.dynamics.phase import forward_dynamics
 
+if TYPE_CHECKING:
+    from biped.control.optimize.options import TranscriptionOptions
+    from biped.dynamics.model import BipedModel
+    from biped.robots.mechanisms import Phase
+
 
 class ShootingMixin:
     """Dynamics, RK4 segments, toe kinematics and event maps of the NLP's phases (N, m, s)."""
+
+    # the NLP's attributes this part reads (set by GaitNLP.__init__)
+    bm: BipedModel
+    data: pin.Data
+    opts: TranscriptionOptions
+    phases: tuple[Phase, ...]
+    nv: int
+    nx: int
+    motor_idx: list[np.ndarray]
+    model_stiffness: float
+    _spring_index: np.ndarray
+    spring_tau: Callable[[np.ndarray, float | None], np.ndarray]
+    spring_direction: Callable[[np.ndarray], np.ndarray]
 
     def full_tau(self, p: int, u: np.ndarray) -> np.ndarray:
         tau = np.zeros(self.nv)

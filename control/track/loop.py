@@ -18,27 +18,24 @@ re-based to the present (counted as ``plant_overruns``, not as controller misses
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from biped.control.track.controller_process import ControllerProcess
-from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
 from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
+from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
+from biped.control.track.controller_process import ControllerProcess
 from biped.control.track.mass_schedule import tracking_references
 from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
-from biped.dynamics.model import load_model
 from biped.dynamics.hybrid import Tolerances
+from biped.dynamics.model import load_model
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
 from biped.robots import validate
 from biped.robots.params import RobotParams, load_params
-
 
 
 @dataclass(frozen=True)
