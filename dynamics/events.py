@@ -101,7 +101,8 @@ def phase_guards(bm: BipedModel, phase: Phase, fall_height: float, held_stops: t
         guards.append(Guard(f"land:{toe}", "land", lambda e, t=toe: e.toe_z[t], message=f"{toe} landed"))
     for toe in bm.toe_frame:
         if toe not in phase.contacts and toe not in airborne and not (end.kind == "touch_down" and end.target == toe):
-            guards.append(Guard(f"scuff:{toe}", "flag", lambda e, t=toe: e.toe_z[t], message=f"{toe} went through the ground"))
+            guards.append(Guard(f"scuff:{toe}", "flag", lambda e, t=toe: e.toe_z[t],
+                                message=f"{toe} went through the ground"))
     for name in held_stops:
         guards.append(Guard(f"release:{name}", "release", lambda e, n=name: e.locks[n],
                             message=f"the stop of {name} would have to pull"))

@@ -193,7 +193,8 @@ class HybridCore:
         self.k, self.step = k, 0
         self.held: tuple[str, ...] = tuple(held)
         self.airborne: tuple[str, ...] = ()
-        self._lifted: tuple[str, float, int] | None = None  # the last toe let go inside a phase, when (s), how often then
+        # the last toe let go inside a phase, when (s), how often then
+        self._lifted: tuple[str, float, int] | None = None
         self.failed: Flag | None = None
         self.events: list[Event] = []
         self.set_mode()
@@ -246,7 +247,8 @@ class HybridCore:
         rows = tuple(self.row(r) for r in res.rows) if res is not None else ()
         loss = float(res.energy_loss) if res is not None else 0.0
         ev = Event(float(t), self.step, kind, self.name(target), self.phase.name, after, impulse, rows, loss,
-                   None if v_minus is None else self.physical(v_minus), None if v_plus is None else self.physical(v_plus))
+                   None if v_minus is None else self.physical(v_minus),
+                   None if v_plus is None else self.physical(v_plus))
         self.events.append(ev)
         return ev
 

@@ -255,7 +255,8 @@ def lock_map(
     return res
 
 
-def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[str, ...], what: str, tol: float) -> None:
+def _check_contact_impulses(bm: BipedModel, res: ImpactResult, contacts: tuple[str, ...], what: str,
+                            tol: float) -> None:
     """Held toes need a non-negative normal impulse."""
     for toe in contacts:
         lam_z = res.toe_impulse(toe)[1]

@@ -369,7 +369,9 @@ def _segment(bm: BipedModel, ode: _PhaseODE, step: int, ts, xs) -> Segment:
         vs.append(x[n: 2 * n])
         taus.append(tau)
         fs.append(acc.forces)
-    P = (lambda a: physical_array(bm, step, np.asarray(a)))
+    def P(a):
+        return physical_array(bm, step, np.asarray(a))
+
     return Segment(
         step=step, phase=ode.phase.name,
         contacts=tuple(physical_name(step, c) for c in cset.contacts),

@@ -40,5 +40,6 @@ for p in (impulse, -impulse):
     plant.advance(tau, 0.0)  # hold the gait's torque (no time passes)
     plant.push(p)
     kinds = [e.kind for e in plant.events]
-    outcome = plant.failed.name if plant.failed else ("the toe lets go: " + ", ".join(kinds) if "hop" in kinds else "held")
+    held = "the toe lets go: " + ", ".join(kinds) if "hop" in kinds else "held"
+    outcome = plant.failed.name if plant.failed else held
     print(f"push {p:+g} N s: {outcome}")

@@ -258,9 +258,11 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
             "solver": "ipopt (cyipopt), staged", "software": software_versions(), "stages": names,
             "iterations": sum(r.iterations for r in results),
             "wall_time": wall, "segments": nlp.opts.segments, "substeps": nlp.opts.substeps,
-            "stage_settings": [{"name": st.name, "substeps": st.substeps, "accept": list(st.accept) if st.accept else None}
+            "stage_settings": [{"name": st.name, "substeps": st.substeps,
+                                "accept": list(st.accept) if st.accept else None}
                                for st in stages],
-            "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items() if k not in ("cot_weight", "torque_weight")}})
+            "options": {k: v for k, v in dataclasses.asdict(nlp.opts).items()
+                        if k not in ("cot_weight", "torque_weight")}})
         if options.get("check", True):
             resim = resimulation_error(bm, gait)
             gait.extra["resimulation_error"] = {"position": resim.position, "velocity": resim.velocity}
@@ -347,7 +349,9 @@ class ResultStore:
 
     def write_tables(self, grid: Grid, rows: dict[str, dict], meta: dict) -> None:
         """``study.csv`` (one row per grid point, unfinished ones ``pending``) and ``study.json``."""
-        table = [{k: v for k, v in rows[p.id].items() if k != "log"} if p.id in rows else {"point": p.id, "stiffness": p.stiffness, "speed": p.speed, "status": "pending"}
+        pending = {"status": "pending"}
+        table = [{k: v for k, v in rows[p.id].items() if k != "log"} if p.id in rows
+                 else {"point": p.id, "stiffness": p.stiffness, "speed": p.speed, **pending}
                  for p in grid.points()]
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=ROW_FIELDS, extrasaction="ignore")

@@ -6,7 +6,8 @@ Table 1, all at 0.6 m/s), the baseline's figures from ``<baseline_dir>/<mechanis
 (its best point re-simulated at full accuracy) and ours from ``<gaits>/<mechanism>.json``
 (fields ``cot``, ``error``, ``velocity`` m/s, ``stride`` m, ``period`` s and the phase durations,
 s) with its open-loop replay through the hybrid simulator (``biped simulate``: "step completes",
-or the flag that ends it, e.g. an impact whose held toe would be pulled). A missing file gives :data:`NOT_YET` cells. Nothing here is typed in except the paper's
+or the flag that ends it, e.g. an impact whose held toe would be pulled). A missing file gives
+:data:`NOT_YET` cells. Nothing here is typed in except the paper's
 column and its references.
 """
 
@@ -86,7 +87,8 @@ def replay_cell(mech: str, path: Path) -> str:
     return f"flagged at {f.t:.4f} s: {f.name}"
 
 
-def table(baseline_dir: Path | None, gaits: Path | None = None, run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:
+def table(baseline_dir: Path | None, gaits: Path | None = None,
+          run_missing: Callable[[str, Path], None] | None = None) -> list[dict]:
     """All rows (one per mechanism, then the paper's reference COTs), each a dict over :data:`COLUMNS`;
     ``gaits`` None: the committed gaits, ``baseline_dir`` None: no baseline figures."""
     rows = []

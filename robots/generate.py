@@ -122,8 +122,10 @@ def urdf_string(params: RobotParams, mechanism: str) -> str:
     for side in SIDES:
         y = vis.hip_half_width if side == "left" else -vis.hip_half_width
         colour = "blue" if side == "left" else "red"
-        thigh = b.link(f"thigh_{side}", th.mass, com=(0, 0, -th.com), inertia=(th.inertia, th.inertia, th.inertia_axial))
-        b.visual(thigh, "cylinder", origin=(0, 0, -th.length / 2), material=colour, radius=vis.link_radius, length=th.length)
+        thigh = b.link(f"thigh_{side}", th.mass, com=(0, 0, -th.com),
+                       inertia=(th.inertia, th.inertia, th.inertia_axial))
+        b.visual(thigh, "cylinder", origin=(0, 0, -th.length / 2), material=colour, radius=vis.link_radius,
+                 length=th.length)
         b.joint(
             f"hip_{side}", "revolute", "torso", f"thigh_{side}", origin=(0, y, 0), axis=(0, -1, 0),
             limit=(p.limits.hip_min, p.limits.hip_max, *motor),

@@ -399,7 +399,8 @@ def gait_from_result(bm, result, urdf: str, extra: dict[str, Any] | None = None)
             p = phases[-1]
             keep = s.t > p.t[-1]
             p.t = np.concatenate([p.t, s.t[keep]])
-            p.q, p.v, p.tau = (np.vstack([p.q, s.q[keep]]), np.vstack([p.v, s.v[keep]]), np.vstack([p.tau, s.tau[keep]]))
+            p.q, p.v, p.tau = (np.vstack([p.q, s.q[keep]]), np.vstack([p.v, s.v[keep]]),
+                               np.vstack([p.tau, s.tau[keep]]))
         else:
             keep = np.concatenate([[True], np.diff(s.t) > 0])
             phases.append(GaitPhase(s.phase, s.contacts, tuple(j for j in s.locked), s.t[keep], s.q[keep],
@@ -417,7 +418,8 @@ def gait_from_samples(bm, phases: list[GaitPhase], urdf: str, extra: dict[str, A
         mechanism=bm.name, urdf=urdf, gravity=bm.gravity, friction=bm.friction, torque_limit=bm.torque_limit,
         velocity=0.0, stride=0.0, period=0.0, energy=0.0, cot=0.0, error=0.0, joints=tuple(bm.joint_names),
         actuated=tuple(bm.motors),
-        springs=[{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest, "damping": s.damping} for s in bm.springs],
+        springs=[{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest, "damping": s.damping}
+                 for s in bm.springs],
         phases=phases, extra=dict(extra or {}),
     )
     for key, val in sample_figures(g, bm.total_mass).items():

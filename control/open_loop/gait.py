@@ -5,7 +5,8 @@ phase, on the file's own clock re-timed to the simulated events: in phase p the 
 simulated time t is the file's phase-p torque at (t - simulated start of p + file start of p),
 linearly interpolated between samples and held past the file's phase end. Events are detected
 by the simulator, not taken from the file. Past the end of a file phase (the replay drifts a
-little) the last segment's torque trend continues for at most 1 ms, then holds. An optimal gait is open-loop unstable, so a replay
+little) the last segment's torque trend continues for at most 1 ms, then holds. An optimal gait is
+open-loop unstable, so a replay
 drifts; over one step it shows that the file's trajectory is the dynamics' own. The simulator
 runs its own model, so a file whose springs differ from it (``springs[*]``, e.g. a co-optimized
 stiffness) is refused with the field named.

@@ -475,7 +475,8 @@ def _key(bm: BipedModel, layout: Layout, opts: BaselineOptions) -> dict:
 
 
 def save_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, rec: RunRecord) -> Path:
-    return write_json(_checkpoint_path(directory, bm.name, rec.run), {"key": _key(bm, layout, opts), "record": asdict(rec)})
+    doc = {"key": _key(bm, layout, opts), "record": asdict(rec)}
+    return write_json(_checkpoint_path(directory, bm.name, rec.run), doc)
 
 
 def load_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, run: int) -> RunRecord | None:

@@ -2,7 +2,8 @@
 
 Stance hip from +a to -a and swing hip from -a to +a over the step (rad), the stance knee
 slightly bent where it is free, the stance springs compressed by the robot's weight (shared in
-double support; a spring whose stop ends the phase extends linearly to it), a 5 ms swing-shin return where the schedule has one, the swing knee folding (a half sine) in the first
+double support; a spring whose stop ends the phase extends linearly to it), a 5 ms swing-shin return
+where the schedule has one, the swing knee folding (a half sine) in the first
 single-support phase and straight where it is locked; the base is solved from the stance toe
 at the origin, velocities are finite differences of the node positions, torques zero and
 slacks zero. It only has to be a starting point: the NLP makes it dynamic, periodic and exact.
@@ -55,7 +56,8 @@ def kinematic_guess(nlp: GaitNLP, half_angle: float = 0.22, stance_knee: float =
                 elif side == "left" or is_ds[p]:
                     joints[j] = stance_knee
                 else:
-                    joints[j] = swing_base + swing_fold * np.sin(np.pi * min(1.0, (t0 + T * i / S) / sum(durations[: first_ss + 1])))
+                    s_fold = min(1.0, (t0 + T * i / S) / sum(durations[: first_ss + 1]))
+                    joints[j] = swing_base + swing_fold * np.sin(np.pi * s_fold)
             for side, j in (("left", "shin_left"), ("right", "shin_right")):
                 if j in bm.index and j not in ph.locked and (side == "left" or is_ds[p]):
                     joints[j] = min(sag / (2.0 if is_ds[p] else 1.0), stroke)

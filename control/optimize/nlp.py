@@ -43,7 +43,8 @@ Constraints (all as equalities or inequalities of a sparse NLP):
 Jacobians are exact in sparsity, block by block: the shooting segments (the bulk of the work)
 by forward sensitivities of the RK4 steps through Pinocchio's analytic dynamics derivatives
 (:mod:`biped.dynamics.derivatives`), the stiffness column included (d qdd / dk is the
-constrained dynamics' response to the generalized force -(q - rest) on the spring joints); the small blocks of events, impact maps, periodicity and
+constrained dynamics' response to the generalized force -(q - rest) on the spring joints); the small
+blocks of events, impact maps, periodicity and
 node path rows by central differences. The Hessian is IPOPT's limited-memory approximation.
 
 Where the pieces live: the options in :mod:`.options`, the phase bookkeeping and the path rows'

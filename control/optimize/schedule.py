@@ -85,7 +85,8 @@ class ScheduleMixin:
             return 0.0 * s if straight else self.opts.swing_clearance * _bump(s)
         k = self.phases.index(ph)
         if straight:
-            after_kneed = k > 0 and len(self.phases[k - 1].contacts) == 1 and "knee_right" not in self.phases[k - 1].locked
+            before = self.phases[k - 1] if k > 0 else None
+            after_kneed = before is not None and len(before.contacts) == 1 and "knee_right" not in before.locked
             return h_s * (1.0 - s ** 2) ** 2 if after_kneed else h_s * _bump(s)
         nxt = self.phases[k + 1] if k + 1 < len(self.phases) else None
         h_k = self.opts.swing_clearance

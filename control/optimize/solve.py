@@ -168,7 +168,8 @@ def _load(path: Path, nlp: GaitNLP):
         if "status" in d.files and int(d["status"]) in SOLVED:
             done = OptimizationResult(z=np.asarray(d["z"], dtype=float), status=int(d["status"]),
                                       message=str(d["message"]), iterations=int(d["iterations"]),
-                                      wall_time=float(d["wall_time"]), cot=float(d["cot"]), violation=nlp.violation(d["z"]))
+                                      wall_time=float(d["wall_time"]), cot=float(d["cot"]),
+                                      violation=nlp.violation(d["z"]))
         return np.asarray(d["z"], dtype=float), done
 
 

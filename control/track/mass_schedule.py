@@ -86,7 +86,8 @@ def mass_schedule(bm: BipedModel, gait: Gait, mass_rate: float) -> MassScheduled
     return None
 
 
-def tracking_references(bm: BipedModel, gait: Gait, mass_rate: float) -> tuple[GaitReference, MassScheduledReference | None]:
+def tracking_references(bm: BipedModel, gait: Gait,
+                        mass_rate: float) -> tuple[GaitReference, MassScheduledReference | None]:
     """(the reference a controller starts on, the mass schedule or None) of a gait file: its
     schedule's nominal when :func:`mass_schedule` gives one, else the file's gait."""
     schedule = mass_schedule(bm, gait, mass_rate)

@@ -212,7 +212,8 @@ class ModeQP:
         # cost: constant diagonal Hessian
         w = np.empty(nv)
         for i, jn in enumerate(bm.joint_names):
-            w[i] = gains.w_base if jn.startswith("base_") else gains.w_spring if jn.startswith("shin_") else gains.w_joint
+            w[i] = (gains.w_base if jn.startswith("base_") else gains.w_spring if jn.startswith("shin_")
+                    else gains.w_joint)
         self.wq = w
         self.H = np.diag(np.concatenate([w, np.full(self.nm, gains.w_tau), np.full(self.nf, gains.w_force)]))
         self.g = np.zeros(n)
@@ -317,7 +318,8 @@ class ModeQP:
             self.u[r] = -self.gains.lift_force - f0[iz]
             fid = self.swing_fids[j]
             self.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
-            self.l[r + 1] = self.gains.lift_acceleration - pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+            drift_z = pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+            self.l[r + 1] = self.gains.lift_acceleration - drift_z
 
     def set_landing_rows(self, model, data, on: bool) -> None:
         """Each airborne contact's horizontal acceleration x_dd = -landing_rate x_d (m/s^2): it stops

@@ -97,7 +97,8 @@ class WholeBodyController:
         self.modes: dict[tuple[int, tuple[str, ...]], ModeQP] = {}
         springs = [s.joint for s in bm.springs]
         for k, ph in enumerate(bm.mechanism.phases):
-            free = [j for j in springs if j not in ph.locked and not (ph.end.kind == "joint_stop" and ph.end.target == j)]
+            free = [j for j in springs
+                    if j not in ph.locked and not (ph.end.kind == "joint_stop" and ph.end.target == j)]
             for r in range(len(free) + 1):
                 for held in itertools.combinations(free, r):
                     self.modes[(k, held)] = ModeQP(bm, k, held, self.gains, reference.rows[k])
@@ -113,7 +114,8 @@ class WholeBodyController:
                     for air in itertools.combinations(contacts, r):
                         self.air_modes[(k, held, air)] = ModeQP(bm, k, held, self.gains, 0, air)
         self._mode_of: dict[tuple[int, frozenset[str]], ModeQP] = {}
-        self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held} for k in range(len(bm.mechanism.phases))}
+        self._free = {k: {j for (kk, held) in self.modes if kk == k for j in held}
+                      for k in range(len(bm.mechanism.phases))}
         g = self.gains
         self.kp = np.array([g.kp_base if j.startswith("base_") else g.kp for j in bm.joint_names])
         self.kd = np.array([g.kd_base if j.startswith("base_") else g.kd for j in bm.joint_names])
@@ -232,7 +234,8 @@ class WholeBodyController:
         if free is None:
             locked = set(mode.cset.locked)
             free = self._mass_free[mode] = np.array(
-                [i for i, j in enumerate(self.bm.joint_names) if not j.startswith("base_") and j not in locked], dtype=int)
+                [i for i, j in enumerate(self.bm.joint_names) if not j.startswith("base_") and j not in locked],
+                dtype=int)
         tau = out[self.P] if key[1] % 2 else out  # canonical, as applied (clipped)
         spring = mode.b_q + self.info.mass_scale * h  # b_q = f_spring - s h, s the tick's (not the updated one)
         est.hold(key, M, h, mode.toe_rows[0][1], free, tau, spring, v, qdd)

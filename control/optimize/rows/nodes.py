@@ -153,7 +153,9 @@ class KneeReleaseRows(RowFamily):
         q_prev = nlp.previous(p)
         before = (nlp.phases[q_prev].locked + (bm.mechanism.impact_constraints(q_prev).locked)) if q_prev >= 0 else \
             tuple(_swap(j) for j in nlp.phases[-1].locked + bm.mechanism.impact_constraints(len(nlp.phases) - 1).locked)
-        return [] if nlp.instant[p] else [j for j in dict.fromkeys(before) if j not in ph.locked and j.startswith("knee_")]
+        if nlp.instant[p]:
+            return []
+        return [j for j in dict.fromkeys(before) if j not in ph.locked and j.startswith("knee_")]
 
     def build(self, asm: RowAssembler, p: int):
         nlp = self.nlp
