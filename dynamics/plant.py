@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from biped.dynamics.contact import FrictionCone
 from biped.dynamics.events import Evaluation, Guard, guard_values
 from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances
 from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
@@ -458,7 +459,7 @@ class Plant:
         for fx, fz in self._ev.forces.values():
             if lifting and fz <= 0.0:
                 continue
-            r = abs(fx) / fz if fz > 1e-9 else (0.0 if abs(fx) < 1e-9 else math.inf)
+            r = FrictionCone.ratio_of(fx, fz) if fz > 1e-9 else (0.0 if abs(fx) < 1e-9 else math.inf)
             mu_ratio = max(mu_ratio, r)
         end = self.phase.end
         if end.kind == "take_off":  # the unloading toe's ratio at its last instants is not a grip demand

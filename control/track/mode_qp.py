@@ -284,12 +284,13 @@ class ModeQP:
     def set_cone_bounds(self, drift: list[float], ahead: float) -> None:
         """Friction cone on each held toe at the tick's start and at its predicted end, the forces
         drifted ``ahead`` times ``drift`` (N); the normal-force floor rows are constant (set in __init__)."""
-        mu = self.mu_held
+        rows_of = self.cone.bounded_rows
         lo, up = self.l, self.u
         for c, r in enumerate(self.cone_rows):
-            dx, dz = drift[2 * c] * ahead, drift[2 * c + 1] * ahead
-            up[r + 1] = min(0.0, mu * dz - dx)
-            lo[r + 2] = max(0.0, -dx - mu * dz)
+            # the drift's own rows (f_x -+ mu f_z): the tick's force plus the drift stays in the cone
+            below, above = rows_of(drift[2 * c] * ahead, drift[2 * c + 1] * ahead)
+            up[r + 1] = min(0.0, -below)
+            lo[r + 2] = max(0.0, -above)
 
     def set_lift_rows(self, bm: BipedModel, data, lifting: list[int], M: np.ndarray, rhs: np.ndarray,
                       contacts: frozenset[str], latched: frozenset[str]) -> None:
