@@ -20,10 +20,21 @@ is released by it (it must leave the ground, vz >= 0 after the impact): semi_com
 transfers support at once, and a springy leg's stop strike is its take-off (the rear spring
 reaches its stop in double support, the strike jerks the light lower shin up, and the toe leaves
 the ground; holding the toe would need the ground to pull it).
+
+Locks (a top-level ``[locks]`` table, by joint family so both legs share it): what holds a joint a
+phase locks. A **stop** (``{ kind = "stop" }``, the default for a family the table does not name)
+is unilateral: the knee's straight stop or a shin's hard stop, it can only push the joint away
+from it. A **latch** (``{ kind = "latch", capacity = 10.0 }``, N m on a knee, N on a shin) holds
+the joint both ways up to its capacity: it engages when the joint reaches its stop in a phase that
+locks it and releases when the schedule's phase no longer locks it (or when its torque would
+exceed the capacity). The rigid plant and the gait NLP hold every locked joint both ways without
+limit (a latch of infinite capacity) whatever the declaration; the MuJoCo plant
+(:mod:`biped.dynamics.mujoco_plant`) models the declaration.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +43,8 @@ from biped.robots.generate import MECHANISMS, urdf_path
 
 PHASES_DIR = Path(__file__).with_name("phases")
 EVENTS = ("touch_down", "take_off", "knee_lock", "joint_stop")
+LOCK_KINDS = ("stop", "latch")
+LOCK_FAMILIES = ("knee", "shin")  # the joints a phase may lock: knees (straight stop), springy shins (hard stop)
 
 
 class ScheduleError(ValueError):
@@ -60,6 +73,26 @@ class ConstraintSet:
     @property
     def rows(self) -> int:
         return 2 * len(self.contacts) + len(self.locked)
+
+
+@dataclass(frozen=True)
+class Lock:
+    """What holds a locked joint of one family: a unilateral ``stop`` or a ``latch`` that holds both
+    ways up to ``capacity`` (N m on a knee, N on a shin; None for a stop)."""
+
+    kind: str  # one of LOCK_KINDS
+    capacity: float | None = None
+
+
+STOP = Lock("stop")
+
+
+def joint_family(joint: str) -> str:
+    """``knee_left`` -> ``knee``: the joint's name without its side."""
+    for side in ("_left", "_right"):
+        if joint.endswith(side):
+            return joint[: -len(side)]
+    return joint
 
 
 @dataclass(frozen=True)
@@ -94,6 +127,15 @@ class Mechanism:
     description: str
     urdf: Path
     phases: tuple[Phase, ...]
+    locks: tuple[tuple[str, Lock], ...] = ()  # (joint family, its lock) as declared; others are stops
+
+    def lock(self, joint: str) -> Lock:
+        """The lock of a joint (its family's declaration; a stop when undeclared)."""
+        return dict(self.locks).get(joint_family(joint), STOP)
+
+    def latched_joints(self, joint_names: tuple[str, ...]) -> tuple[str, ...]:
+        """The joints among ``joint_names`` whose lock is a latch."""
+        return tuple(j for j in joint_names if self.lock(j).kind == "latch")
 
     def next_constraints(self, k: int) -> ConstraintSet:
         """The constraint set that follows phase ``k`` (the next step's first phase, relabelled)."""
@@ -119,6 +161,41 @@ def _names(table: dict, key: str, where: str, allowed: tuple[str, ...]) -> tuple
     if len(set(value)) != len(value):
         raise ScheduleError(f"{where}.{key}: repeated name in {value!r}")
     return tuple(value)
+
+
+def _locks(raw, joint_names: tuple[str, ...], source: str) -> tuple[tuple[str, Lock], ...]:
+    """The ``[locks]`` table: family -> { kind = "stop" | "latch", capacity (latch only, > 0) }."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, dict):
+        raise ScheduleError(f"{source}: locks: expected a table of joint families, got {raw!r}")
+    families = tuple(f for f in LOCK_FAMILIES if any(joint_family(j) == f for j in joint_names))
+    out = []
+    for family, decl in raw.items():
+        where = f"{source}: locks.{family}"
+        if family not in families:
+            raise ScheduleError(f"{where}: unknown joint family; expected one of {', '.join(families)}")
+        if not isinstance(decl, dict):
+            raise ScheduleError(f"{where}: expected a table {{ kind = \"stop\" }} or {{ kind = \"latch\", capacity = ... }}")
+        extra = sorted(set(decl) - {"kind", "capacity"})
+        if extra:
+            raise ScheduleError(f"{where}.{extra[0]}: unknown field")
+        kind = decl.get("kind")
+        if kind not in LOCK_KINDS:
+            raise ScheduleError(f"{where}.kind: expected one of {', '.join(LOCK_KINDS)}, got {kind!r}")
+        capacity = decl.get("capacity")
+        if kind == "stop":
+            if capacity is not None:
+                raise ScheduleError(f"{where}.capacity: a stop only pushes, it has no capacity")
+        else:
+            if capacity is None:
+                raise ScheduleError(f"{where}.capacity: required for a latch (N m on a knee, N on a shin)")
+            if isinstance(capacity, bool) or not isinstance(capacity, (int, float)) or not math.isfinite(capacity) \
+                    or capacity <= 0:
+                raise ScheduleError(f"{where}.capacity: expected a finite number > 0, got {capacity!r}")
+            capacity = float(capacity)
+        out.append((family, Lock(kind, capacity)))
+    return tuple(sorted(out))
 
 
 def schedule_from_dict(raw: dict, joint_names: tuple[str, ...], toes: tuple[str, ...], source: str) -> Mechanism:
@@ -189,7 +266,10 @@ def schedule_from_dict(raw: dict, joint_names: tuple[str, ...], toes: tuple[str,
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ScheduleError(f"{source}: description: expected a string")
-    m = Mechanism(mech, description, urdf_path(mech), tuple(phases))
+    unknown = sorted(set(raw) - {"mechanism", "description", "phase", "locks"})
+    if unknown:
+        raise ScheduleError(f"{source}: {unknown[0]}: unknown field")
+    m = Mechanism(mech, description, urdf_path(mech), tuple(phases), _locks(raw.get("locks"), joint_names, source))
     # The phase that follows each event must hold what the event creates.
     for k, ph in enumerate(m.phases):
         nxt = m.next_constraints(k)
