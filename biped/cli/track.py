@@ -53,6 +53,9 @@ def register(subparsers) -> None:
     p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
                    help="m: a toe an impact releases that would rise and slide less than this before landing "
                         "again is held instead, with its small pull (default 1e-6; 0: every such toe hops)")
+    p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"),
+                   help="the plant walked: the project's rigid-contact plant (default) or MuJoCo (robots/mjcf, "
+                        "soft contacts; needs the mujoco package)")
     p.set_defaults(func=cmd_track)
 
 
@@ -82,8 +85,8 @@ def cmd_track(args) -> int:
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
-                        gains=parse_gains(args.gain, file_gains))
-    print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz ...", flush=True)
+                        gains=parse_gains(args.gain, file_gains), plant=args.plant)
+    print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz on the {args.plant} plant ...", flush=True)
     if file_gains:
         print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in file_gains.items())
               + (f" (--gain: {', '.join(args.gain)})" if args.gain else ""), flush=True)
@@ -106,6 +109,9 @@ def cmd_track(args) -> int:
     if s["controller"] == "process":
         print(f"  (timed in the controller's process; round trip through shared memory p50 "
               f"{s['tick_roundtrip_us_p50']:.1f} us)")
+    print(f"  plant {s['plant']}: max toe slip {s['max_toe_slip'] * 1e3:.2f} mm; torque at its limit in "
+          f"{100 * s['torque_saturation']:.1f} % of the ticks"
+          + "".join(f"; {j} latch {a:.2f}..{b:.2f} N m" for j, (a, b) in s["latch_torque"].items()))
     cot = f"{s['cot']:.4f}" if s["cot"] is not None else "n/a"
     print(f"  COT {cot} (gait {s['gait_cot']:.4f}); mean |power| {s['mean_abs_power']:.3f} W "
           f"(gait {s['gait_mean_abs_power']:.3f} W); max |f_x|/f_z {s['max_friction_ratio']:.3f} (mu {s['friction']})")

@@ -36,7 +36,10 @@ from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.hybrid import Tolerances
 from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
+from biped.robots.mjcf import ContactOptions
 from biped.robots.params import RobotParams, load_params
+
+PLANTS = ("rigid", "mujoco")
 
 
 
@@ -71,6 +74,11 @@ class TrackOptions:
     start_phase: str | None = None
     # None: the gait file's tracking_gains over the WBCGains defaults (gaitfile.tracking_gains)
     gains: WBCGains | None = None
+    # the plant walked: "rigid" (biped.dynamics.plant, the project's rigid contacts) or "mujoco"
+    # (biped.dynamics.mujoco_plant, MuJoCo on robots/mjcf with these contact options; plant_dt,
+    # release_pulling_toe and hop_tol are the rigid plant's and unused there)
+    plant: str = "rigid"
+    contact: ContactOptions = ContactOptions()
 
 
 def push_force(dist: Disturbances, t: float, dt: float) -> float:
@@ -103,6 +111,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         raise ValueError(f"push duration must be 0 (an impulse) or at least one tick, got {dist.push_duration} s")
     if dist.noise < 0 or (dist.noise_rate is not None and dist.noise_rate < 0):
         raise ValueError("noise must be >= 0")
+    if opts.plant not in PLANTS:
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {opts.plant!r}")
     params = _params_for_gait(gait, params if params is not None else load_params())
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
@@ -132,10 +142,17 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
     partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
     ground = Ground(dist.ground_step_x, dist.ground_step_height)
-    plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
-                                            release_pulling_toe=opts.release_pulling_toe,
-                                            tol=Tolerances(hop_tol=opts.hop_tol)),
-                  start_phase=k0, t0=t0)
+    if opts.plant == "mujoco":
+        from biped.dynamics.mujoco_plant import MujocoOptions, MujocoPlant  # imports mujoco only when asked
+
+        durations = tuple(float(ph.t[-1] - ph.t[0]) for ph in gait.phases)
+        plant = MujocoPlant(pbm, q0, v0, MujocoOptions(contact=opts.contact, ground=ground, phase_durations=durations),
+                            start_phase=k0, t0=t0)
+    else:
+        plant = Plant(pbm, q0, v0, PlantOptions(dt=opts.plant_dt, ground=ground,
+                                                release_pulling_toe=opts.release_pulling_toe,
+                                                tol=Tolerances(hop_tol=opts.hop_tol)),
+                      start_phase=k0, t0=t0)
     rng = np.random.default_rng(dist.seed)
     sig_q = dist.noise
     sig_v = 10.0 * dist.noise if dist.noise_rate is None else dist.noise_rate
@@ -233,7 +250,10 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
     def pct(a, p):
         return float(np.percentile(a, p)) if len(a) else None
 
+    tau = np.asarray(ticks["tau"], dtype=float).reshape(-1, len(pbm.motors))
+    saturated = np.any(np.abs(tau) >= pbm.torque_limit * (1.0 - 1e-9), axis=1) if len(tau) else np.zeros(0, bool)
     summary = {
+        "plant": opts.plant,
         "steps_completed": int(max(plant.step - (1 if k0 else 0), 0)),  # whole steps (after a partial first one)
         "steps_asked": int(opts.steps),
         "fell": plant.failed is not None,
@@ -251,6 +271,12 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "qp_failures": int(ctrl.failures),
         "qp_failure_reasons": dict(ctrl.statuses),
         "max_friction_ratio": float(plant.max_friction_ratio),
+        # m: the largest horizontal travel of a loaded toe (the MuJoCo plant; 0 on the rigid plant: held toes do not move)
+        "max_toe_slip": float(getattr(plant, "max_slip", 0.0)),
+        # fraction of ticks with a motor torque at its limit
+        "torque_saturation": float(np.mean(saturated)) if len(saturated) else 0.0,
+        # N m: the most negative and most positive torque each latch held (the MuJoCo plant's latches)
+        "latch_torque": {j: [float(a), float(b)] for j, (a, b) in getattr(plant, "latch_torque_range", {}).items()},
         "friction": float(pbm.friction),
         "cot": cot,
         "gait_cot": float(gait.cot),
@@ -280,7 +306,8 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "joints": list(bm.joint_names),
         "motors": list(bm.motors),
         "toes": toes,
-        "options": {"steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
+        "options": {"plant": opts.plant, "contact": asdict(opts.contact) if opts.plant == "mujoco" else None,
+                    "steps": opts.steps, "control_dt": opts.control_dt, "plant_dt": opts.plant_dt,
                     "realtime": opts.realtime, "release_pulling_toe": opts.release_pulling_toe, "hop_tol": opts.hop_tol,
                     "controller_process": opts.controller_process, "controller_cpu": opts.controller_cpu,
                     "start_phase": opts.start_phase,
