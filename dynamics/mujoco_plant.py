@@ -239,12 +239,12 @@ class MujocoPlant:
             return None
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
-        rhs = np.zeros(m.nv)
-        rhs[self._ix] = impulse
-        dv = np.zeros(m.nv)
-        mujoco.mj_solveM(m, d, dv, rhs)
+        rhs = np.zeros((1, m.nv))
+        rhs[0, self._ix] = impulse
+        dv = np.zeros((1, m.nv))
+        mujoco.mj_solveM(m, d, dv, rhs)  # M^-1 e_x P (N s -> m/s, rad/s)
         v_minus = self.v
-        d.qvel[:] += dv
+        d.qvel[:] += dv[0]
         mujoco.mj_forward(m, d)
         self._power = self._motor_power()
         ev = Event(self.t, self.step, "push", "base_x", self.phase.name, self.phase.name, np.array([impulse]),
