@@ -153,3 +153,20 @@ def test_semi_telescopic_knee_needs_its_latch(monkeypatch, name):
     rec = run_tracking(g, TrackOptions(steps=6, plant="mujoco"))
     assert rec["summary"]["steps_completed"] < 6
     mujoco_plant._compiled.cache_clear()
+
+
+def test_open_loop_replay_on_mujoco_writes_a_sim_record(tmp_path):
+    """biped simulate --plant mujoco: the gait's torques open loop on MuJoCo, a biped-sim/1 record."""
+    from biped.control.formats.sim_record import write_sim_record
+    from biped.control.open_loop.gait import GaitReplay
+    from biped.dynamics.mujoco_replay import simulate_mujoco
+    from biped.viz.trajectory import load_motion
+
+    bm, g, q0, v0 = _start("semi_compass")
+    res = simulate_mujoco(bm, q0, v0, GaitReplay(bm, g), steps=1)
+    assert res.steps_completed == 1 and not res.fell
+    assert [s.phase for s in res.segments] == ["single_support_kneed", "single_support_straight"]
+    assert [e.kind for e in res.events if e.kind in ("knee_lock", "touch_down")] == ["knee_lock", "touch_down"]
+    assert res.segments[0].rows == ("toe_left.x", "toe_left.z") and res.segments[0].forces[5, 1] > 0
+    path = write_sim_record(res, tmp_path / "sim.json")
+    assert load_motion(path) is not None

@@ -112,7 +112,15 @@ def _cmd_simulate(args) -> int:
     opts = SimOptions(sample_dt=args.sample_dt)
     print(f"simulating {args.steps} step(s) of {bm.name} from {source} ...", flush=True)
     t_wall = time.perf_counter()
-    res = simulate(bm, q0, v0, controller, steps=args.steps, options=opts, progress=lambda s: print("  " + s, flush=True))
+    if getattr(args, "plant", "rigid") == "mujoco":  # MuJoCo's soft contacts instead of the rigid hybrid simulator
+        from biped.dynamics.mujoco_replay import simulate_mujoco
+
+        print("  on the MuJoCo plant (robots/mjcf, 0.5 ms zero-order hold)", flush=True)
+        res = simulate_mujoco(bm, q0, v0, controller, steps=args.steps, sample_dt=args.sample_dt,
+                              progress=lambda s: print("  " + s, flush=True))
+    else:
+        res = simulate(bm, q0, v0, controller, steps=args.steps, options=opts,
+                       progress=lambda s: print("  " + s, flush=True))
     t_wall = time.perf_counter() - t_wall
     from biped.control.formats.sim_record import write_sim_record
 
@@ -341,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run the keyframe PD demonstration step instead (initial state + PD keyframes; "
                           "default file robots/demo_steps/<mechanism>.toml)")
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
+    p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"),
+                   help="the rigid hybrid simulator (default) or MuJoCo (soft contacts, the plant's own events)")
     p.set_defaults(func=_cmd_simulate)
 
     from biped.control.optimize.nlp import TranscriptionOptions
