@@ -29,9 +29,9 @@ joint has left it by ``10 x stop_tol``.
 
 Flags (:class:`biped.dynamics.hybrid.Flag`, the motion stops): ``fall`` (hip below
 ``fall_height`` above the ground under it), ``nonfinite`` (a non-finite state or a MuJoCo
-instability warning), ``slip:TOE`` (a toe whose switch is closed moved more than ``slip_tol``
-horizontally since it closed; the toe sphere's rolling counts: radius x rotation, ~0.5 mm a
-stance), ``stalled`` (a phase running past 3 x its expected duration + ``overrun_margin`` s, the
+instability warning), ``slip:TOE`` (a toe whose switch is closed slid more than ``slip_tol``
+horizontally since it first carried load: the sphere centre's travel minus its rolling, radius x
+the shin's rotation), ``stalled`` (a phase running past 3 x its expected duration + ``overrun_margin`` s, the
 gait's durations in ``phase_durations``; without them past ``max_phase_time``). Joint ranges are
 physical limits here, not flags.
 """
@@ -143,6 +143,7 @@ class MujocoPlant:
         d.qpos[:], d.qvel[:] = q, v
         d.time = float(t0)
         self._dt = float(m.opt.timestep)
+        self._radius = float(o.contact.toe_radius)
         self._weight = bm.total_mass * bm.gravity
         self.k, self.step = start_phase, 0
         self.t_phase = float(t0)
@@ -150,14 +151,15 @@ class MujocoPlant:
         self.events: list[Event] = []
         self.work = np.zeros(len(bm.motors))  # J per motor, Eq. 11
         self.max_friction_ratio = 0.0
-        self.max_slip = 0.0  # m, the largest horizontal travel of a loaded toe
+        self.max_slip = 0.0  # m, the largest slide of a loaded toe (its rolling removed)
         self.hip_force = 0.0
         self._tau = np.zeros(bm.nv)  # the held torque (physical, N m)
         mujoco.mj_forward(m, d)
         contacts = {self.name(c) for c in self.phase.contacts}
         self._foot = {t: _Switch(t in contacts, d.time) for t in self._toes}
         self._stop = {j: _Switch(self._at_stop(j), d.time) for j in self._stops}
-        self._anchor = {t: float(d.site_xpos[self._toe_site[t]][0]) for t in contacts}
+        self._anchor = {t: self._unrolled_x(t) for t in contacts}
+        self._raw_anchor = dict(self._anchor)
         self._armed = False
         self._forces: dict[str, np.ndarray] = {}
         self._sense_forces()
@@ -303,6 +305,14 @@ class MujocoPlant:
         p = self.data.site_xpos[self._toe_site[toe]]
         return float(p[2]) - self.opts.ground.height(float(p[0]))
 
+    def _unrolled_x(self, toe: str) -> float:
+        """m: the toe sphere's centre x minus its rolling, radius x the shin's pitch (knee - hip, about
+        +y): constant while the sphere rolls without sliding, so its change is the toe's slide."""
+        side = toe[len("toe_"):]
+        q = self.data.qpos
+        pitch = float(q[self.bm.idx(f"knee_{side}")] - q[self.bm.idx(f"hip_{side}")])
+        return float(self.data.site_xpos[self._toe_site[toe]][0]) - self._radius * pitch
+
     def _at_stop(self, joint: str) -> bool:
         return float(self.data.qpos[self.bm.idx(joint)]) <= self._lo[joint] + self.opts.stop_tol
 
@@ -329,8 +339,11 @@ class MujocoPlant:
         self._sense_forces()
         for toe, sw in self._foot.items():
             f = self._forces.get(toe)
-            if sw.update(f is not None and f[1] > o.load_threshold, t, o.debounce) and sw.state:
-                self._anchor[toe] = float(d.site_xpos[self._toe_site[toe]][0])
+            raw = f is not None and f[1] > o.load_threshold
+            if raw and not sw.raw:
+                self._raw_anchor[toe] = self._unrolled_x(toe)  # where the toe first carried load
+            if sw.update(raw, t, o.debounce) and sw.state:
+                self._anchor[toe] = self._raw_anchor.get(toe, self._unrolled_x(toe))
         for j, sw in self._stop.items():
             sw.update(self._at_stop(j), t, o.debounce)
         # flags
@@ -340,7 +353,7 @@ class MujocoPlant:
             return
         for toe, sw in self._foot.items():
             if sw.state and toe in self._anchor:
-                slip = abs(float(d.site_xpos[self._toe_site[toe]][0]) - self._anchor[toe])
+                slip = abs(self._unrolled_x(toe) - self._anchor[toe])
                 self.max_slip = max(self.max_slip, slip)
                 if slip > o.slip_tol:
                     self._fail(f"slip:{toe}", f"{toe} slid {slip * 1e3:.2f} mm on the ground (tolerance "

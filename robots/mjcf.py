@@ -47,7 +47,7 @@ class ContactOptions:
     """MuJoCo's contact, stop and integration parameters (SI units).
 
     - ``toe_radius`` (m, 1 mm): the toe sphere. A point foot's stand-in: it rolls by radius x
-      shin rotation (0.5 mm over a stance of 0.5 rad).
+      shin rotation (0.5 mm over a stance of 0.5 rad; the MuJoCo plant's slip removes it).
     - ``solref`` (timeconst s, dampratio; 0.002 s, 1): the toe-ground contact as a critically damped
       mass-spring of time constant 2 ms (MuJoCo's default is 0.02 s, far softer than a hard floor);
       it must stay above 2 x ``timestep``.

@@ -102,7 +102,7 @@ def test_semi_compass_walks_three_steps_on_mujoco():
     assert kinds.count("latch_engage") >= 3 and kinds.count("latch_release") >= 2
     assert "latch_overload" not in kinds
     assert s["max_friction_ratio"] <= s["friction"] + 1e-9
-    assert 0.0 < s["max_toe_slip"] < 5e-3  # m: rolling of the 1 mm toe sphere and MuJoCo's soft friction
+    assert 0.0 < s["max_toe_slip"] < 5e-3  # m: the soft contact's slide at touch-downs (rolling removed)
     assert abs(s["speed"] - s["gait_speed"]) < 0.1 * s["gait_speed"]
     lo, hi = s["latch_torque"]["knee_left"]
     assert lo < 0.0  # the latch pulled the stance knee straight at some instant: a stop could not have
