@@ -57,7 +57,10 @@ def test_mass_matrix_bias_toes_and_springs_equal_pinocchio(mech):
         q, v = _random_state(bm, rng)
         d.qpos[:], d.qvel[:] = q, v
         mujoco.mj_forward(m, d)
-        mujoco.mj_fullM(m, d, M)
+        try:
+            mujoco.mj_fullM(m, d, M)  # MuJoCo >= 3.3: (model, data, dst)
+        except TypeError:
+            mujoco.mj_fullM(m, M, d.qM)  # earlier: (model, dst, qM)
         Mp = pin.crba(bm.model, data, q)
         Mp = np.triu(Mp) + np.triu(Mp, 1).T
         h = pin.nonLinearEffects(bm.model, data, q, v)

@@ -170,3 +170,27 @@ def test_open_loop_replay_on_mujoco_writes_a_sim_record(tmp_path):
     assert res.segments[0].rows == ("toe_left.x", "toe_left.z") and res.segments[0].forces[5, 1] > 0
     path = write_sim_record(res, tmp_path / "sim.json")
     assert load_motion(path) is not None
+
+
+def test_track_command_takes_the_plant(tmp_path, capsys):
+    """biped track --plant mujoco: the record and the printed summary say which plant walked."""
+    import json
+
+    from biped.cli.main import main
+
+    out = tmp_path / "run.json"
+    code = main(["track", "-m", "semi_compass", "--steps", "1", "--plant", "mujoco", "--out", str(out)])
+    assert code == 0
+    rec = json.loads(out.read_text())
+    assert rec["summary"]["plant"] == "mujoco" and rec["options"]["contact"]["integrator"] == "RK4"
+    assert "on the mujoco plant" in capsys.readouterr().out
+
+
+def test_a_switch_reports_only_a_change_that_holds():
+    from biped.dynamics.mujoco_plant import _Switch
+
+    sw = _Switch(False, 0.0)
+    assert not sw.update(True, 1e-4, 1e-3) and not sw.state  # a bounce ...
+    assert not sw.update(False, 5e-4, 1e-3) and not sw.state  # ... shorter than the debounce: nothing
+    assert not sw.update(True, 1e-3, 1e-3)
+    assert sw.update(True, 2e-3, 1e-3) and sw.state and sw.since == 1e-3  # held 1 ms: closed, since its first load
