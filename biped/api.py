@@ -180,7 +180,7 @@ def _as_gait(gait):
     return gait if isinstance(gait, Gait) else read_gait(gait)
 
 
-def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress) -> Simulation:
+def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress, plant: str = "rigid") -> Simulation:
     """Replay ``gait`` open loop on ``bm`` (the robot with the file's springs) from its first sample."""
     from biped.control.formats.gait import model_for_gait
     from biped.control.open_loop.gait import GaitReplay
@@ -190,24 +190,32 @@ def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress) -> Sim
         progress(f"  the file's springs: k = {robot.springs[0].stiffness:.10g} N/m "
                  f"(the {bm.name} model's: {bm.springs[0].stiffness:.10g} N/m)")
     return _run(robot, GaitReplay(robot, gait), f"the first sample of {label}, replaying its torques open loop",
-                steps, sample_dt, progress)
+                steps, sample_dt, progress, plant)
 
 
-def _run(bm, controller, source: str, steps: int, sample_dt: float, progress) -> Simulation:
+def _run(bm, controller, source: str, steps: int, sample_dt: float, progress, plant: str = "rigid") -> Simulation:
+    """The open-loop run on the rigid hybrid simulator (``plant`` "rigid") or on MuJoCo ("mujoco")."""
     from biped.dynamics.replay import SimOptions
     from biped.dynamics.replay import simulate as sim
 
+    if plant not in ("rigid", "mujoco"):
+        raise ValueError(f"plant: must be rigid or mujoco, got {plant!r}")
     q0, v0 = controller.initial_state()
     if progress:
-        progress(f"simulating {steps} step(s) of {bm.name} from {source} ...")
+        progress(f"simulating {steps} step(s) of {bm.name} from {source} on the {plant} plant ...")
     wall = time.perf_counter()
-    res = sim(bm, q0, v0, controller, steps=steps, options=SimOptions(sample_dt=sample_dt),
-              progress=(lambda s: progress("  " + s)) if progress else None)
+    inner = (lambda s: progress("  " + s)) if progress else None
+    if plant == "mujoco":  # MuJoCo's soft contacts instead of the rigid hybrid simulator
+        from biped.dynamics.mujoco_replay import simulate_mujoco
+
+        res = simulate_mujoco(bm, q0, v0, controller, steps=steps, sample_dt=sample_dt, progress=inner)
+    else:
+        res = sim(bm, q0, v0, controller, steps=steps, options=SimOptions(sample_dt=sample_dt), progress=inner)
     return Simulation(res, bm, source, time.perf_counter() - wall)
 
 
 def simulate(gait, steps: int = 1, params: str | Path | None = None, sample_dt: float = 1e-3,
-             progress: Callable[[str], None] | None = None) -> Simulation:
+             progress: Callable[[str], None] | None = None, plant: str = "rigid") -> Simulation:
     """Replay ``gait`` (a :class:`~biped.control.formats.gait.Gait`, a gait file, or a mechanism's
     name: its committed gait) open loop from its first sample for ``steps`` steps through the
     hybrid simulator (events detected, not taken from the file)."""
@@ -215,12 +223,12 @@ def simulate(gait, steps: int = 1, params: str | Path | None = None, sample_dt: 
 
     label = gait_label(_gait_path(gait)) if not hasattr(gait, "phases") else "the gait"
     g = _as_gait(gait)
-    return _replay(load_robot(g.mechanism, params), g, label, steps, sample_dt, progress)
+    return _replay(load_robot(g.mechanism, params), g, label, steps, sample_dt, progress, plant)
 
 
 def run_simulation(mechanism: str, params: str | Path | None = None, gait: str | Path | None = None,
                    demo: str | Path | bool | None = None, steps: int = 1, sample_dt: float = 1e-3,
-                   progress: Callable[[str], None] | None = None) -> Simulation:
+                   progress: Callable[[str], None] | None = None, plant: str = "rigid") -> Simulation:
     """``biped simulate``: ``steps`` steps of ``mechanism``, from the gait file ``gait`` replayed open
     loop; or with ``demo`` (True / :data:`DEMO_DEFAULT`: the mechanism's demo file, else a file) the
     keyframe PD demonstration step; with neither the committed gait (:func:`biped.robots.paths.committed_gait`),
@@ -242,12 +250,12 @@ def run_simulation(mechanism: str, params: str | Path | None = None, gait: str |
             label = str(gait)
         from biped.control.formats.gait import read_gait as read
 
-        return _replay(bm, read(gait), label, steps, sample_dt, progress)
+        return _replay(bm, read(gait), label, steps, sample_dt, progress, plant)
     from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 
     demo_file = None if demo is True or demo == DEMO_DEFAULT else demo
     return _run(bm, KeyframePD(bm, load_demo_step(bm, demo_file)), "its documented initial state (demo step)",
-                steps, sample_dt, progress)
+                steps, sample_dt, progress, plant)
 
 
 def track(gait, steps: int = 20, *, params: str | Path | None = None, options: dict | None = None,
