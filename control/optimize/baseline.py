@@ -11,8 +11,8 @@ Method, as the paper describes it:
   periodicity error (:mod:`biped.dynamics.periodicity`) and COT of Eq. 12.
 - **Single shooting**: every evaluation simulates one step through the hybrid simulator
   (:func:`biped.dynamics.replay.simulate`); the phase durations are whatever the events make them.
-- **Successive optimizations** (Fig. 9): each run restarts the optimizer from the previous run's
-  optimum; the progression (error, COT, speed, objective, wall time) is recorded per run.
+- **Successive optimizations** (Fig. 9): each run restarts from the previous run's optimum; the
+  progression (error, COT, speed, objective, wall time) is recorded per run.
 
 Choices the paper leaves open (docs/guide/baseline.md):
 
@@ -34,9 +34,8 @@ Choices the paper leaves open (docs/guide/baseline.md):
   would be for this penalty objective with discontinuities; each restart builds a fresh simplex
   around the previous optimum, which is what makes successive runs escape a collapsed simplex.
   SLSQP and Powell can be chosen instead;
-- the initial guess is the mechanism's demonstration step (``robots/demo_steps``): its initial
-  state, and the PD controller's torques sampled at the knot times of each phase it reaches
-  (zero in the phases it does not reach).
+- the initial guess is the mechanism's demonstration step (``robots/demo_steps``): its initial state,
+  and the PD controller's torques at the knot times of each phase it reaches (zero in the others).
 
 Units: s, m, rad, m/s, rad/s, N m, J; COT is dimensionless.
 """
