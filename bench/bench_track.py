@@ -41,31 +41,10 @@ from biped.control.track.reference import GaitReference
 from biped.control.track.wbc import WholeBodyController
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
+from biped.experiments.timing import reference_workload
 from biped.robots.paths import committed_gait
 
 INF = 1e20
-
-
-def reference_workload(repeats: int = 20000) -> float:
-    """us, the median over 20 batches of one crba + nonLinearEffects + computeJointJacobians +
-    forwardKinematics on the kneed model at a fixed state (the machine's speed, for comparison)."""
-    import pinocchio as pin
-
-    bm = load_model("kneed")
-    model, data = bm.model, bm.create_data()
-    rng = np.random.default_rng(0)
-    q, v = rng.uniform(-0.3, 0.3, bm.nv), rng.uniform(-1.0, 1.0, bm.nv)
-    z = np.zeros(bm.nv)
-    batches = []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        for _ in range(repeats // 20):
-            pin.crba(model, data, q)
-            pin.nonLinearEffects(model, data, q, v)
-            pin.computeJointJacobians(model, data, q)
-            pin.forwardKinematics(model, data, q, v, z)
-        batches.append((time.perf_counter() - t0) / (repeats // 20) * 1e6)
-    return float(np.median(batches))
 
 
 def closed_loop(mechanism: str, steps: int):

@@ -1,0 +1,149 @@
+"""Where users wait: every row of the performance issue's table, now beside its target.
+
+Prints, after the machine's reference workload (:func:`biped.experiments.timing.reference_workload`;
+compare ratios measured in one run, the VM's speed varies by up to 2x between days):
+
+1. the closed loop, ``biped track -m kneed --steps 10``: simulated time / wall time (x real time)
+   on the rigid plant and on the MuJoCo plant (targets >= 2x and >= 10x);
+2. the constrained forward dynamics and the impact map per call against the raw Pinocchio calls
+   they wrap (crba, nonLinearEffects, computeJointJacobians, forwardKinematics), kneed's two phases
+   (target: within 2x of the raw calls);
+3. the controller tick, state in -> torque out, p50 and p99 of that closed loop (targets 60 / 150 us);
+4. with ``--solves``: the ``scripts/make_gaits.sh`` kneed and semi_compass lines from a cold start
+   (targets 20 s and 15 s) and whether they reproduce the committed files (COT to 1e-9);
+5. with ``--study``: the 3-point springy_shin study of the issue (target 60 s);
+6. the robustness benches: not run here (tens of minutes); the row says how to time them.
+
+Run:  python bench/bench_speed.py [--steps 10] [--solves] [--study]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from biped.control.formats.gait import read_gait
+from biped.control.track.loop import TrackOptions, run_tracking
+from biped.dynamics.impact import impact_map
+from biped.dynamics.model import load_model
+from biped.dynamics.phase import forward_dynamics
+from biped.experiments.timing import median_us, reference_workload
+from biped.robots.paths import committed_gait
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def row(what: str, now: str, target: str) -> None:
+    print(f"| {what} | {now} | {target} |", flush=True)
+
+
+def closed_loop(steps: int, plant: str) -> tuple[float, float, dict]:
+    """(x real time, wall s, summary) of a kneed walk of ``steps`` steps on ``plant``."""
+    gait = read_gait(committed_gait("kneed"))
+    t0 = time.perf_counter()
+    rec = run_tracking(gait, TrackOptions(steps=steps, plant=plant))
+    wall = time.perf_counter() - t0
+    s = rec["summary"]
+    return s["duration"] / wall, wall, s
+
+
+def dynamics_per_call() -> list[tuple[str, float, float, float]]:
+    """(phase, raw pin us, forward dynamics us, impact map us) for kneed's phases at a generic state."""
+    import pinocchio as pin
+
+    bm = load_model("kneed")
+    model, data = bm.model, bm.create_data()
+    rng = np.random.default_rng(0)
+    q = np.zeros(bm.nv)
+    q[bm.idx("base_z")] = 0.42
+    for j in bm.joint_names:
+        if j.startswith(("hip_", "knee_")):
+            q[bm.idx(j)] = 0.1 + 0.3 * rng.random()
+    v = rng.standard_normal(bm.nv)
+    tau = np.zeros(bm.nv)
+    tau[bm.motor_indices] = rng.standard_normal(len(bm.motors))
+    zero = np.zeros(bm.nv)
+
+    def raw():
+        pin.crba(model, data, q)
+        pin.nonLinearEffects(model, data, q, v)
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, zero)
+        pin.updateFramePlacements(model, data)
+
+    t_raw = median_us(raw)
+    out = []
+    for ph in bm.mechanism.phases:
+        cs = ph.constraints
+        out.append((ph.name, t_raw, median_us(lambda cs=cs: forward_dynamics(bm, data, q, v, tau, cs)),
+                    median_us(lambda cs=cs: impact_map(bm, data, q, v, cs))))
+    return out
+
+
+def cold_line(args: list[str], committed: str) -> tuple[float, float, float]:
+    """(wall s, the line's COT, the committed file's COT) of one ``biped optimize`` line, cold."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "gait.json"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "biped.cli.main", "optimize", *args, "--out", str(out),
+                        "--checkpoint-dir", str(Path(tmp) / "ck")], check=True, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        return wall, json.loads(out.read_text())["cot"], read_gait(ROOT / committed).cot
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--steps", type=int, default=10, help="steps of the closed-loop walks (default 10)")
+    ap.add_argument("--solves", action="store_true", help="also time the cold make_gaits lines (about 2 min)")
+    ap.add_argument("--study", action="store_true", help="also time the 3-point study (minutes)")
+    args = ap.parse_args()
+    print(f"python {platform.python_version()}, machine {platform.machine()}")
+    print(f"reference workload (crba + nle + jacobians + kinematics, kneed): {reference_workload():.2f} us\n")
+    print("| what | now | target |")
+    print("|---|---|---|")
+    for plant, target in (("rigid", ">= 2x real time"), ("mujoco", ">= 10x real time")):
+        try:
+            speed, wall, s = closed_loop(args.steps, plant)
+        except ImportError as exc:  # a plant whose package is missing
+            row(f"closed loop, kneed {args.steps} steps, {plant} plant", f"not run ({exc})", target)
+            continue
+        row(f"closed loop, kneed {args.steps} steps, {plant} plant",
+            f"{s['duration']:.2f} s walked in {wall:.1f} s wall: {speed:.2f}x real time", target)
+        if plant == "rigid":
+            tick = s
+    for phase, raw, fd, im in dynamics_per_call():
+        row(f"kneed {phase}: forward dynamics / impact map per call",
+            f"{fd:.1f} / {im:.1f} us against {raw:.1f} us raw ({fd / raw:.1f}x / {im / raw:.1f}x)", "within 2x of raw")
+    row("controller tick p50 / p99 (rigid walk above)", f"{tick['tick_us_p50']:.1f} / {tick['tick_us_p99']:.1f} us",
+        "<= 60 / 150 us")
+    if args.solves:
+        for label, line, committed, target in (
+                ("kneed", ["--mechanism", "kneed", "--clearance", "0", "--impulse-floor", "1e-4"], "gaits/kneed.json",
+                 "<= 20 s, reproduces the file"),
+                ("semi_compass", ["--mechanism", "semi_compass"], "gaits/semi_compass.json",
+                 "<= 15 s, reproduces the file")):
+            wall, cot, cot_file = cold_line(line, committed)
+            same = "reproduces" if abs(cot - cot_file) <= 1e-9 else "does not reproduce"
+            row(f"make_gaits.sh {label} line, cold", f"{wall:.1f} s; COT {cot:.4f} vs the file's {cot_file:.4f}: {same}",
+                target)
+    if args.study:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "biped.cli.main", "study", "-m", "springy_shin", "--stiffness",
+                            "1500:2500:3", "--speed", "0.6:0.6:1", "--out", tmp, "--no-plots"], capture_output=True)
+            row("biped study springy_shin, 3 points", f"{time.perf_counter() - t0:.0f} s", "<= 60 s")
+    for name in ("robustness", "largest_survived"):
+        row(f"bench/{name}.py", f"not run by this bench (tens of minutes): `time python bench/{name}.py`",
+            "1/5 of its wall time before the speed-up")
+
+
+if __name__ == "__main__":
+    main()
