@@ -1,24 +1,19 @@
-"""bench/push_admissibility.py: the sliding push it estimates a Coulomb toe's slide from, by its invariants."""
+"""experiments/push_admissibility.py (bench/push_admissibility.py's scan): the sliding push it estimates a
+Coulomb toe's slide from, by its invariants."""
 
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from bench_module import bench_module
 
 from biped.control.formats.gait import read_gait
 from biped.dynamics.impact import impact_map, push_response
 from biped.dynamics.model import load_model
+from biped.experiments import push_admissibility
 
 GAITS = Path(__file__).resolve().parents[1] / "gaits"
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-@pytest.fixture(scope="module")
-def bench():
-    with bench_module("push_admissibility", "push_admissibility_bench") as mod:
-        yield mod
 
 
 def _samples(name: str, every: int):
@@ -33,7 +28,7 @@ def _samples(name: str, every: int):
 
 
 @pytest.mark.parametrize("name", ["robust/springy_shin_step.json", "robust/semi_telescopic_step.json"])
-def test_the_sliding_push_slides_on_the_cone_edge_holds_the_rest_and_creates_no_energy(bench, name):
+def test_the_sliding_push_slides_on_the_cone_edge_holds_the_rest_and_creates_no_energy(name):
     """Behind a free spring the push that presses the toe slides it (the held impulse is outside the
     cone): the sliding impact leaves the toe at zero vertical velocity and sliding, with the
     locked joints still; the momentum change is the push plus the toe's impulse L_z (-s mu, 1) and
@@ -43,7 +38,7 @@ def test_the_sliding_push_slides_on_the_cone_edge_holds_the_rest_and_creates_no_
     seen = 0
     for bm, data, cset, q, v, tau in _samples(name, 25):
         P = 0.5 if push_response(bm, data, q, cset, "toe_left").held[1] > 0 else -0.5
-        hit = bench.sliding_push(bm, data, q, v, cset, "toe_left", P)
+        hit = push_admissibility.sliding_push(bm, data, q, v, cset, "toe_left", P)
         assert hit is not None
         v_plus, lz, s, _ = hit
         pin.computeJointJacobians(bm.model, data, q)
@@ -60,13 +55,13 @@ def test_the_sliding_push_slides_on_the_cone_edge_holds_the_rest_and_creates_no_
         assert np.max(np.abs(residual[free])) < 1e-12
         v_pushed = v + np.linalg.solve(M, e)
         assert v_plus @ M @ v_plus <= v_pushed @ M @ v_pushed
-        dist, t = bench.coulomb_slide(bm, data, q, v, tau, cset, "toe_left", P)
+        dist, t = push_admissibility.coulomb_slide(bm, data, q, v, tau, cset, "toe_left", P)
         assert 0 < dist < 1e-3 and 0 < t < 0.01
         seen += 1
     assert seen >= 10
 
 
-def test_a_toe_whose_held_push_impulse_is_inside_the_cone_does_not_slide(bench):
+def test_a_toe_whose_held_push_impulse_is_inside_the_cone_does_not_slide():
     """The push-ready kneed gait holds either push inside the cone at every sample: the sliding
     impact then has no consistent solution (the sticking and sliding contact modes exclude each
     other for one toe), so no slide is estimated."""
@@ -74,7 +69,7 @@ def test_a_toe_whose_held_push_impulse_is_inside_the_cone_does_not_slide(bench):
     for bm, data, cset, q, v, tau in _samples("robust/kneed_push_ready.json", 20):
         r = push_response(bm, data, q, cset, "toe_left")
         assert r.held[1] > 0 and r.friction_ratio() < bm.friction
-        assert bench.sliding_push(bm, data, q, v, cset, "toe_left", 0.5) is None
-        assert bench.coulomb_slide(bm, data, q, v, tau, cset, "toe_left", 0.5) is None
+        assert push_admissibility.sliding_push(bm, data, q, v, cset, "toe_left", 0.5) is None
+        assert push_admissibility.coulomb_slide(bm, data, q, v, tau, cset, "toe_left", 0.5) is None
         seen += 1
     assert seen >= 10

@@ -1,14 +1,10 @@
-"""bench/robustness.py: the cell labels and the per-gait summary on walks with a known outcome."""
+"""experiments/robustness.py (bench/robustness.py's tables): the cell labels and the per-gait summary on
+walks with a known outcome; the resumable run of the cells."""
 
 import numpy as np
 import pytest
-from bench_module import bench_module
 
-
-@pytest.fixture(scope="module")
-def bench():
-    with bench_module("robustness", "robustness_bench") as mod:
-        yield mod
+from biped.experiments import robustness
 
 
 def _walk(path, cell, seed, steps, cot=None, power=None, friction=None, failure=""):
@@ -34,9 +30,9 @@ def _results():
     return {(w["gait"], w["cell"], w["seed"]): w for w in walks}
 
 
-def test_the_summary_counts_cells_walked_every_time_and_takes_medians_of_the_nominal_walks_that_walked(bench):
+def test_the_summary_counts_cells_walked_every_time_and_takes_medians_of_the_nominal_walks_that_walked():
     gaits = [("a", "a.json"), ("b", "b.json")]
-    text = bench.summary_table(_results(), gaits, ["nominal", "mass x0.9"], 3, 20, {"a.json": 0.1})
+    text = robustness.summary_table(_results(), gaits, ["nominal", "mass x0.9"], 3, 20, {"a.json": 0.1})
     rows = [line.split(" | ") for line in text.splitlines()[2:]]
     a, b = rows
     # a: nominal 3/3, median COT 0.11, median power 1.2, largest ratio 0.75; x0.9 walked 2 of 3
@@ -45,28 +41,69 @@ def test_the_summary_counts_cells_walked_every_time_and_takes_medians_of_the_nom
     assert b[1:] == ["–", "2/3", "0.06", "1.060", "0.900", "1/2", "5/6 |"]
 
 
-def test_a_table_without_a_nominal_row_has_no_nominal_columns(bench):
+def test_a_table_without_a_nominal_row_has_no_nominal_columns():
     results = {k: v for k, v in _results().items() if k[1] != "nominal"}
-    lines = bench.summary_table(results, [("a", "a.json")], ["mass x0.9"], 3, 20).splitlines()
+    lines = robustness.summary_table(results, [("a", "a.json")], ["mass x0.9"], 3, 20).splitlines()
     assert lines[0] == "| gait | gait COT | cells walked every time | walks walked |"
     assert lines[2].split(" | ")[1:] == ["–", "0/1", "2/3 |"]
 
 
-def test_the_cell_label_gives_walked_repeats_median_cot_and_failures(bench):
+def test_the_cell_label_gives_walked_repeats_median_cot_and_failures():
     runs = [_results()[("a.json", "mass x0.9", s)] for s in range(3)]
-    assert bench.label(runs, 20) == "2/3 (COT 0.2); 3 slip:toe_left"
-    assert bench.label(runs[:1], 20) == "**20** (COT 0.2)"
+    assert robustness.label(runs, 20) == "2/3 (COT 0.2); 3 slip:toe_left"
+    assert robustness.label(runs[:1], 20) == "**20** (COT 0.2)"
 
 
-def test_the_figure_grid_holds_each_cells_fraction_walked_and_its_most_common_failure(bench):
-    frac, labels = bench.figure_grid(_results(), [("a", "a.json"), ("b", "b.json"), ("c", "c.json")],
+def test_the_figure_grid_holds_each_cells_fraction_walked_and_its_most_common_failure():
+    frac, labels = robustness.figure_grid(_results(), [("a", "a.json"), ("b", "b.json"), ("c", "c.json")],
                                      ["nominal", "mass x0.9"], 3, 20)
     assert frac[:, :2].tolist() == [[1.0, 2 / 3], [2 / 3, 1.0]]
     assert np.isnan(frac[:, 2]).all()  # a gait without walks: not run
     assert labels[0][:2] == ["3/3", "2/3\nscuff"] and labels[1][:2] == ["2/3\nslip", "3/3"]
 
 
-def test_failure_kinds_drop_the_toe_and_the_impact_prefix(bench):
-    assert [bench.failure_kind(n) for n in ("slip:toe_left", "impact:touch_down", "impact:land:toe_right",
+def test_failure_kinds_drop_the_toe_and_the_impact_prefix():
+    assert [robustness.failure_kind(n) for n in ("slip:toe_left", "impact:touch_down", "impact:land:toe_right",
                                               "push_slip", "joint_limit:shin_right:upper")] == [
         "slip", "touch_down", "land", "push_slip", "joint_limit"]
+
+
+def test_the_cells_are_written_as_each_walk_returns_and_a_rerun_walks_only_the_rest(tmp_path):
+    """On a thread pool with a fake walk: robustness.csv holds every walk in the order cells, gaits,
+    seeds, its columns the walk's row; cut to its first walks (an interrupted run) the rerun walks
+    only the others and writes the same file, which --render reads back as the run's table; other
+    gains are refused, fresh starts over."""
+    import csv
+    from concurrent.futures import ThreadPoolExecutor
+
+    calls = []
+
+    def walk(path, cell, steps, seed, noise, gains):
+        calls.append((path, cell, seed))
+        n = steps if cell == "nominal" or seed else 3
+        return _walk(path, cell, seed, n, 0.1 if n == steps else None, 1.1, 0.5, "" if n == steps else "slip") | {
+            "noise": noise, "hops": 0, "max_held_pull": 0.0, "wall_s": 2.0}
+
+    gaits, cells, out = ["a.json", "b.json"], ["nominal", "mass x0.9"], tmp_path / "robustness.csv"
+    kw = dict(steps=20, repeats=2, noise=1e-5, progress=None, walk=walk)
+    with ThreadPoolExecutor(2) as pool:
+        results = robustness.run_cells(pool, gaits, cells, out, **kw)
+    full = out.read_text()
+    rows = list(csv.DictReader(full.splitlines()))
+    assert list(rows[0]) == robustness.WALK_FIELDS
+    assert [(r["cell"], r["gait"], int(r["seed"])) for r in rows] == [
+        (c, g, s) for c in cells for g in gaits for s in range(2)]
+    back, cols, back_cells, repeats = robustness.read_results(out, names={"a": "a.json", "b": "b.json"})
+    assert (cols, back_cells, repeats) == ([("a", "a.json"), ("b", "b.json")], cells, 2)
+    assert robustness.table(back, cols, cells, 2, 20) == robustness.table(results, cols, cells, 2, 20)
+
+    out.write_text("".join(full.splitlines(keepends=True)[:3]))  # the header and two walks
+    calls.clear()
+    with ThreadPoolExecutor(2) as pool:
+        robustness.run_cells(pool, gaits, cells, out, **kw)
+        assert len(calls) == 6 and out.read_text() == full
+        with pytest.raises(ValueError, match="another gains"):
+            robustness.run_cells(pool, gaits, cells, out, **kw, gains=["kp_base=10"])
+        calls.clear()
+        robustness.run_cells(pool, gaits, cells, out, **kw, fresh=True)
+        assert len(calls) == 8
