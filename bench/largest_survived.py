@@ -16,8 +16,8 @@ it returns, so an interrupted run loses nothing and the same command again repla
 from the walks recorded and walks only the rest (largest.run.json records the steps; other steps
 are refused, ``--fresh`` starts over; a CSV without that record is walked afresh).
 
-Run:  python bench/largest_survived.py [--workers N | --scheduler ADDRESS] [--gaits NAME,...] [--kinds NAME,...]
-                                       [--bisections 3] [--fresh]
+Run:  python bench/largest_survived.py [--workers N | --scheduler ADDRESS] [--gaits NAME,...] [--kinds NAME,...] [--bisections 3]
+                                       [--fresh]
       python bench/largest_survived.py --render bench/largest_survived/largest.csv   (the table again, no walks)
 Writes bench/largest_survived/largest.{csv,md,png} (or --out DIR; the .png is the table as a
 coloured grid, each cell's largest magnitude walked over the bar value).

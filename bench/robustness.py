@@ -15,9 +15,8 @@ nothing and the same command again walks only the rest (robustness.run.json reco
 noise and gains the CSV's walks were made with; another setting is refused, ``--fresh`` starts
 over; a CSV without that record is walked afresh).
 
-Run:  python bench/robustness.py [--workers N | --scheduler ADDRESS] [--steps 20] [--gaits NAME,...]
-                                 [--cells bar|range|NAME,...] [--repeats N --noise SIGMA]
-                                 [--extra NAME=FILE,...] [--gain NAME=VALUE ...] [--fresh]
+Run:  python bench/robustness.py [--workers N | --scheduler ADDRESS] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
+                                 [--repeats N --noise SIGMA] [--extra NAME=FILE,...] [--gain NAME=VALUE ...] [--fresh]
       python bench/robustness.py --render bench/robustness/robustness.csv   (the tables again, no walks)
 Writes bench/robustness/robustness.{csv,md,png} (or --out DIR; e.g. bench/robustness/range for --cells range):
 the .md has the cells table, then a per-gait summary (its nominal walks: tracked COT, mean |power|

@@ -14,7 +14,7 @@ Rules (docs/architecture.md):
        2 biped.control.formats   file formats (writer, reader, validator) and their checks
        3 biped.control.open_loop open-loop controllers of the replay (a gait's torques, the PD demo)
        4 biped.control.optimize | biped.control.track   (siblings: neither imports the other)
-       5 biped.experiments       studies, Table 1
+       5 biped.experiments       studies, Table 1, the robustness benches
        6 biped.viz               figures, views, report (they read files and results)
        7 biped.cli, biped        the command line and the public API
 
