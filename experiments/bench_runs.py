@@ -2,8 +2,8 @@
 
 - :func:`dask_executor`: a ``concurrent.futures`` executor on Dask distributed, as ``biped study``
   runs on (:func:`biped.experiments.study.run_on_dask`): a ``LocalCluster`` of ``workers``
-  single-threaded processes, or an existing cluster at ``scheduler``. The experiments' drivers take
-  any executor (a thread pool in the tests).
+  single-threaded processes, or an existing cluster at ``scheduler``, started by the first walk
+  submitted. The experiments' drivers take any executor (a thread pool in the tests).
 - :class:`ResultsFile`: a bench's CSV of walks (``robustness.csv``, ``largest.csv``), rewritten
   atomically after every walk that returns, so an interrupted run loses nothing and a rerun skips
   the walks it holds. Beside it ``<stem>.run.json`` records the settings that change a walk's
@@ -28,31 +28,50 @@ from typing import Any
 from biped.control.formats.jsonio import write_text_atomic
 
 
+class _OnDemand(Executor):
+    """An executor started by its first :meth:`submit` (a run whose walks are all recorded starts
+    no cluster)."""
+
+    def __init__(self, start: Callable[[], Executor]):
+        self._start, self._executor = start, None
+
+    def submit(self, fn, /, *args, **kwargs):
+        if self._executor is None:
+            self._executor = self._start()
+        return self._executor.submit(fn, *args, **kwargs)
+
+
 @contextlib.contextmanager
 def dask_executor(scheduler: str | None = None, workers: int | None = None,
                   progress: Callable[[str], None] | None = print) -> Iterator[Executor]:
     """A Dask client's ``concurrent.futures`` executor: a ``LocalCluster`` of ``workers``
     single-threaded processes (default: all cores) when ``scheduler`` is None, else the cluster at
-    that address (``tcp://host:port``), whose workers must have ``biped`` installed."""
-    from distributed import Client, LocalCluster
-
-    if scheduler is not None:
-        if workers is not None:
-            raise ValueError("--workers sizes the local cluster; an existing cluster (--scheduler) keeps its own")
-        with Client(scheduler, timeout="20s") as client:
-            if progress:
-                progress(f"dask cluster {scheduler}: {len(client.scheduler_info()['workers'])} workers")
-            yield client.get_executor(pure=False)
-        return
+    that address (``tcp://host:port``), whose workers must have ``biped`` installed. The cluster
+    is started (or connected to) by the first task submitted, and closed on leaving."""
+    if scheduler is not None and workers is not None:
+        raise ValueError("--workers sizes the local cluster; an existing cluster (--scheduler) keeps its own")
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise ValueError(f"--workers: must be at least 1, got {n}")
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        if progress:
-            progress(f"dask local cluster: {n} worker process(es), 1 thread each")
+    with contextlib.ExitStack() as stack:
+
+        def start() -> Executor:
+            from distributed import Client, LocalCluster
+
+            if scheduler is not None:
+                client = stack.enter_context(Client(scheduler, timeout="20s"))
+                if progress:
+                    progress(f"dask cluster {scheduler}: {len(client.scheduler_info()['workers'])} workers")
+            else:
+                cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                           dashboard_address=":0", silence_logs=logging.ERROR))
+                client = stack.enter_context(Client(cluster))
+                if progress:
+                    progress(f"dask local cluster: {n} worker process(es), 1 thread each")
+            return client.get_executor(pure=False)
+
         try:
-            yield client.get_executor(pure=False)
+            yield _OnDemand(start)
         except BaseException:  # Ctrl-C: a quiet shutdown (the finished walks are saved)
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             raise

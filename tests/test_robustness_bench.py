@@ -107,3 +107,18 @@ def test_the_cells_are_written_as_each_walk_returns_and_a_rerun_walks_only_the_r
         calls.clear()
         robustness.run_cells(pool, gaits, cells, out, **kw, fresh=True)
         assert len(calls) == 8
+
+
+def test_the_dask_executor_checks_its_settings_first_and_starts_no_cluster_until_a_walk_is_submitted():
+    from biped.experiments.bench_runs import dask_executor
+
+    with pytest.raises(ValueError, match="--workers sizes the local cluster"):
+        with dask_executor("tcp://127.0.0.1:1", workers=2, progress=None):
+            pass
+    with pytest.raises(ValueError, match="at least 1"):
+        with dask_executor(workers=0, progress=None):
+            pass
+    lines = []
+    with dask_executor("tcp://127.0.0.1:1", progress=lines.append):  # nothing submitted: never connects
+        pass
+    assert lines == []
