@@ -8,8 +8,8 @@
   atomically after every walk that returns, so an interrupted run loses nothing and a rerun skips
   the walks it holds. Beside it ``<stem>.run.json`` records the settings that change a walk's
   outcome without being in its row (the steps, the controller gains); a rerun with other settings
-  is refused rather than mixed, and ``fresh`` starts over. A CSV without that record (written before
-  this file existed) is walked afresh.
+  is refused rather than mixed, and ``fresh`` starts over. A CSV without that record (the committed
+  outputs, written before the benches recorded their settings) is walked afresh.
 """
 
 from __future__ import annotations
