@@ -17,7 +17,7 @@ The machine is shared (2 cores): the p99 includes the scheduler's preemptions (a
 shows up as a 4 ms tick); the replay's p99 and the max are printed to show them.
 
 This VM's speed varies from day to day (and within a day) by up to 2x for the same code
-(README, "Per-tick compute"): the first line printed is a fixed reference workload, the median
+(the README at 5a8fcbd, "Per-tick compute"): the first line printed is a fixed reference workload, the median
 time of one ``crba + nonLinearEffects + computeJointJacobians + forwardKinematics`` on the kneed
 model at a fixed state (us), so that tick figures of different days can be read against it.
 

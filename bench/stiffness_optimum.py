@@ -34,7 +34,7 @@ Run (from the repository root):  python bench/stiffness_optimum.py [--out DIR] [
 [--start-dir DIR]. The optimum is local and depends on the start: from the springy_shin gait of
 commit b2da531 (``mkdir -p /tmp/b2 && git show b2da531:gaits/springy_shin.json >
 /tmp/b2/springy_shin.json``, then ``--start-dir /tmp/b2 --mechanisms springy_shin``) it is another
-one than from the current committed gait (README, "Co-optimizing the spring stiffness").
+one than from the current committed gait (the README at 5a8fcbd, "Co-optimizing the spring stiffness").
 """
 
 from __future__ import annotations

@@ -176,7 +176,8 @@ def _locks(raw, joint_names: tuple[str, ...], source: str) -> tuple[tuple[str, L
         if family not in families:
             raise ScheduleError(f"{where}: unknown joint family; expected one of {', '.join(families)}")
         if not isinstance(decl, dict):
-            raise ScheduleError(f"{where}: expected a table {{ kind = \"stop\" }} or {{ kind = \"latch\", capacity = ... }}")
+            raise ScheduleError(f"{where}: expected a table {{ kind = \"stop\" }} or "
+                                f"{{ kind = \"latch\", capacity = ... }}")
         extra = sorted(set(decl) - {"kind", "capacity"})
         if extra:
             raise ScheduleError(f"{where}.{extra[0]}: unknown field")

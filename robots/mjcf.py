@@ -152,7 +152,8 @@ def mjcf_string(params: RobotParams, mechanism: str, contact: ContactOptions = C
     torso = ET.SubElement(world, "body", name="torso")
     ET.SubElement(torso, "joint", name="base_x", type="slide", axis=_vec(1, 0, 0))
     ET.SubElement(torso, "joint", name="base_z", type="slide", axis=_vec(0, 0, 1))
-    ET.SubElement(torso, "inertial", pos=_vec(0, 0, 0), mass=_fmt(p.torso.mass), diaginertia=_vec(*(p.torso.inertia,) * 3))
+    ET.SubElement(torso, "inertial", pos=_vec(0, 0, 0), mass=_fmt(p.torso.mass),
+                  diaginertia=_vec(*(p.torso.inertia,) * 3))
     ET.SubElement(torso, "geom", type="sphere", size=_fmt(vis.torso_radius), rgba="0.15 0.15 0.15 1")
     th, sh, sp = p.thigh, p.shin, p.springy_shin
     for side in SIDES:

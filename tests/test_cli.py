@@ -34,7 +34,7 @@ def test_urdf_command_writes_four_files(tmp_path):
     assert sorted(p.stem for p in tmp_path.glob("*.urdf")) == sorted(MECHANISMS)
 
 
-# The mechanisms whose committed demo step completes (see README, "The demonstration step").
+# The mechanisms whose committed demo step completes (see the README at 5a8fcbd, "The demonstration step").
 COMPLETE = ["semi_compass", "springy_shin"]
 
 
@@ -104,7 +104,7 @@ def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
 # (event time s, stride and COT rel.) a replay may drift from its file over the step. springy_shin's
 # bouncing stance spring, optimized at 6 RK4 substeps (shooting defect 3.2e-4 against the accurate
 # integration; the 20 ms re-simulation bar holds: 7e-6 m, 3.1e-4 m/s), drifts 2.5 ms
-# and 1.1 % over its 0.45 s open-loop step (README, "Gait optimization").
+# and 1.1 % over its 0.45 s open-loop step (the README at 5a8fcbd, "Gait optimization").
 REPLAY_DRIFT = {"springy_shin": (3e-3, 1.5e-2, 2e-2)}
 
 
@@ -141,7 +141,7 @@ def test_simulate_replays_the_committed_gait_open_loop_through_a_whole_step(mech
     dt, rel, rel_cot = REPLAY_DRIFT.get(mech, (1e-3, 5e-3, 1e-2))
     assert [e["t"] for e in rec["events"] if not e["kind"].startswith("stop_")] == pytest.approx(
         [p.t[-1] for p in gait.phases], abs=dt)
-    # the open-loop unstable gait drifts off its file over the step (README, "Simulating a step")
+    # the open-loop unstable gait drifts off its file over the step (the README at 5a8fcbd, "Simulating a step")
     stride = rec["segments"][-1]["q"][-1][0] - rec["segments"][0]["q"][0][0]
     assert stride == pytest.approx(gait.stride, rel=rel)
     cot = sum(rec["work"]) / (4.076 * 9.81 * stride)

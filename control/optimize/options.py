@@ -58,14 +58,14 @@ class TranscriptionOptions:
     lock_margin: float = 0.05  # rad, a knee that locks at the phase end stays above (4 s (1 - s))^2 x this
     # m, a free spring of a grounded leg stays this far from its hard stop inside a phase (see
     # GaitNLP.spring_floor): its strike there would jerk the lower shin off the ground. Off (0)
-    # by default: no springy solve with it on converged yet (README, "Gait optimization")
+    # by default: no springy solve with it on converged yet (the README at 5a8fcbd, "Gait optimization")
     spring_margin: float = 0.0
     # N s, a toe held through a knee or spring stop strike may be pulled down to -this. Behind a
     # free spring only its own 0.1 kg lower shin's transverse jerk loads it (~1e-4 N s per m/s of
     # strike rate, of either sign with the geometry), and a pull that small is a hop of that lower
     # shin the rigid-contact model neglects (Tolerances.impulse_tol, 1e-4 N s: the replay's limit).
     # Held strictly >= 0 (0 here) the row vanishes with the strike rate where the optimizer
-    # prefers the other sign, a degenerate pair on which IPOPT stalls (README, "Gait optimization").
+    # prefers the other sign, a degenerate pair on which IPOPT stalls (the README at 5a8fcbd, "Gait optimization").
     strike_pull_tol: float = 5e-5
     # rad, a free knee of a grounded leg stays this far above its limit (straight, 0) inside a
     # phase: a stance knee that rests on its limit in the NLP grazes it, and a replay's drift then
@@ -77,7 +77,7 @@ class TranscriptionOptions:
     straight_clearance: float = 0.0
     # the swing toe touches down at least this steeply: its velocity's -v_z >= this x |v_x| (m/s
     # over m/s; 0: off). On a raised ground it touches down early, at a state the last few ms of
-    # a steep approach barely change, so the impulse stays in the cone (README, "Tracking controller")
+    # a steep approach barely change, so the impulse stays in the cone (the README at 5a8fcbd, "Tracking controller")
     touchdown_steepness: float = 0.0
     # phase fraction: the same steepness holds at every node in this last part of the touch-down
     # phase, not only at the touch-down (0: only there). A steep end after a shallow descent is not
@@ -95,7 +95,7 @@ class TranscriptionOptions:
     # mu (1 - this), a backward one lifts it (the toe rises when let go). See
     # :func:`biped.dynamics.impact.push_response`; rigid stance legs only (a free spring passes
     # no impulse along its shin, so the toe's is perpendicular to the shin, outside every cone
-    # for a shin within 51 deg of the vertical; bench/push_admissibility.py, README "Tracking
+    # for a shin within 51 deg of the vertical; bench/push_admissibility.py, the README at 5a8fcbd, "Tracking
     # controller")
     push_ready: float | None = None
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives

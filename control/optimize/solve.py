@@ -204,7 +204,7 @@ def optimize(
     speed or stiffness): with multipliers of 1 the dual infeasibility of such a start jumps to
     1e4 and the solve leaves the optimum (semi_telescopic's min_cot from its own gait file: COT
     0.0456 -> 12 in 40 iterations; on the central path: back at 0.0456 in 11 iterations,
-    README, "Gait optimization"). Not for a start at another objective's optimum (the stage
+    the README at 5a8fcbd, "Gait optimization"). Not for a start at another objective's optimum (the stage
     before): kneed's min_cot from its feasible stage then creeps (still at 0.0834 after 330
     iterations, where it converges in 79 from multipliers of 1)."""
     import cyipopt
@@ -282,13 +282,13 @@ class Stage:
     # 6e-4 per W: unscaled, IPOPT's adaptive barrier inflates every slack pair to ~17 W and then
     # creeps back by 3e-4 of COT per iteration (springy_shin from its feasible gait: 1500
     # iterations, nodes' COT 0.06 -> 6.2 -> 5.8); scaled by 100, the same start converges in
-    # 350 iterations, 34 s (README, "Gait optimization").
+    # 350 iterations, 34 s (the README at 5a8fcbd, "Gait optimization").
     objective_scale: float = 1.0
     # (violation, dual infeasibility), or None: stop the solve at the first iterate within both
     # (see :func:`optimize`) instead of at IPOPT's convergence tolerances. For a continuation
     # stage whose optimum only starts the next one (feasible): IPOPT's L-BFGS tail polishes the
     # torque regularization of a gait that is already feasible (springy_shin at 6 substeps: 140
-    # of its 500 iterations, 40 s; README, "Gait optimization").
+    # of its 500 iterations, 40 s; the README at 5a8fcbd, "Gait optimization").
     accept: tuple[float, float] | None = None
 
 

@@ -46,7 +46,7 @@ class WBCGains:
     lift_force: float = 0.5  # N, the pull a toe the controller lifts must get in the held dynamics (it leaves at once)
     # N: an unloading toe this light (in the QP's model) is lifted. At 2 N a 10 % lighter plant's
     # real toe force was already near 0 and its toe slid in the double support; 6 N walks it, and
-    # the four nominal walks are unchanged (README, "Tracking controller")
+    # the four nominal walks are unchanged (the README at 5a8fcbd, "Tracking controller")
     lift_below: float = 6.0
     lift_acceleration: float = 2.0  # m/s^2, least upward acceleration of a toe the controller lifts
     fallback_kp: float = 30.0  # N m/rad, PD of the fallback torque
@@ -55,19 +55,19 @@ class WBCGains:
     # s: with the hip phase variable, the phase time lags the time since the phase began by at most
     # this. Unbounded, a hip that stops freezes the reference where it is and the robot can stand
     # still: the step-robust kneed gait on a 10 % lighter plant balanced on its stance toe for 20 s
-    # (README, "Tracking controller")
+    # (the README at 5a8fcbd, "Tracking controller")
     phase_lag_max: float = 0.05
     # 1/s: a stance toe the plant reports off the ground (its switch open: a hop) gets x_dd = -rate x_d,
     # its sliding velocity driven to zero before it lands (a landing that slides needs an impulse
     # outside the cone); the QP then holds only the toes on the ground. 0: off (the QP assumes the
     # phase's contacts whatever the switches say; the robust kneed gait's -0.5 N s hop then lands
-    # sliding, README "Tracking controller")
+    # sliding, the README at 5a8fcbd, "Tracking controller")
     landing_rate: float = 100.0
     # 1/s: the controller estimates the plant's mass scale online from each single-support tick's
     # measured velocity change (control/mass_estimate.py, forgetting time constant 1 / rate) and
     # scales its model's M and h by it. 0: off (the model's masses as they are)
     mass_rate: float = 0.0
-    mass_sample_every: int = 2  # the estimate samples one tick in this many (README: 10 walked fewer)
+    mass_sample_every: int = 2  # the estimate samples one tick in this many (the README at 5a8fcbd: 10 walked fewer)
 
 
 #: former gain names, and what they are now

@@ -19,7 +19,7 @@ The estimate is the exponentially forgotten least-squares ratio s = sum a.b / su
 constant 1 / rate); it is 1 until a tenth of the time constant has been seen, and clipped to
 [lo, hi]. One tick in ``every`` = 2 is sampled (500 Hz at 1 kHz: half the cost of every tick):
 the step-ready springy_shin gait on the 10 % lighter plant walked 7 of 7 noisy walks sampling
-every tick or one in 2, 5 of 7 sampling one in 10 (README, "Tracking controller").
+every tick or one in 2, 5 of 7 sampling one in 10 (the README at 5a8fcbd, "Tracking controller").
 Ticks in a double support, a hop, a fallback or across a phase switch are not used (their forces
 are not the model's, or more than one toe's), nor a tick whose measured hip acceleration is more
 than ``gate`` (m/s^2) off the one the controller planned: a force the model does not have (an
