@@ -48,6 +48,8 @@ ROOT = "biped"  # meshcat node of the robot
 FORCE_SCALE = 0.004  # m per N, arrow length of a ground force
 FORCE_COLOR = 0x2E9E3F  # green
 GROUND_COLOR = 0xD8D8D0
+JOINT_COLOR = 0xF4F4F4
+ORTHO_FOV = 1.5  # degrees: the near-orthographic side camera's field of view
 TICK_COLOR = 0x8A8A80
 _MIN_FORCE = 1e-3  # N, arrows of smaller forces are hidden
 _HIDDEN = 1e-6  # scale of a hidden arrow
@@ -57,8 +59,28 @@ _HEAD_RADIUS = 0.01  # m
 
 
 def visual_model(bm: BipedModel) -> pin.GeometryModel:
-    """The URDF's visual geometries (primitives) attached to ``bm.model``."""
-    return pin.buildGeomFromUrdfString(bm.model, bm.urdf, pin.GeometryType.VISUAL)
+    """The URDF's visual geometries (primitives) attached to ``bm.model``.
+
+    A telescopic shin's lower leg is redrawn as a wider tube that ends where the foot slider's top
+    stands at full compression, so the slider (thinner, grey) shows below it and slides in and
+    out with the shin joint (in the URDF both have the lower leg's length and the slider hides
+    inside)."""
+    gm = pin.buildGeomFromUrdfString(bm.model, bm.urdf, pin.GeometryType.VISUAL)
+    m = bm.model
+    for side in ("left", "right"):
+        if not m.existJointName(f"shin_{side}"):
+            continue
+        jid = m.getJointId(f"shin_{side}")
+        length = float(np.linalg.norm(m.jointPlacements[jid].translation))
+        tube = length - float(m.upperPositionLimit[m.joints[jid].idx_q])
+        for obj in gm.geometryObjects:
+            if obj.name.startswith(f"lower_leg_{side}") and hasattr(obj.geometry, "halfLength"):
+                import coal
+
+                obj.geometry = coal.Cylinder(1.4 * float(obj.geometry.radius), tube)
+                obj.placement = pin.SE3(obj.placement.rotation, np.array([0.0, 0.0, -tube / 2]))
+                obj.meshColor = np.array([*obj.meshColor[:3], 0.55])
+    return gm
 
 
 def _y_to(direction: np.ndarray) -> np.ndarray:
@@ -124,12 +146,36 @@ class RobotScene:
         self.vis["/Axes"].set_property("visible", False)
         self.vis["/Background"].set_property("top_color", list(background[0]))
         self.vis["/Background"].set_property("bottom_color", list(background[1]))
+        from biped.viz.side_view import Geometry
+
+        self.geometry = Geometry(bm)
+        self.ground_range = (-2.0, 4.0)
+        self.camera_half_height = 0.4  # m, half the orthographic view's height
+        self.title = f"{bm.name}"
+        self.phase_spans: list[tuple[float, float, str]] = []
         self._ground()
         self._arrows()
+        self._joints()
         self.display(pin.neutral(bm.model))
 
     # ---- scene elements ------------------------------------------------------------------
-    def _ground(self, x_range: tuple[float, float] = (-2.0, 4.0), depth: float = 0.24, thickness: float = 0.01) -> None:
+    def _joints(self) -> None:
+        """White balls at the hips and knees (in front of each leg) and a coil spring per telescopic shin."""
+        r = 1.5 * self.bm.params.visual.link_radius
+        mat = mg.MeshLambertMaterial(color=JOINT_COLOR)
+        for side in ("left", "right"):
+            for j in ("hip", "knee"):
+                self.vis[f"joints/{j}_{side}"].set_object(mg.Sphere(r), mat)
+            if self.geometry.telescopic:
+                self.vis[f"springs/{side}"].set_object(mg.Line(mg.PointsGeometry(_unit_coil()),
+                                                               mg.LineBasicMaterial(color=0x111111, linewidth=2)))
+
+    def _ground(self, x_range: tuple[float, float] | None = None, depth: float = 0.24, thickness: float = 0.05) -> None:
+        """The ground: a box whose top face is z = 0 over ``x_range`` (m; default the scene's
+        ``ground_range``, which :meth:`frame` sets to span the motion), a tick every 0.1 m."""
+        x_range = self.ground_range if x_range is None else x_range
+        self.ground_range = x_range
+        self.vis["ground"].delete()
         g = self.vis["ground"]
         length = x_range[1] - x_range[0]
         g["plane"].set_object(mg.Box([length, depth, thickness]), mg.MeshLambertMaterial(color=GROUND_COLOR))
@@ -142,7 +188,7 @@ class RobotScene:
             node = g[f"ticks/{k}"]
             node.set_object(mg.Box([0.006 if k % 10 == 0 else 0.003, 0.002, 0.02 if k % 10 == 0 else 0.012]), mat)
             T = np.eye(4)
-            T[:3, 3] = [k / 10, -depth / 2 - 0.001, -0.006]
+            T[:3, 3] = [k / 10, -depth / 2 - 0.001, -0.006 if k % 10 else -0.01]
             node.set_transform(T)
 
     def _arrows(self) -> None:
@@ -172,20 +218,42 @@ class RobotScene:
             self.viz.display(np.asarray(q, dtype=float))
         finally:
             self.viz.viewer = self.vis
-        toes = self._toe_positions(np.asarray(q, dtype=float))
+        q = np.asarray(q, dtype=float)
+        toes = self._toe_positions(q)
         forces = forces or {}
-        y_front = -(self.bm.params.visual.hip_half_width + 0.04)  # arrows in front of both legs
+        hw = self.bm.params.visual.hip_half_width
+        # the arrows in front of both legs: in the orthographic side view a depth offset moves no
+        # pixel, so each arrow is drawn from its toe's own pixel and nothing hides it
+        y_front = -(hw + 0.04)
+
+        def put(name: str, T: np.ndarray) -> None:
+            node = target[name]
+            if target is self.vis:
+                node.set_transform(T)
+            else:  # an animation track holds position + quaternion of a rigid transform: scale apart
+                rigid, scale = _split_scale(T)
+                node.set_transform(rigid)
+                node.set_property("scale", "vector3", scale)
+
         for toe in self.toes:
             at = np.array([toes[toe][0], y_front, toes[toe][2]])
             shaft, head = arrow_transforms(at, np.asarray(forces.get(toe, (0.0, 0.0))), self.force_scale)
-            for part, T in (("shaft", shaft), ("head", head)):
-                node = target[f"forces/{toe}/{part}"]
-                if target is self.vis:
-                    node.set_transform(T)
-                else:  # an animation track holds position + quaternion of a rigid transform: scale apart
-                    rigid, scale = _split_scale(T)
-                    node.set_transform(rigid)
-                    node.set_property("scale", "vector3", scale)
+            put(f"forces/{toe}/shaft", shaft)
+            put(f"forces/{toe}/head", head)
+        pose = self.geometry.pose(q)
+        for side, y in (("left", hw), ("right", -hw)):
+            leg = pose.legs[side]
+            for j, p in (("hip", leg.hip), ("knee", leg.knee)):
+                T = np.eye(4)
+                T[:3, 3] = [p[0], y - 0.015, p[1]]
+                put(f"joints/{j}_{side}", T)
+            if self.geometry.telescopic:
+                a, b = leg.rod_top, leg.spring_top
+                d = np.array([b[0] - a[0], 0.0, b[1] - a[1]])
+                T = np.eye(4)
+                T[:3, :3] = _y_to(d) @ np.diag([1.0, max(float(np.linalg.norm(d)), 1e-6), 1.0])
+                T[:3, 3] = [a[0], y - 0.02, a[1]]
+                put(f"springs/{side}", T)
 
     def display(self, q: np.ndarray, forces: dict[str, np.ndarray] | None = None) -> None:
         """Show the robot at q (model joint order) with the ground forces {toe: (f_x, f_z) N}."""
@@ -198,12 +266,24 @@ class RobotScene:
         self.display(q, forces)
 
     # ---- camera --------------------------------------------------------------------------
-    def set_camera(self, target: tuple[float, float, float], distance: float, fov: float = 30.0) -> None:
-        """Look at ``target`` (world, m) from ``distance`` m on the -y side: x right, z up. fov in degrees.
+    def set_camera(self, target: tuple[float, float, float], distance: float | None = None, fov: float = 30.0,
+                   orthographic: bool = True, half_height: float | None = None, aspect: float = 16 / 9) -> None:
+        """Look at ``target`` (world, m) from the -y side: x right, z up.
 
-        meshcat 0.3's orbit controls always aim at the viewer's origin, so the scene (everything
-        under the ``/meshcat`` node) is shifted by -target instead of moving the camera's aim.
+        ``orthographic`` (default): a side view without visible perspective showing
+        ``half_height`` m above and below the target: a camera of :data:`ORTHO_FOV` degrees
+        from far away (at 15 m a depth offset of 0.1 m, the arrows' in front of the legs, moves a
+        point by less than 1 % of its distance from the view's centre; one metre is the same on
+        both axes whatever the window's shape); else a perspective camera of ``fov`` degrees at
+        ``distance`` m. meshcat 0.3's orbit controls always aim at the viewer's origin, so the
+        scene (everything under the ``/meshcat`` node) is shifted by -target instead of moving the
+        camera's aim.
         """
+        if orthographic:
+            h = float(half_height if half_height is not None else self.camera_half_height)
+            self.camera_half_height = h
+            fov = ORTHO_FOV
+            distance = h / math.tan(math.radians(fov) / 2)
         T = np.eye(4)
         T[:3, 3] = -np.asarray(target, dtype=float)
         self.vis.set_transform(T)
@@ -211,9 +291,27 @@ class RobotScene:
         cam = self.vis["/Cameras/default/rotated/<object>"]
         cam.set_property("position", [0.0, 0.0, float(distance)])
         cam.set_property("fov", float(fov))
+        cam.set_property("far", float(4 * distance + 100))
 
-    def frame(self, motion: Motion, aspect: float = 16 / 9, fov: float = 30.0, margin: float = 0.12) -> None:
-        """Point the camera so the whole motion (hip path, toes, a ground strip) is in view."""
+    def frame(self, motion: Motion, aspect: float = 16 / 9, fov: float = 30.0, margin: float = 0.12,
+              follow: bool | None = None) -> None:
+        """Point the orthographic camera at the motion and lay the ground under all of it.
+
+        ``follow`` (default: for a motion longer than about one robot height): the view is as
+        tall as the robot's height plus margins and follows the hip (the animation moves the
+        scene); else the whole motion (hip path, toes, a ground strip) is framed."""
+        ix, iz = self.bm.idx("base_x"), self.bm.idx("base_z")
+        xs = np.concatenate([motion.q[:, ix], [motion.q[0, ix]]])
+        self._ground((float(xs.min()) - 2.0, float(xs.max()) + 2.0))
+        height = float(motion.q[:, iz].max()) + self.bm.params.visual.torso_radius + 0.1
+        if follow is None:
+            follow = float(xs.max() - xs.min()) > 0.6 * height * aspect
+        self.follow = bool(follow)
+        if self.follow:
+            half = (height + 0.1) / 2
+            self.set_camera((float(motion.q[0, ix]), 0.0, half - 0.1), 2.0, orthographic=True, half_height=half,
+                            aspect=aspect)
+            return
         ix, iz = self.bm.idx("base_x"), self.bm.idx("base_z")
         pts = []
         for q in motion.q[:: max(1, len(motion) // 50)].tolist() + [motion.q[-1].tolist()]:
@@ -222,18 +320,31 @@ class RobotScene:
         pts = np.asarray(pts)
         x0, x1 = float(pts[:, 0].min()) - margin, float(pts[:, 0].max()) + margin
         z0, z1 = min(0.0, float(pts[:, 1].min())) - margin / 2, float(pts[:, 1].max()) + margin / 2
-        half = math.tan(math.radians(fov) / 2)
-        distance = max((z1 - z0) / (2 * half), (x1 - x0) / (2 * half * aspect))
-        self.set_camera(((x0 + x1) / 2, 0.0, (z0 + z1) / 2), distance + self.bm.params.visual.hip_half_width, fov)
+        half_h = max((z1 - z0) / 2, (x1 - x0) / (2 * aspect))
+        self.set_camera(((x0 + x1) / 2, 0.0, (z0 + z1) / 2), 2.0, orthographic=True, half_height=half_h, aspect=aspect)
+
+    def aim_at(self, motion: Motion, t: float) -> None:
+        """A following camera: aim at the hip of time t (s) (nothing for a framed whole motion)."""
+        if getattr(self, "follow", False):
+            q, _ = motion.at(t)
+            T = np.eye(4)
+            T[:3, 3] = [-float(q[self.bm.idx("base_x")]), 0.0, -(self.camera_half_height - 0.1)]
+            self.vis.set_transform(T)
 
     # ---- animation and export ------------------------------------------------------------
     def animation(self, motion: Motion, fps: float = DEFAULT_FPS) -> Animation:
         """A meshcat animation of the motion resampled at ``fps`` frames/s (real speed)."""
         frames = resample(motion, fps) if len(motion) > 1 else motion
         anim = Animation(default_framerate=fps)
+        ix = self.bm.idx("base_x")
+        z_aim = self.camera_half_height - 0.1
         for k in range(len(frames)):
             with anim.at_frame(self.vis, k) as frame:
                 self._pose(frame, frames.q[k], {toe: f[k] for toe, f in frames.forces.items()})
+                if getattr(self, "follow", False):  # the camera follows the hip: the scene moves under it
+                    T = np.eye(4)
+                    T[:3, 3] = [-float(frames.q[k, ix]), 0.0, -z_aim]
+                    frame.set_transform(T)
         return anim
 
     def set_animation(self, motion: Motion, fps: float = DEFAULT_FPS, loop: bool = True, play: bool = True) -> None:
@@ -247,21 +358,45 @@ class RobotScene:
             self.vis.set_animation(Animation(), play=False)
             self.animated = False
 
-    def static_html(self) -> str:
-        """The whole scene as one self-contained HTML page (meshcat's viewer script inlined)."""
-        return self.vis.static_html()
+    def static_html(self, controls: bool = False, duration: float = 0.0) -> str:
+        """The whole scene as one self-contained HTML page (meshcat's viewer script inlined), titled
+        by what it shows; ``controls``: with a play button, a time slider and the time (and phase)
+        always visible at the bottom of the window."""
+        from biped.viz.html_controls import controls_html, with_title
 
-    def write_html(self, path: str | Path, motion: Motion | None = None, fps: float = DEFAULT_FPS) -> Path:
+        html = with_title(self.vis.static_html(), self.title)
+        extra = controls_html(duration, self.phase_spans, self.camera_half_height, controls)
+        return html.replace("</body>", extra + "</body>", 1) if "</body>" in html else html + extra
+
+    def write_html(self, path: str | Path, motion: Motion | None = None, fps: float = DEFAULT_FPS,
+                   aspect: float = 16 / 9) -> Path:
         """Write the scene (framed on the motion, which plays in a loop if given) as one HTML file."""
+        from biped.control.formats.jsonio import write_text_atomic
+
         path = Path(path)
+        duration = 0.0
         if motion is not None:
-            self.frame(motion)
+            self.describe(motion)
+            self.frame(motion, aspect=aspect)
             self.display(motion.q[0], {toe: f[0] for toe, f in motion.forces.items()})
             if len(motion) > 1:
                 self.set_animation(motion, fps)
+                duration = motion.duration
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.static_html())
+        write_text_atomic(path, self.static_html(controls=motion is not None and len(motion) > 1, duration=duration))
         return path
+
+    def describe(self, motion: Motion) -> None:
+        """The page's title and the phase names of the time overlay, from the motion."""
+        kind = {"biped-sim/1": "simulated step", "biped-gait/1": "gait", "biped-track/1": "tracked walk"}.get(
+            motion.schema, "motion")
+        if len(motion) <= 1:
+            kind = "standing"
+        name = Path(motion.source).name if not motion.source.startswith("<") else ""
+        self.title = f"{self.bm.name} {kind}" + (f", {motion.duration:.3f} s" if len(motion) > 1 else "") + (
+            f" ({name})" if name else "") + " - biped show"
+        t0 = float(motion.t[0]) if len(motion) else 0.0
+        self.phase_spans = [(s.t0 - t0, s.t1 - t0, s.name.replace("_", " ")) for s in motion.phases]
 
     # ---- live playback -------------------------------------------------------------------
     def url(self) -> str:
@@ -308,6 +443,16 @@ class RobotScene:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _unit_coil(turns: int = 7, width: float = 0.02) -> np.ndarray:
+    """Points (3, n) of a zig-zag coil along local y from 0 to 1, ``width`` m across (in x)."""
+    k = 2 * turns + 1
+    y = np.linspace(0.0, 1.0, k + 2)
+    x = np.zeros(k + 2)
+    x[1:-1] = width / 2 * np.where(np.arange(k) % 2 == 0, 1.0, -1.0)
+    x[1] = x[-2] = 0.0
+    return np.vstack([x, y, np.zeros_like(y)]).astype(np.float32)
 
 
 def _split_scale(T: np.ndarray) -> tuple[np.ndarray, list[float]]:

@@ -87,6 +87,9 @@ def snapshot(scene, png: str | Path, motion=None, t: float | None = None, size: 
     """
     scene.clear_animation()
     if motion is not None:
+        t = float(motion.t[0]) if t is None else float(t)
+        scene.describe(motion)
         scene.frame(motion, aspect=size[0] / size[1])
-        scene.show_instant(motion, float(motion.t[0]) if t is None else float(t))
+        scene.aim_at(motion, t)
+        scene.show_instant(motion, t)
     return render_html(scene.static_html(), png, size=size, **render_kw)

@@ -1,4 +1,4 @@
-"""``biped show``: the robot in meshcat (live, HTML or PNG).
+"""``biped show``: the robot in meshcat (live, HTML) or in the side view (PNG, video, filmstrip).
 
 - ``biped show [--mechanism NAME] [--run FILE] [--html OUT.html] [--png OUT.png] [--time T]
   [--params FILE]``: the robot in meshcat. ``--run`` plays a run record or gait file (its
@@ -7,6 +7,11 @@
   writes a picture of the instant ``--time`` (s, default the first sample) rendered by headless
   Chromium. With neither, a live meshcat viewer opens (its URL is printed) and the motion plays
   at real speed, looping, until Ctrl-C.
+- ``--png`` is drawn by the orthographic side view (:mod:`biped.viz.side_view`, matplotlib, no
+  browser) unless ``--renderer meshcat`` asks for the Chromium snapshot of the meshcat scene;
+  ``--video OUT.mp4|OUT.gif`` the whole motion in the side view following the hip (``--speed-factor
+  0.25``: four times slower, ``--video-fps``), ``--filmstrip OUT.png|svg|pdf`` one step
+  (``--step``) as overlaid instants.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import io
 import signal
 import sys
 import time
+from pathlib import Path
 
 from biped.cli._common import add_mechanism, add_params
 
@@ -42,7 +48,22 @@ def register(subparsers) -> None:
     p.add_argument("--png", default=None, metavar="OUT", help="write a PNG of one instant (headless Chromium)")
     p.add_argument("--time", type=float, default=None, metavar="T", help="instant of the PNG / live still, s")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of playback and animation (default 60)")
-    p.add_argument("--size", type=_size, default=(960, 540), metavar="WxH", help="PNG size in px (default 960x540)")
+    p.add_argument("--size", type=_size, default=(960, 540), metavar="WxH",
+                   help="PNG / video size in px (default 960x540)")
+    p.add_argument("--renderer", choices=("side", "meshcat"), default="side",
+                   help="PNG renderer: side (orthographic side view, matplotlib; default) or meshcat (headless Chromium)")
+    p.add_argument("--video", default=None, metavar="OUT", help="write the motion as a video: .mp4 (H.264) or .gif")
+    p.add_argument("--speed-factor", type=float, default=1.0, metavar="S",
+                   help="video playback speed, x real time (default 1; 0.25: four times slower)")
+    p.add_argument("--video-fps", type=float, default=30.0, metavar="F", help="video frame rate (default 30)")
+    p.add_argument("--filmstrip", default=None, metavar="OUT",
+                   help="write one step as overlaid instants (.png, .svg or .pdf)")
+    p.add_argument("--step", type=int, default=0, metavar="K", help="the step of the filmstrip (default 0, the first)")
+    p.add_argument("--instants", type=int, default=7, metavar="N", help="instants of the filmstrip (default 7)")
+    p.add_argument("--whole", action="store_true",
+                   help="frame the whole motion instead of following the hip (side-view PNG and video)")
+    p.add_argument("--no-com", action="store_true", help="no CoM path or marker in the side view")
+    p.add_argument("--no-footsteps", action="store_true", help="no footstep marks in the side view")
     p.set_defaults(func=run)
 
 
@@ -78,12 +99,49 @@ def _instant(motion, t: float | None) -> float:
     return t
 
 
+def _side(args, motion, bm, t: float) -> None:
+    """The outputs of the side view: PNG, video, filmstrip."""
+    from biped.viz import side_view
+
+    kw = dict(follow=not args.whole, com_path=not args.no_com, footsteps_on=not args.no_footsteps)
+    if args.png is not None and args.renderer == "side":
+        print(f"wrote {side_view.side_png(bm, motion, args.png, t=t, size=args.size, **kw)} (t = {t:.4f} s)")
+    if args.video is not None:
+        if not args.speed_factor > 0:
+            raise ValueError(f"--speed-factor must be positive, got {args.speed_factor}")
+        if not args.video_fps > 0:
+            raise ValueError(f"--video-fps must be positive, got {args.video_fps}")
+        if len(motion) < 2:
+            raise ValueError("--video needs a motion (give --run FILE)")
+        out, n = side_view.video(bm, motion, args.video, fps=args.video_fps, speed=args.speed_factor,
+                                 size=args.size, **kw)
+        print(f"wrote {out} ({n} frames at {args.video_fps:g} fps, x{args.speed_factor:g} speed, "
+              f"{n / args.video_fps:.2f} s)")
+    if args.filmstrip is not None:
+        if len(motion) < 2:
+            raise ValueError("--filmstrip needs a motion (give --run FILE)")
+        t_range = side_view.step_window(motion, args.step)
+        out = side_view.filmstrip(bm, motion, args.filmstrip, n=args.instants, t_range=t_range)
+        print(f"wrote {out} (step {args.step}: {t_range[0]:.4f} s to {t_range[1]:.4f} s, {args.instants} instants)")
+
+
 def run(args) -> int:
     from biped.viz.meshcat_view import RobotScene
 
     motion, bm = _motion_and_model(args)
     t = _instant(motion, args.time)
-    live = args.html is None and args.png is None
+    for option in ("video", "filmstrip"):
+        value = getattr(args, option)
+        if value is not None and len(motion) > 1 and Path(value).suffix.lower() not in (
+                (".mp4", ".gif") if option == "video" else (".png", ".svg", ".pdf")):
+            raise ValueError(f"--{option} {value}: expected " + (".mp4 or .gif" if option == "video"
+                                                                  else ".png, .svg or .pdf"))
+    _side(args, motion, bm, t)
+    meshcat_png = args.png is not None and args.renderer == "meshcat"
+    if args.html is None and not meshcat_png and (args.png is not None or args.video is not None
+                                                  or args.filmstrip is not None):
+        return 0  # side-view outputs only: no meshcat server
+    live = args.html is None and not meshcat_png
     quiet = io.StringIO()
     with contextlib.redirect_stdout(quiet if not live else sys.stdout):
         scene = RobotScene(bm)  # starts a meshcat server on 127.0.0.1 (it prints its URL)
@@ -104,8 +162,8 @@ def _show(scene, args, motion, bm, t: float, live: bool) -> int:
     from biped.viz.snapshot import SnapshotError, snapshot
 
     if args.html is not None:
-        print(f"wrote {scene.write_html(args.html, motion, fps=args.fps)}")
-    if args.png is not None:
+        print(f"wrote {scene.write_html(args.html, motion, fps=args.fps, aspect=args.size[0] / args.size[1])}")
+    if args.png is not None and args.renderer == "meshcat":
         try:
             out = snapshot(scene, args.png, motion, t=t, size=args.size)
         except SnapshotError as exc:
