@@ -423,11 +423,25 @@ def video(bm: BipedModel, motion: Motion, path: str | Path, fps: float = 30.0, s
 
 
 def step_window(motion: Motion, step: int | None = 0) -> tuple[float, float]:
-    """[t0, t1] (s) of one step of the motion (None or no step index: the whole motion)."""
-    spans = [s for s in motion.phases if step is not None and s.step == step]
-    if not spans or len({s.step for s in motion.phases}) <= 1 and len(motion.phases) <= 1:
-        return float(motion.t[0]), float(motion.t[-1])
-    return min(s.t0 for s in spans), max(s.t1 for s in spans)
+    """[t0, t1] (s) of one step of the motion (None: the whole motion). A run record or gait file
+    numbers its steps; a tracked walk's steps run from one touch-down to the next."""
+    t_first, t_last = float(motion.t[0]), float(motion.t[-1])
+    if step is None:
+        return t_first, t_last
+    steps = sorted({s.step for s in motion.phases})
+    if len(steps) > 1 or (motion.phases and motion.phases[0].name != "tracked walk"):
+        spans = [s for s in motion.phases if s.step == step]
+        if not spans:
+            raise ValueError(f"{motion.source}: no step {step} (steps {', '.join(map(str, steps))})")
+        return min(s.t0 for s in spans), max(s.t1 for s in spans)
+    downs = []
+    for c in motion.contact.values():
+        on = np.asarray(c, bool)
+        downs += [float(motion.t[k]) for k in np.flatnonzero(on[1:] & ~on[:-1]) + 1]
+    bounds = [t_first] + sorted(t for t in downs if t_first + 0.02 < t < t_last - 0.02) + [t_last]
+    if step >= len(bounds) - 1:
+        raise ValueError(f"{motion.source}: no step {step} (the walk has {len(bounds) - 1} steps, from 0)")
+    return bounds[step], bounds[step + 1]
 
 
 def filmstrip(bm: BipedModel, motion: Motion, path: str | Path, n: int = 7, step: int | None = 0,
