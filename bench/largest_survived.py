@@ -159,7 +159,8 @@ def figure(gaits: list[str], kinds: list[str], results: dict, path: Path) -> Pat
             frac[i, j] = min(r["walked"] / bar, 1.0)
             text = magnitude_text(r, r["walked"]) if r["walked"] > 0 else "none"
             labels[i][j] = f">= {text}" if r["failed"] is None else text
-    return robustness_figure(frac, labels, kinds, gaits, path, "largest disturbance walked (green: the bar or more)")
+    return robustness_figure(frac, labels, kinds, gaits, path, "largest disturbance walked (green: the bar or more)",
+                             key="largest walked / the bar (capped at 1)")
 
 
 def cell_text(r: dict) -> str:

@@ -80,20 +80,42 @@ def test_record_loads_with_its_arrays(record, record_file):
 
 def test_write_all_draws_what_the_record_holds(record, record_file, tmp_path):
     paths = write_all(record_file, tmp_path)
-    assert [p.name for p in paths] == ["kneed_track_joints.png", "kneed_track_errors.png",
-                                       "kneed_track_ground_forces.png", "kneed_track_compute.png"]
+    assert [p.name for p in paths] == ["kneed_track_joints.png", "kneed_track_actuation.png", "kneed_track_power.png",
+                                       "kneed_track_errors.png", "kneed_track_ground_forces.png",
+                                       "kneed_track_compute.png"]
     for p in paths:
         decodable_png(p)
     old = track_from_dict(without_joints(record))
     assert [p.name for p in write_all(old, tmp_path / "old")][0] == "kneed_track_errors.png"
     assert "ticks.q" in missing_figures(old)["track_joints"]
+    # a record without the motor torques has no torque / rate / power figure, and says so
+    no_tau = copy.deepcopy(record)
+    no_tau["ticks"].pop("tau")
+    assert set(missing_figures(no_tau)) == {"track_actuation", "track_power"}
+
+
+def test_actuation_against_the_limits_and_the_cot_of_each_step(record, record_file):
+    from biped.viz.tracking_figures import actuation
+
+    a = actuation(record_file)
+    n = len(record["ticks"]["t"])
+    assert a.tau.shape == a.rate.shape == (n, len(record["motors"]))
+    assert a.torque_limit == 10.0 and a.velocity_limit == 20.0
+    assert np.all(np.abs(a.tau) <= a.torque_limit + 1e-9)
+    steps = a.step_cot()
+    assert steps and all(np.isfinite(c) and c > 0 for *_, c in steps)
+    # the steps' work adds up to the walk's COT (the same Eq. 12 on the whole walk)
+    work = sum(w for _, w, _, _ in steps)
+    dist = sum(d for _, _, d, _ in steps)
+    s = record["summary"]
+    assert work / (a.mass * a.gravity * dist) == pytest.approx(s["cot"], rel=0.1)
 
 
 def test_joint_figure_with_per_joint_positions(record, tmp_path):
     rec = with_joints(record)
     r = track_from_dict(rec)
-    assert r.q.shape == (len(r), len(r.joints)) and not missing_figures(r)
-    names = [p.name for p in write_all(r, tmp_path)]
+    assert r.q.shape == (len(r), len(r.joints)) and not missing_figures(rec)
+    names = [p.name for p in write_all(rec, tmp_path)]
     assert names[0] == "kneed_track_joints.png"
     decodable_png(tmp_path / names[0])
     with pytest.raises(TrackRecordError, match="ticks.q"):
@@ -108,7 +130,7 @@ def test_compute_histogram_marks_the_targets():
     xs = sorted(float(line.get_xdata()[0]) for line in ax.lines)
     assert xs == [TICK_MEDIAN_TARGET_US, TICK_P99_TARGET_US] == [100.0, 300.0]
     labels = [t.get_text() for t in ax.legend().get_texts()]
-    assert any("tick: median 110 us" in s and "max 400 us" in s and "n = 4" in s for s in labels)
+    assert any("tick: median 110 \u00b5s" in s and "max 400 \u00b5s" in s and "n = 4" in s for s in labels)
     plt.close(fig)
 
 
@@ -133,7 +155,7 @@ def test_cli_figures_of_a_tracking_record(record_file, tmp_path, capsys):
 
     assert main(["figures", "--run", str(record_file), "--out", str(tmp_path / "figs")]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert sum(line.endswith(".png") and Path(line).is_file() for line in out) == 4
+    assert sum(line.endswith(".png") and Path(line).is_file() for line in out) == 6
     old = tmp_path / "old.json"
     old.write_text(json.dumps(without_joints(json.loads(record_file.read_text()))))
     assert main(["figures", "--run", str(old), "--out", str(tmp_path / "figs_old")]) == 0

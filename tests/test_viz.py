@@ -391,8 +391,16 @@ def _run(parser, argv):
 def test_cli_figures_prints_the_paths(parser, record, tmp_path, capsys):
     assert _run(parser, ["figures", "--run", str(record), "--out", str(tmp_path / "figs")]) == 0
     out = capsys.readouterr().out.split()
-    assert len(out) == 4 and all(p.endswith(".png") and (tmp_path / "figs").joinpath(p.split("/")[-1]).is_file()
+    assert len(out) == 5 and all(p.endswith(".png") and (tmp_path / "figs").joinpath(p.split("/")[-1]).is_file()
                                  for p in out)
+    assert any(p.endswith("_filmstrip.png") for p in out)
+    # vector output for a paper
+    assert _run(parser, ["figures", "--run", str(record), "--out", str(tmp_path / "vec"), "--format", "pdf"]) == 0
+    pdfs = capsys.readouterr().out.split()
+    assert len(pdfs) == 5 and all(p.endswith(".pdf") and open(p, "rb").read(4) == b"%PDF" for p in pdfs)
+    from biped.viz import figures
+
+    figures.set_output("png")
 
 
 def test_cli_show_writes_html_of_a_run_and_of_the_demo_state(parser, record, tmp_path, capsys):
@@ -455,6 +463,6 @@ def test_the_ground_force_figure_takes_mu_from_the_motion_own_robot(tmp_path, mo
     titles = []
     monkeypatch.setattr(figures, "_save", lambda fig, path: titles.append(fig.axes[0].get_title()) or Path(path))
     figures.ground_forces(m, tmp_path / "f.png")
-    assert "mu = 0.5)" in titles[0]
+    assert "$\\mu$ = 0.5)" in titles[0]
     with pytest.raises(TrajectoryError, match="friction"):
         figures.ground_forces(dataclasses.replace(m, friction=None), tmp_path / "g.png")

@@ -79,12 +79,46 @@ def _step_mask(motion: Motion, step: int | None) -> np.ndarray:
     return (motion.t >= t0 - 1e-12) & (motion.t <= t1 + 1e-12)
 
 
-def _save(fig, path: str | Path) -> Path:
+OUTPUT = {"format": "png", "dpi": DPI}  # what _save writes: set by set_output (biped figures --format/--dpi)
+VECTOR_FORMATS = ("svg", "pdf")
+
+
+def set_output(format: str = "png", dpi: float | None = None) -> None:
+    """Every figure written from now on: ``format`` png, svg or pdf (vector), ``dpi`` for PNG
+    (and the raster parts of a vector file); None keeps :data:`DPI`."""
+    if format not in ("png", *VECTOR_FORMATS):
+        raise ValueError(f"figure format must be png, svg or pdf, got {format!r}")
+    if dpi is not None and not 20 <= dpi <= 1200:
+        raise ValueError(f"--dpi must be between 20 and 1200, got {dpi}")
+    OUTPUT["format"] = format
+    OUTPUT["dpi"] = float(dpi) if dpi is not None else DPI
+
+
+def output_path(path: str | Path) -> Path:
+    """``path`` with the suffix of the current output format (a ``.png`` name becomes ``.svg``...)."""
     path = Path(path)
+    return path.with_suffix("." + OUTPUT["format"]) if path.suffix.lower() in (".png", ".svg", ".pdf") else path
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Write the figure in the current output format (see :func:`set_output`); returns the path written."""
+    path = output_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=OUTPUT["dpi"], metadata={"Date": None} if path.suffix == ".svg" else None)
     plt.close(fig)
     return path
+
+
+def sig(x: float, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits (the figures' one convention), e.g. 0.0807, 12.3, 1.21e+03."""
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e4:
+        d = max(0, digits - 1 - int(np.floor(np.log10(abs(x)))))
+        return f"{x:.{d}f}"
+    return f"{x:.{digits - 1}e}"
 
 
 # ---------------------------------------------------------------- kinematics of the samples
@@ -147,17 +181,34 @@ def draw_boundaries(ax, boundaries: Sequence[tuple[float, str]], label: bool = T
                         textcoords="offset points", fontsize=7, color="0.3", va="top", rotation=90)
 
 
+PHASE_SHADES = ("#f2f2f2", "#dde8f5", "#f7e6d0", "#e3f0dc", "#efe0f0")
+
+
+def draw_phases(ax, spans: Sequence[tuple[float, float, str]], legend: bool = True) -> None:
+    """Shade each phase span (t0, t1 s, name): one light colour per phase name, named in the legend."""
+    colours: dict[str, str] = {}
+    for t0, t1, name in spans:
+        first = name not in colours
+        c = colours.setdefault(name, PHASE_SHADES[len(colours) % len(PHASE_SHADES)])
+        ax.axvspan(t0, t1, color=c, lw=0, zorder=0, label=name.replace("_", " ") if legend and first else None)
+
+
 def draw_torques(ax, t: np.ndarray, torques: dict[str, np.ndarray], boundaries: Sequence[tuple[float, str]] = (),
-                 limit: float | None = None) -> None:
-    """Torque profiles {motor: (N,) N m} over t (s), phase boundaries dotted, +-limit dashed."""
+                 limit: float | None = None, spans: Sequence[tuple[float, float, str]] = ()) -> None:
+    """Torque profiles {motor: (N,) N m} over t (s), phases shaded (``spans``) or their starts
+    dotted (``boundaries``), the motor limit +-limit dashed and named in the legend."""
     styles = {"hip": "-", "knee": "--"}
+    if spans:
+        draw_phases(ax, spans)
     for name, tau in torques.items():
         ax.plot(t, tau, styles.get(name.split("_")[0], "-"), color=SIDE_COLORS.get(side_of(name), None),
-                lw=1.5, label=name)
+                lw=1.5, label=name.replace("_", " "))
     if limit is not None:
         for s in (-1, 1):
-            ax.axhline(s * limit, color="0.5", lw=0.8, ls="--")
-    draw_boundaries(ax, boundaries)
+            ax.axhline(s * limit, color="crimson", lw=0.9, ls=(0, (5, 3)),
+                       label=f"motor limit \u00b1{limit:g} N m" if s > 0 else None)
+    if not spans:
+        draw_boundaries(ax, boundaries)
     ax.axhline(0.0, color="0.7", lw=0.6)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("motor torque (N m)")
@@ -177,8 +228,8 @@ def draw_phase_portrait(ax, t: np.ndarray, angle: np.ndarray, rate: np.ndarray, 
     for tm in marks:
         k = int(np.clip(np.searchsorted(t, tm, side="left"), 0, len(t) - 1))
         ax.plot(angle[k], rate[k], "x", color=color, ms=6)
-    ax.set_xlabel("thigh angle (rad)")
-    ax.set_ylabel("thigh rate (rad/s)")
+    ax.set_xlabel("thigh angle $\\theta$ (rad)")
+    ax.set_ylabel("thigh rate $\\dot\\theta$ (rad/s)")
 
 
 def draw_friction_time(ax, t: np.ndarray, forces: dict[str, np.ndarray], contact: dict[str, np.ndarray], mu: float,
@@ -189,8 +240,8 @@ def draw_friction_time(ax, t: np.ndarray, forces: dict[str, np.ndarray], contact
         on = contact.get(toe, np.ones(len(t), dtype=bool))
         fx = np.where(on, np.abs(f[:, 0]), np.nan)
         fz = np.where(on, FrictionCone(mu).bound(f[:, 1]), np.nan)
-        ax.plot(t, fz, "--", color=c, lw=1.3, label=f"{toe}: mu f_z")
-        ax.plot(t, fx, "-", color=c, lw=1.5, label=f"{toe}: |f_x|")
+        ax.plot(t, fz, "--", color=c, lw=1.3, label=f"{toe.replace('_', ' ')}: $\\mu f_z$")
+        ax.plot(t, fx, "-", color=c, lw=1.5, label=f"{toe.replace('_', ' ')}: $|f_x|$")
     draw_boundaries(ax, boundaries, label=False)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("force (N)")
@@ -201,15 +252,15 @@ def draw_friction_cone(ax, forces: dict[str, np.ndarray], contact: dict[str, np.
     on = {toe: contact.get(toe, np.ones(len(f), dtype=bool)) for toe, f in forces.items()}
     fz_max = 1.1 * max([float(f[on[toe], 1].max()) for toe, f in forces.items() if on[toe].any()] + [1.0])
     edge = FrictionCone(mu).bound(fz_max)
-    ax.fill([0, fz_max, fz_max], [0, edge, -edge], color="0.9", zorder=0, label=f"cone mu = {mu:g}")
+    ax.fill([0, fz_max, fz_max], [0, edge, -edge], color="0.9", zorder=0, label=f"cone $\\mu$ = {mu:g}")
     ax.plot([0, fz_max], [0, edge], color="0.5", lw=0.8)
     ax.plot([0, fz_max], [0, -edge], color="0.5", lw=0.8)
     for toe, f in forces.items():
         if on[toe].any():
             ax.plot(np.where(on[toe], f[:, 1], np.nan), np.where(on[toe], f[:, 0], np.nan), "-", lw=1.5,
-                    color=SIDE_COLORS.get(side_of(toe)), label=toe)
-    ax.set_xlabel("f_z (N)")
-    ax.set_ylabel("f_x (N)")
+                    color=SIDE_COLORS.get(side_of(toe)), label=toe.replace("_", " "))
+    ax.set_xlabel("$f_z$ (N)")
+    ax.set_ylabel("$f_x$ (N)")
 
 
 # ---------------------------------------------------------------- figures from a record
@@ -224,7 +275,8 @@ def stick_diagram(record: Any, path: str | Path, bm: BipedModel | None = None, s
     draw_stick_diagram(ax, pts["hip"], {s: pts[f"knee_{s}"] for s in ("left", "right")},
                        {s: pts[f"toe_{s}"] for s in ("left", "right")}, pts["com"], n_sticks)
     adv = pts["hip"][-1, 0] - pts["hip"][0, 0]
-    ax.set_title(f"{m.mechanism}: stick diagram, {m.t[mask][-1] - m.t[mask][0]:.3f} s, hip advance {adv:.3f} m")
+    ax.set_title(f"{m.mechanism}: stick diagram, {sig(m.t[mask][-1] - m.t[mask][0])} s, hip advance {sig(adv)} m",
+                 fontsize=10)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, ncol=4, frameon=False)
     fig.tight_layout()
     return _save(fig, path)
@@ -242,11 +294,33 @@ def torque_profiles(record: Any, path: str | Path, bm: BipedModel | None = None)
             limit = model_for(m).torque_limit
         except (TrajectoryError, ValueError):
             limit = None
-    fig, ax = plt.subplots(figsize=FIGSIZE)
-    draw_torques(ax, m.t, {j: m.tau[:, m.index(j)] for j in motors}, m.boundaries(), limit)
-    ax.set_title(f"{m.mechanism}: motor torques")
-    ax.legend(loc="lower left", fontsize=8, ncol=len(motors))
-    fig.tight_layout()
+    spans = [(s.t0, s.t1, s.name) for s in m.phases if s.t1 > s.t0]
+    short = [sp for sp in spans if sp[1] - sp[0] < 0.1 * max(m.duration, 1e-9)]
+    torques = {j: m.tau[:, m.index(j)] for j in motors}
+    if short:  # a short phase (a 20 ms double support) gets its own zoomed panel
+        fig, (ax, az) = plt.subplots(1, 2, figsize=(10.0, 4.6), gridspec_kw={"width_ratios": [2.6, 1.0]})
+    else:
+        fig, ax = plt.subplots(figsize=FIGSIZE)
+        az = None
+    draw_torques(ax, m.t, torques, m.boundaries(), limit, spans)
+    ax.set_title(f"{m.mechanism}: motor torques over the step", fontsize=10)
+    if limit is not None:
+        peak = max(float(np.max(np.abs(v))) for v in torques.values())
+        ax.set_ylim(-1.12 * max(limit, peak), 1.12 * max(limit, peak))
+    if az is not None:
+        t0, t1, name = short[0]
+        pad = max(2.0 * (t1 - t0), 0.01)
+        keep = (m.t >= t0 - pad) & (m.t <= t1 + pad)
+        draw_torques(az, m.t[keep], {j: v[keep] for j, v in torques.items()}, (), limit,
+                     [sp for sp in spans if sp[1] >= t0 - pad and sp[0] <= t1 + pad])
+        az.set_xlim(t0 - pad, t1 + pad)
+        az.set_ylim(ax.get_ylim())
+        az.set_ylabel("")
+        az.set_title(f"zoom: {name.replace('_', ' ')} ({(t1 - t0) * 1000:.3g} ms)", fontsize=10)
+        ax.axvspan(t0 - pad, t1 + pad, fill=False, ec="0.3", lw=0.8, ls=":")
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.045 * ((len(labels) - 1) // 4), 1, 1))
     return _save(fig, path)
 
 
@@ -260,7 +334,8 @@ def thigh_phase_portrait(record: Any, path: str | Path, joints: Sequence[str] = 
     for j in joints:
         i = m.index(j)
         draw_phase_portrait(ax, m.t, m.q[:, i], m.v[:, i], j, SIDE_COLORS.get(side_of(j)), marks)
-    ax.set_title(f"{m.mechanism}: thigh phase portrait (o start, s end, x phase change, dotted impact)", fontsize=10)
+    ax.set_title(f"{m.mechanism}: thigh phase portrait (\u25cb start, \u25a1 end, \u00d7 phase change, dotted: impact)",
+                 fontsize=10)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -282,16 +357,26 @@ def ground_forces(record: Any, path: str | Path, mu: float | None = None, bm: Bi
     contact = {toe: c & keep for toe, c in m.contact.items()}
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 4.5), gridspec_kw={"width_ratios": [1.6, 1.0]})
     draw_friction_time(a1, m.t, m.forces, contact, mu, m.boundaries())
-    a1.set_title(f"{m.mechanism}: |f_x| vs mu f_z (mu = {mu:g})")
+    a1.set_title(f"{m.mechanism}: $|f_x|$ against $\\mu f_z$ ($\\mu$ = {mu:g})", fontsize=10)
     a1.legend(loc="best", fontsize=7)
     draw_friction_cone(a2, m.forces, contact, mu)
-    a2.set_title("f_x against f_z, friction cone")
+    a2.set_title("$f_x$ against $f_z$ in the friction cone", fontsize=10)
     a2.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
 
 
+def filmstrip(record: Any, path: str | Path, bm: BipedModel | None = None, step: int | None = 0, n: int = 7) -> Path:
+    """The step as overlaid instants in the side view (:func:`biped.viz.side_view.filmstrip`)."""
+    from biped.viz.side_view import filmstrip as _filmstrip, step_window
+
+    m = as_motion(record)
+    bm = model_for(m, bm)
+    return _filmstrip(bm, m, output_path(path), n=n, t_range=step_window(m, step), dpi=OUTPUT["dpi"] * 100 / DPI)
+
+
 FIGURES = {
+    "filmstrip": filmstrip,
     "stick_diagram": stick_diagram,
     "torques": torque_profiles,
     "thigh_phase_portrait": thigh_phase_portrait,
@@ -305,6 +390,7 @@ def write_all(record: Any, out_dir: str | Path, bm: BipedModel | None = None) ->
     bm = model_for(m, bm)
     out_dir = Path(out_dir)
     paths = [
+        filmstrip(m, out_dir / f"{m.mechanism}_filmstrip.png", bm=bm),
         stick_diagram(m, out_dir / f"{m.mechanism}_stick_diagram.png", bm=bm),
         torque_profiles(m, out_dir / f"{m.mechanism}_torques.png", bm=bm),
         thigh_phase_portrait(m, out_dir / f"{m.mechanism}_thigh_phase_portrait.png"),

@@ -41,7 +41,8 @@ import numpy as np  # noqa: E402
 
 from biped.control.formats.track_record import (  # noqa: E402,F401  (the reader, re-exported for the figures' users)
     TRACK_SCHEMA, TrackRecordError, TrackRun, as_track, is_track_file, load_track, track_from_dict)
-from biped.viz.figures import SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, side_of  # noqa: E402
+from biped.viz.figures import (SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, draw_phases,  # noqa: E402
+                               side_of, sig)
 
 TICK_MEDIAN_TARGET_US = 100.0  # issue 4: median per-tick compute
 TICK_P99_TARGET_US = 300.0  # issue 4: 99th percentile per-tick compute
@@ -107,12 +108,13 @@ def draw_compute_histogram(ax, samples: dict[str, np.ndarray], targets: Sequence
         p50, p99 = np.percentile(v, 50), np.percentile(v, 99)
         ax.hist(v, bins=edges, histtype="stepfilled", alpha=0.35, color=c)
         ax.hist(v, bins=edges, histtype="step", color=c, lw=1.2,
-                label=f"{label}: median {p50:.0f} us, p99 {p99:.0f} us, max {v.max():.0f} us (n = {len(v)})")
+                label=f"{label}: median {sig(p50)} \u00b5s, p99 {sig(p99)} \u00b5s, max {sig(float(v.max()))} \u00b5s "
+                      f"(n = {len(v)})")
     for (x, label), ls in zip(targets, ("--", "-.")):
-        ax.axvline(x, color="crimson", lw=1.2, ls=ls, label=f"{label} {x:g} us")
+        ax.axvline(x, color="crimson", lw=1.2, ls=ls, label=f"{label} {x:g} \u00b5s")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("compute time per tick (us)")
+    ax.set_xlabel("compute time per tick (\u00b5s)")
     ax.set_ylabel("ticks (log scale)")
 
 
@@ -148,16 +150,20 @@ def joint_tracking(record: Any, path: str | Path) -> Path:
 def tracking_errors(record: Any, path: str | Path) -> Path:
     """PNG: the recorded tracking errors (largest motor-joint error, hip x and z) over time."""
     r = as_track(record)
-    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.0), sharex=True)
-    panels = ((r.err_joint, "max |joint err| (rad)", "tab:blue"), (r.err_hip_x, "hip x err (m)", "tab:red"),
-              (r.err_hip_z, "hip z err (m)", "tab:green"))
+    # the hip's x error is left out: the reference is indexed by the hip's own x (the phase
+    # variable), so that error is zero by construction apart from spikes at the phase switches
+    fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.0), sharex=True)
+    panels = ((r.err_joint * 1000.0, "max |motor joint error| (mrad)", "tab:blue"),
+              (r.err_hip_z * 1000.0, "hip height error (mm)", "tab:green"))
     for k, (e, label, c) in enumerate(panels):
         draw_tracking_errors(axes[k], r.t, e, label, r.events, r.switches, legend=k == 0, color=c)
-    axes[0].legend(loc="upper right", fontsize=7, ncol=3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=7, frameon=False)
     axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"{r.mechanism}: tracking errors (measured - reference), max |joint err| "
-                 f"{float(np.max(r.err_joint)):.2e} rad", fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(f"{r.mechanism}: tracking errors (measured \u2212 reference); largest joint error "
+                 f"{sig(float(np.max(r.err_joint)) * 1000)} mrad, hip height {sig(float(np.max(np.abs(r.err_hip_z))) * 1000)} mm"
+                 "\n(the reference follows the hip's x, so the hip has no x error to show)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     return _save(fig, path)
 
 
@@ -170,10 +176,10 @@ def track_ground_forces(record: Any, path: str | Path) -> Path:
     worst = max((float(x.max()) for x in ratio if len(x)), default=float("nan"))
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 4.5), gridspec_kw={"width_ratios": [1.6, 1.0]})
     draw_friction_time(a1, r.t, forces, contact, mu, r.boundaries())
-    a1.set_title(f"{r.mechanism} tracked: |f_x| vs mu f_z (mu = {mu:g})", fontsize=10)
+    a1.set_title(f"{r.mechanism} tracked: $|f_x|$ against $\\mu f_z$ ($\\mu$ = {mu:g})", fontsize=10)
     a1.legend(loc="best", fontsize=7)
     draw_friction_cone(a2, forces, contact, mu)
-    a2.set_title(f"f_x against f_z; max |f_x|/f_z = {worst:.3f}", fontsize=10)
+    a2.set_title(f"$f_x$ against $f_z$; max $|f_x|/f_z$ = {sig(worst)}", fontsize=10)
     a2.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
@@ -192,8 +198,160 @@ def compute_times(record: Any, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+# ---------------------------------------------------------------- actuation: torque, rate, power, COT
+@dataclass
+class Actuation:
+    """The motors of a tracked walk per tick: torque (N m, ``ticks.tau``), rate (rad/s, by central
+    differences of the true ``ticks.q``), power tau * rate (W), the step index (``ticks.step``)."""
+
+    t: np.ndarray
+    motors: tuple[str, ...]
+    tau: np.ndarray  # (N, n_motors)
+    rate: np.ndarray  # (N, n_motors)
+    step: np.ndarray  # (N,) int
+    hip_x: np.ndarray  # (N,) m
+    torque_limit: float | None
+    velocity_limit: float | None
+    mass: float
+    gravity: float
+
+    @property
+    def power(self) -> np.ndarray:
+        return self.tau * self.rate
+
+    def step_cot(self) -> list[tuple[int, float, float, float]]:
+        """(step, work J, advance m, COT) per completed step: COT = sum |tau rate| dt / (m g advance) (Eq. 12)."""
+        dt = np.gradient(self.t) if len(self.t) > 1 else np.zeros(1)
+        out = []
+        for k in np.unique(self.step):
+            on = self.step == k
+            if on.sum() < 3:
+                continue
+            work = float(np.sum(np.abs(self.power[on]).sum(axis=1) * dt[on]))
+            adv = float(self.hip_x[on][-1] - self.hip_x[on][0])
+            out.append((int(k), work, adv, work / (self.mass * self.gravity * adv) if adv > 1e-6 else float("nan")))
+        return out
+
+
+def actuation(record: Any) -> Actuation | None:
+    """The motors' torque, rate and power of a tracked walk; None if the record has no
+    ``ticks.tau`` or ``ticks.q`` (the reason: :func:`missing_figures`)."""
+    r = as_track(record)
+    raw = _raw(record, r)
+    ticks = (raw or {}).get("ticks", {})
+    if r.q is None or "tau" not in ticks:
+        return None
+    tau = np.asarray(ticks["tau"], dtype=float)
+    if tau.shape != (len(r), len(r.motors)):
+        raise TrackRecordError(f"{r.source}: ticks.tau: expected {len(r)} rows of {len(r.motors)} numbers (N m per motor)")
+    idx = [r.joints.index(j) for j in r.motors]
+    rate = np.gradient(r.q[:, idx], r.t, axis=0) if len(r) > 1 else np.zeros_like(tau)
+    step = np.asarray(ticks.get("step", np.zeros(len(r))), dtype=int)
+    from biped.dynamics.model import load_model
+
+    try:
+        bm = load_model(r.mechanism)
+        tl, vl, g = bm.torque_limit, bm.velocity_limit, bm.gravity
+        mass = float((r.summary or {}).get("plant_mass") or bm.total_mass)
+    except (ValueError, KeyError):
+        tl, vl, g, mass = None, None, 9.81, float((r.summary or {}).get("plant_mass") or 1.0)
+    return Actuation(r.t, r.motors, tau, rate, step, r.q[:, r.joints.index("base_x")], tl, vl, mass, g)
+
+
+def _raw(record: Any, r: TrackRun) -> dict | None:
+    if isinstance(record, dict):
+        return record
+    src = record if isinstance(record, (str, Path)) else r.source
+    try:
+        return json.loads(Path(src).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _step_spans(a: Actuation) -> list[tuple[float, float, str]]:
+    out = []
+    for k in np.unique(a.step):
+        on = np.flatnonzero(a.step == k)
+        out.append((float(a.t[on[0]]), float(a.t[on[-1]]), "even step" if k % 2 == 0 else "odd step"))
+    return out
+
+
+def track_actuation(record: Any, path: str | Path) -> Path:
+    """PNG: each motor's torque against the torque limit and its rate against the rate limit, and
+    the share of each limit used (peak / limit)."""
+    r = as_track(record)
+    a = actuation(record)
+    if a is None:
+        raise TrackRecordError(f"{r.source}: ticks.tau and ticks.q are needed for the torque and rate figure")
+    fig, (at, av) = plt.subplots(2, 1, figsize=(9.0, 6.4), sharex=True)
+    styles = {"hip": "-", "knee": "--"}
+    for ax, y, lim, unit, what in ((at, a.tau, a.torque_limit, "N m", "torque"),
+                                   (av, a.rate, a.velocity_limit, "rad/s", "rate")):
+        draw_phases(ax, _step_spans(a), legend=False)
+        for j, name in enumerate(a.motors):
+            peak = float(np.max(np.abs(y[:, j])))
+            use = f", peak {sig(100 * peak / lim, 2)} % of the limit" if lim else ""
+            ax.plot(a.t, y[:, j], styles.get(name.split("_")[0], "-"), color=SIDE_COLORS.get(side_of(name)), lw=1.2,
+                    label=f"{name.replace('_', ' ')}{use}")
+        if lim:
+            for sgn in (-1, 1):
+                ax.axhline(sgn * lim, color="crimson", lw=0.9, ls=(0, (5, 3)),
+                           label=f"{what} limit \u00b1{lim:g} {unit}" if sgn > 0 else None)
+            ax.set_ylim(-1.15 * lim, 1.15 * lim)
+        ax.axhline(0, color="0.7", lw=0.6)
+        ax.set_ylabel(f"motor {what} ({unit})")
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    av.set_xlabel("t (s) (steps shaded alternately)")
+    fig.suptitle(f"{r.mechanism} tracked: motor torques and rates against their limits", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def track_power(record: Any, path: str | Path) -> Path:
+    """PNG: the motors' mechanical power tau * rate (W) over the walk, and the cost of transport of
+    each step (Eq. 12 on that step's work and advance) beside the walk's and the gait's."""
+    r = as_track(record)
+    a = actuation(record)
+    if a is None:
+        raise TrackRecordError(f"{r.source}: ticks.tau and ticks.q are needed for the power figure")
+    fig, (ap, ac) = plt.subplots(1, 2, figsize=(11.0, 4.4), gridspec_kw={"width_ratios": [2.2, 1.0]})
+    draw_phases(ap, _step_spans(a), legend=False)
+    for j, name in enumerate(a.motors):
+        ap.plot(a.t, a.power[:, j], "-" if name.startswith("hip") else "--", color=SIDE_COLORS.get(side_of(name)),
+                lw=1.0, label=name.replace("_", " "))
+    total = np.abs(a.power).sum(axis=1)
+    ap.plot(a.t, total, "-", color="0.15", lw=1.3, label="$\\sum |\\tau \\dot q|$")
+    ap.axhline(0, color="0.7", lw=0.6)
+    ap.set_xlabel("t (s) (steps shaded alternately)")
+    ap.set_ylabel("mechanical power $\\tau \\dot q$ (W)")
+    ap.legend(loc="upper left", fontsize=7, ncol=3)
+    ap.set_title(f"{r.mechanism} tracked: motor power, mean $\\sum|\\tau \\dot q|$ = {sig(float(total.mean()))} W",
+                 fontsize=10)
+    steps = a.step_cot()
+    ks = [k for k, *_ in steps]
+    cots = [c for *_, c in steps]
+    ac.bar(ks, cots, color="tab:blue", alpha=0.75, label="per step")
+    for k, c in zip(ks, cots):
+        ac.annotate(sig(c), (k, c), ha="center", va="bottom", fontsize=7, xytext=(0, 2), textcoords="offset points")
+    s = r.summary or {}
+    if s.get("cot") is not None:
+        ac.axhline(s["cot"], color="0.2", lw=1.0, ls="-", label=f"walk {sig(s['cot'])}")
+    if s.get("gait_cot") is not None:
+        ac.axhline(s["gait_cot"], color="crimson", lw=1.0, ls="--", label=f"gait file {sig(s['gait_cot'])}")
+    ac.set_xticks(ks)
+    ac.set_ylim(0, 1.25 * max([c for c in cots if np.isfinite(c)] + [s.get("cot") or 0, s.get("gait_cot") or 0, 1e-3]))
+    ac.set_xlabel("step")
+    ac.set_ylabel("cost of transport (Eq. 12)")
+    ac.set_title("COT per step", fontsize=10)
+    ac.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 FIGURES = {
     "track_joints": joint_tracking,
+    "track_actuation": track_actuation,
+    "track_power": track_power,
     "track_errors": tracking_errors,
     "track_ground_forces": track_ground_forces,
     "track_compute": compute_times,
@@ -204,8 +362,12 @@ def missing_figures(record: Any) -> dict[str, str]:
     """{figure name: reason} for the figures this record cannot give."""
     r = as_track(record)
     if r.q is None:
-        return {"track_joints": "the record has no per-joint ticks.q / ticks.q_ref (biped track records only the "
-                                "errors ticks.err_joint, err_hip_x, err_hip_z); the tracking errors figure is drawn"}
+        why = ("the record has no per-joint ticks.q / ticks.q_ref (biped track records only the "
+               "errors ticks.err_joint, err_hip_x, err_hip_z); the tracking errors figure is drawn")
+        return {"track_joints": why, "track_actuation": why, "track_power": why}
+    if actuation(record) is None:
+        why = "the record has no ticks.tau (the motor torques)"
+        return {"track_actuation": why, "track_power": why}
     return {}
 
 
@@ -213,14 +375,16 @@ def write_all(record: Any, out_dir: str | Path) -> list[Path]:
     """Write every figure the record allows into ``out_dir`` as ``<mechanism>_<figure>.png``; return the paths."""
     r = as_track(record)
     out_dir = Path(out_dir)
-    skip = missing_figures(r)
-    return [fn(r, out_dir / f"{r.mechanism}_{name}.png") for name, fn in FIGURES.items() if name not in skip]
+    src = record if isinstance(record, (str, Path, dict)) else r
+    skip = missing_figures(src)
+    return [fn(src if name in ("track_actuation", "track_power") else r, out_dir / f"{r.mechanism}_{name}.png")
+            for name, fn in FIGURES.items() if name not in skip]
 
 
 def figures_command(run: str | Path, out_dir: str | Path) -> int:
     """``biped figures --run RUN`` for a tracking record: print each PNG written, then what is missing."""
     r = load_track(run)
-    for path in write_all(r, out_dir):
+    for path in write_all(run, out_dir):
         print(path)
     for name, reason in missing_figures(r).items():
         print(f"not written: {r.mechanism}_{name}.png: {reason}")
