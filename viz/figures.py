@@ -115,6 +115,7 @@ def sig(x: float, digits: int = 3) -> str:
         return "n/a"
     if x == 0:
         return "0"
+    x = float(f"{x:.{digits}g}")  # rounded first: 9.9995 is 10.0, not 10.00
     if 1e-3 <= abs(x) < 1e4:
         d = max(0, digits - 1 - int(np.floor(np.log10(abs(x)))))
         return f"{x:.{d}f}"
