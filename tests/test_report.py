@@ -66,13 +66,22 @@ def test_index_references_existing_files_and_holds_table_1(kneed_report):
 
 def test_kneed_section_has_the_figures_animation_and_tracked_walk(kneed_report):
     urls = links(kneed_report / "index.html")
-    for name in ("stick_diagram", "torques", "thigh_phase_portrait", "ground_forces", "fig9",
-                 "track_joints", "track_errors", "track_ground_forces", "track_compute"):
+    for name in ("filmstrip", "stick_diagram", "torques", "thigh_phase_portrait", "ground_forces", "fig9",
+                 "track_joints", "track_actuation", "track_power", "track_errors", "track_ground_forces",
+                 "track_compute", "track_filmstrip"):
         url = f"kneed/kneed_{name}.png"
         assert url in urls, url
         img = mpimg.imread(kneed_report / url)
         assert img.ndim == 3 and min(img.shape[:2]) > 200
     assert "kneed/kneed_gait.html" in urls and "kneed/kneed_track.json" in urls
+    # the tracked walk as a video: a GIF on the page, an MP4 linked; both decode
+    import imageio.v3 as iio
+
+    assert "kneed/kneed_track.gif" in urls and "kneed/kneed_track.mp4" in urls and "kneed/kneed_gait.gif" in urls
+    gif = iio.imread(kneed_report / "kneed" / "kneed_track.gif", index=None)
+    mp4 = iio.imread(kneed_report / "kneed" / "kneed_track.mp4", plugin="FFMPEG", index=None)
+    assert gif.shape[0] > 10 and gif.shape[1:3] == (360, 640) and mp4.shape[1:3] == (540, 960)
+    assert "<title>kneed gait" in (kneed_report / "kneed" / "kneed_gait.html").read_text()
     anim = (kneed_report / "kneed" / "kneed_gait.html").read_text()
     assert "set_animation" in anim and not re.search(r'src="https?://', anim)
     rec = json.loads((kneed_report / "kneed" / "kneed_track.json").read_text())
@@ -126,6 +135,20 @@ def test_find_track_record_prefers_the_default_name(tmp_path):
     assert find_track_record(tmp_path, "semi_compass") is None
     (tmp_path / "kneed_track.json").write_text("{}")
     assert find_track_record(tmp_path, "kneed") == tmp_path / "kneed_track.json"
+
+
+def test_find_track_record_takes_files_and_folders_in_order(tmp_path):
+    walk = tmp_path / "elsewhere" / "walk.json"
+    walk.parent.mkdir()
+    walk.write_text('{"schema": "biped-track/1", "mechanism": "semi_compass", "ticks": {}}')
+    sim = tmp_path / "sim.json"
+    sim.write_text('{"schema": "biped-sim/1", "mechanism": "semi_compass"}')
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    (folder / "x.json").write_text('{"schema": "biped-track/1", "mechanism": "kneed", "ticks": {}}')
+    assert find_track_record([sim, walk, folder], "semi_compass") == walk
+    assert find_track_record([sim, walk, folder], "kneed") == folder / "x.json"
+    assert find_track_record([sim, tmp_path / "missing"], "kneed") is None
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):

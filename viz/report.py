@@ -50,17 +50,21 @@ GAIT_FIGURES = {  # file suffix of biped.viz.figures.write_all -> title on the p
     "thigh_phase_portrait": "Thigh phase portrait (paper Fig. 11)",
     "ground_forces": "Ground forces against the friction cone",
 }
+GAIT_FIGURES = {"filmstrip": "The step as overlaid instants (side view): the CoM path, footsteps and ground forces",
+                **GAIT_FIGURES}
 TRACK_FIGURES = {  # file suffix of biped.viz.tracking_figures.write_all -> title
     "track_joints": "Tracked walk: measured vs reference joints",
+    "track_actuation": "Tracked walk: motor torques and rates against their limits",
+    "track_power": "Tracked walk: motor power and the cost of transport of each step",
     "track_errors": "Tracked walk: tracking errors",
     "track_ground_forces": "Tracked walk: ground forces against the friction cone",
-    "track_compute": "Tracked walk: per-tick compute time (targets: median 100 us, p99 300 us)",
+    "track_compute": "Tracked walk: per-tick compute time (targets: median 100 \u00b5s, p99 300 \u00b5s)",
 }
 
 # the robustness benches' committed grids, relative to the bench folder -> (title, the command that writes it)
 ROBUSTNESS_FIGURES = {
     "robustness/repeats/robustness": ("Robustness: every gait under the bar's disturbances, 3 walks per cell with "
-                                      "10 um measurement noise", "python bench/robustness.py --repeats 3 --noise 1e-5 "
+                                      "10 \u00b5m measurement noise", "python bench/robustness.py --repeats 3 --noise 1e-5 "
                                       "--out bench/robustness/repeats"),
     "robustness/range/robustness": ("Robustness beyond the bar: larger mass errors and pushes, one walk per cell",
                                     "python bench/robustness.py --cells range --out bench/robustness/range"),
@@ -124,16 +128,26 @@ def _peek(path: Path, n: int = 4096) -> tuple[str | None, str | None]:
     return (s.group(1) if s else None), (m.group(1) if m else None)
 
 
-def find_track_record(runs: Path, mechanism: str) -> Path | None:
-    """``runs/<mechanism>_track.json``, else the first ``biped-track/1`` JSON of that mechanism in ``runs``."""
+def find_track_record(runs: Path | Sequence[Path], mechanism: str) -> Path | None:
+    """The tracked walk of a mechanism among ``runs`` (files or folders, in the order given): a
+    file that is a ``biped-track/1`` record of it; in a folder ``<mechanism>_track.json``, else the
+    first (by name) ``biped-track/1`` JSON of that mechanism."""
     from biped.viz.tracking_figures import TRACK_SCHEMA
 
-    preferred = runs / f"{mechanism}_track.json"
-    if preferred.is_file():
-        return preferred
-    for path in sorted(runs.glob("*.json")):
-        if _peek(path) == (TRACK_SCHEMA, mechanism):
-            return path
+    for entry in ([runs] if isinstance(runs, (str, Path)) else list(runs)):
+        entry = Path(entry)
+        if entry.is_file():
+            if _peek(entry) == (TRACK_SCHEMA, mechanism):
+                return entry
+            continue
+        if not entry.is_dir():
+            continue
+        preferred = entry / f"{mechanism}_track.json"
+        if preferred.is_file():  # by its name (an unusable one is reported as such)
+            return preferred
+        for path in sorted(entry.glob("*.json")):
+            if _peek(path) == (TRACK_SCHEMA, mechanism):
+                return path
     return None
 
 
@@ -192,6 +206,13 @@ class _Builder:
         for p in paths:
             key = p.stem[len(m) + 1:]
             self.add(sec, GAIT_FIGURES.get(key, key.replace("_", " ")), p)
+        try:
+            from biped.viz import side_view
+
+            gif, n = side_view.video(bm, motion, folder / f"{m}_gait.gif", fps=25.0, speed=0.5, size=(640, 360))
+            self.add(sec, f"The gait's step in the side view, half speed, looping ({n} frames, GIF)", gif, "video")
+        except (OSError, RuntimeError, ValueError) as exc:
+            self.miss(sec, "gait video", f"{type(exc).__name__}: {exc}")
         self.meshcat(sec, motion, bm, folder)
 
     def meshcat(self, sec: Section, motion, bm, folder: Path) -> None:
@@ -210,7 +231,7 @@ class _Builder:
         with scene:
             html = scene.write_html(folder / f"{m}_gait.html", motion, fps=self.fps)
             self.add(sec, "Animated 3D view of the gait (meshcat, self-contained HTML, opens offline)", html, "page",
-                     f"{motion.duration:.3f} s, looping; meshcat's panel has play / pause / time controls")
+                     f"{motion.duration:.3f} s, looping; play / pause, a time slider and the speed at the bottom")
             if not self.snapshots:
                 self.miss(sec, "meshcat snapshot", "skipped (--no-snapshots)")
                 return
@@ -290,12 +311,46 @@ class _Builder:
             shutil.copyfile(record, copy)
         s = run.summary or {}
         sec.facts += _track_facts(s, record)
-        for p in write_all(run, folder):
+        self.track_video(sec, copy, folder)
+        for p in write_all(copy, folder):
             key = p.stem[len(sec.mechanism) + 1:]
             self.add(sec, TRACK_FIGURES.get(key, key), p)
-        for key, why in missing_figures(run).items():
+        for key, why in missing_figures(copy).items():
             self.miss(sec, TRACK_FIGURES.get(key, key), why)
         self.add(sec, "Run record of the tracked walk (biped-track/1 JSON)", copy, "data")
+
+    def track_video(self, sec: Section, record: Path, folder: Path) -> None:
+        """The tracked walk in the side view following the hip: an MP4 (real time) and a GIF (half
+        speed, shown on the page), and a filmstrip of its second step."""
+        from biped.dynamics.model import load_model
+        from biped.viz import side_view
+        from biped.viz.figures import model_for
+        from biped.viz.trajectory import load_motion
+
+        m = sec.mechanism
+        try:
+            motion = load_motion(record)
+            bm = model_for(motion, load_model(m, self.params))
+        except ValueError as exc:
+            self.miss(sec, "tracked-walk video", str(exc))
+            return
+        try:
+            gif, n = side_view.video(bm, motion, folder / f"{m}_track.gif", fps=25.0, speed=0.5, size=(640, 360))
+            self.add(sec, f"The tracked walk, side view following the hip, half speed ({n} frames, GIF)", gif,
+                     "video")
+            mp4, n = side_view.video(bm, motion, folder / f"{m}_track.mp4", fps=30.0, speed=1.0, size=(960, 540))
+            self.add(sec, "The tracked walk as an MP4 video (real time, H.264)", mp4, "page",
+                     f"{motion.duration:.3f} s, {n} frames")
+            steps = 1 if len(motion) > 1 else 0
+            try:
+                window = side_view.step_window(motion, steps)
+            except ValueError:
+                window = side_view.step_window(motion, 0)
+            strip = side_view.filmstrip(bm, motion, folder / f"{m}_track_filmstrip.png", t_range=window)
+            self.add(sec, f"Tracked walk: one step ({window[0]:.3f} s to {window[1]:.3f} s) as overlaid instants",
+                     strip)
+        except (OSError, RuntimeError, ValueError) as exc:
+            self.miss(sec, "tracked-walk video", f"{type(exc).__name__}: {exc}")
 
     def run_track(self, sec: Section, gait_path: Path, steps: int, folder: Path) -> tuple[Path | None, str]:
         """``biped track`` in a fresh Python process (so its tick timing is not disturbed by this one's heap)."""
@@ -341,9 +396,10 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
         ("tracked walk", f"{walked}; {num('distance', '.3f')} m in {num('duration', '.3f')} s, "
                          f"{num('speed', '.3f')} m/s (record {record})"),
         ("tracked COT", f"{num('cot', '.4f')} (gait {num('gait_cot', '.4f')}); max |f_x|/f_z "
-                        f"{num('max_friction_ratio', '.3f')} (mu {num('friction', 'g')})"),
-        ("per-tick compute", f"median {num('tick_us_p50', '.1f')} us, p99 {num('tick_us_p99', '.1f')} us; QP solve "
-                             f"median {num('qp_solve_us_p50', '.1f')} us, p99 {num('qp_solve_us_p99', '.1f')} us; "
+                        f"{num('max_friction_ratio', '.3f')} (\u03bc {num('friction', 'g')})"),
+        ("per-tick compute", f"median {num('tick_us_p50', '.1f')} \u00b5s, p99 {num('tick_us_p99', '.1f')} \u00b5s; "
+                             f"QP solve median {num('qp_solve_us_p50', '.1f')} \u00b5s, p99 {num('qp_solve_us_p99', '.1f')} "
+                             "\u00b5s; "
                              f"QP failures {s.get('qp_failures', 'n/a')}"),
     ]
 
@@ -382,7 +438,8 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         bench = None
     out, gaits = Path(out), Path(gaits) if gaits is not None else gaits_dir()
     baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
-    runs = Path(runs) if runs is not None else None
+    if runs is not None:
+        runs = [Path(runs)] if isinstance(runs, (str, Path)) else [Path(r) for r in runs]
     out.mkdir(parents=True, exist_ok=True)
     b = _Builder(out, Path(params) if params is not None else None, progress, snapshots, fps)
 
@@ -404,14 +461,16 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         b.progress_figure(sec, baseline_dir / f"{m}_progress.json" if baseline_dir is not None else None, folder)
         if track_steps is not None:
             record, reason = b.run_track(sec, gait_path, track_steps, folder)
-        elif runs is None:
+        elif not runs:
             record, reason = None, "no run folder searched (give --runs DIR or --track-steps N)"
-        elif not runs.is_dir():
-            record, reason = None, f"no folder {runs} to search for run records (give --runs DIR or --track-steps N)"
+        elif not any(r.exists() for r in runs):
+            record, reason = None, (f"no folder or file {', '.join(map(str, runs))} to search for run records "
+                                    "(give --runs FILE|DIR ... or --track-steps N)")
         else:
             record = find_track_record(runs, m)
-            reason = (f"no biped-track/1 record of {m} in {runs} (write one with: biped track --mechanism {m} "
-                      f"--out {runs / (m + '_track.json')}; or give --track-steps N)")
+            where = ", ".join(map(str, runs))
+            reason = (f"no biped-track/1 record of {m} in {where} (write one with: biped track --mechanism {m} "
+                      f"--out runs/{m}_track.json; or give --track-steps N)")
         b.tracking(sec, record, reason, folder)
         sections.append(sec)
     if bench is not None:
@@ -419,11 +478,12 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
         b.robustness(sec, Path(bench))
         sections.append(sec)
     report = Report(out, rows, sections, {"gaits": str(gaits), "baseline": str(baseline_dir),
-                                          "runs": "(ran biped track here)" if track_steps else str(runs),
+                                          "runs": "(ran biped track here)" if track_steps else
+                                          (", ".join(map(str, runs)) if runs else "None"),
                                           "bench": str(bench)},
                     machine=_machine())
     index = out / "index.html"
-    index.write_text(render(report))
+    index.write_text(render(report), encoding="utf-8")
     progress(f"[index] {index} ({sum(len(s.artefacts) for s in sections)} artefacts, "
              f"{len(report.missing)} not available)")
     return report

@@ -21,6 +21,7 @@ th { background: #eef; }
 td.na { color: #999; }
 div.figs { display: grid; grid-template-columns: repeat(auto-fill, minmax(480px, 1fr)); gap: 1em; }
 figure { margin: 0.6em 0; } figure img { width: 100%; border: 1px solid #ddd; }
+.videos { display: flex; flex-wrap: wrap; gap: 1em; } .videos figure { flex: 1 1 45%; max-width: 640px; }
 figcaption { font-size: 0.9em; color: #444; }
 .missing { background: #fff6e6; border-left: 4px solid #e0a030; padding: 0.4em 0.8em; }
 dl.facts { display: grid; grid-template-columns: max-content auto; gap: 0.2em 1em; font-size: 0.9em; }
@@ -53,7 +54,11 @@ def _section(sec) -> str:
     if sec.facts:
         parts.append('<dl class="facts">' + "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in sec.facts)
                      + "</dl>")
-    links = [a for a in sec.artefacts if a.kind != "image"]
+    videos = [f'<figure><a href="{_e(a.path)}"><img src="{_e(a.path)}" alt="{_e(a.title)}"></a>'
+              f"<figcaption>{_e(a.title)}</figcaption></figure>" for a in sec.artefacts if a.kind == "video"]
+    if videos:
+        parts.append('<div class="videos">' + "".join(videos) + "</div>")
+    links = [a for a in sec.artefacts if a.kind not in ("image", "video")]
     if links:
         parts.append("<ul>" + "".join(
             f'<li><a href="{_e(a.path)}">{_e(a.title)}</a>' + (f' <span class="small">({_e(a.note)})</span>'

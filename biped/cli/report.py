@@ -1,7 +1,7 @@
 """``biped report``: build the report folder with its index page (see :mod:`biped.viz.report`).
 
     biped report --out DIR [--mechanisms M ...] [--no-snapshots] [--gaits DIR] [--baseline-dir DIR]
-                 [--runs DIR | --track-steps N] [--bench DIR] [--params FILE] [--allow-missing-gaits]
+                 [--runs PATH ... | --track-steps N] [--bench DIR] [--params FILE] [--allow-missing-gaits]
 
 The gaits default to the committed ones (installed with the package), the baseline's progress
 files and the benches' grids to the repository's ``bench/`` when the package runs from a source
@@ -31,8 +31,9 @@ def register(subparsers) -> None:
                    help="build the report even when the gait folder holds none of the mechanisms' gait files")
     p.add_argument("--baseline-dir", default=None, metavar="DIR",
                    help="folder of the baseline's <mechanism>_progress.json (default: the repository's bench/baseline)")
-    p.add_argument("--runs", default=None, metavar="DIR",
-                   help="folder searched for biped-track/1 run records (default runs in the working directory, if it exists)")
+    p.add_argument("--runs", nargs="+", default=None, metavar="PATH",
+                   help="biped-track/1 run records, or folders searched for them (default runs in the working "
+                        "directory, if it exists)")
     p.add_argument("--track-steps", type=int, default=None, metavar="N",
                    help="run biped track for N steps per mechanism instead of looking for records")
     p.add_argument("--bench", default=None, metavar="DIR",
@@ -48,8 +49,9 @@ def run(args) -> int:
 
     if args.runs is not None and args.track_steps is not None:
         raise ValueError("give --runs DIR or --track-steps N, not both")
-    if args.runs is not None and not Path(args.runs).is_dir():
-        raise MissingInput(f"--runs {args.runs}: no such folder")
+    for entry in args.runs or ():
+        if not Path(entry).exists():
+            raise MissingInput(f"--runs {entry}: no such file or folder")
     gaits = Path(args.gaits) if args.gaits is not None else gaits_dir()
     if not any((gaits / f"{m}.json").is_file() for m in args.mechanisms) and not args.allow_missing_gaits:
         raise MissingInput(f"no gait file of {', '.join(args.mechanisms)} in {gaits} (give --gaits DIR, or "
