@@ -10,7 +10,20 @@ by the URDF materials, left leg blue, right leg red). Added to it:
   planar: only its x and z mean anything): a shaft from the toe along (f_x, f_z) of
   length ``force_scale * |f|`` (m per N, default 0.004: the robot's weight, 40 N, is 0.16 m),
   and a cone head; hidden while the toe is off the ground;
-- a camera looking at the x-z plane from the robot's right (-y), x to the right, z up.
+- white balls at the hips and knees, and for a telescopic shin (springy_shin, semi_telescopic)
+  a shorter, wider tube with the foot slider showing below it and a coil spring (a line) from the
+  slider's top into the tube, so a springy shin no longer looks like a rigid one;
+- a near-orthographic camera (:data:`ORTHO_FOV` degrees from far away) looking at the x-z plane
+  from the robot's right (-y), x to the right, z up: the robot is planar, so there is no
+  perspective to mislead (an arrow in front of the legs is drawn from its toe's own pixel, a
+  swing toe 2.5 cm up is drawn 2.5 cm above the ground line). A motion longer than the view
+  is followed: the exported animation moves the scene under the camera with the hip;
+- a ground spanning the motion (:meth:`RobotScene.frame` lays it 2 m beyond either end).
+
+The offline HTML (:meth:`RobotScene.write_html`) is titled by what it shows and has a play /
+pause button, a time slider, the speed and the time with the phase's name always in view at the
+bottom of the window (:mod:`biped.viz.html_controls`). For pictures that need no browser, and
+for video, see :mod:`biped.viz.side_view`.
 
 A :class:`RobotScene` needs a meshcat server. By default it starts its own
 (``meshcat.Visualizer()``: a zmq + web server subprocess on 127.0.0.1; offline is fine) and
@@ -416,6 +429,7 @@ class RobotScene:
                 start = time.perf_counter()
                 for k in range(len(frames)):
                     self.display(frames.q[k], {toe: f[k] for toe, f in frames.forces.items()})
+                    self.aim_at(frames, float(frames.t[k]))  # a following camera moves with the hip
                     shown += 1
                     if on_frame:
                         on_frame(k, float(frames.t[k]))
