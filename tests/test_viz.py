@@ -411,6 +411,13 @@ def test_cli_show_writes_html_of_a_run_and_of_the_demo_state(parser, record, tmp
     anims = [c for c in _commands((tmp_path / "run.html").read_text()) if c["type"] == "set_animation"]
     assert len(anims) == 1
     assert not [c for c in _commands((tmp_path / "still.html").read_text()) if c["type"] == "set_animation"]
+    # titled by what it shows; play button and time slider in view without opening a menu
+    run_html, still_html = (tmp_path / "run.html").read_text(), (tmp_path / "still.html").read_text()
+    title = re.search(r"<title>(.*?)</title>", run_html).group(1)
+    assert title.startswith("springy_shin simulated step") and "MeshCat" not in title
+    assert 'id="biped-play"' in run_html and 'id="biped-slider"' in run_html
+    assert re.search(r"<title>springy_shin standing", still_html) or "<title>kneed standing" in still_html
+    assert 'id="biped-slider"' not in still_html  # nothing to play
 
 
 def test_cli_show_errors(parser, record, tmp_path):

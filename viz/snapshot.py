@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from html import escape as html_escape
 import subprocess
 import tempfile
 from pathlib import Path
@@ -86,10 +87,19 @@ def snapshot(scene, png: str | Path, motion=None, t: float | None = None, size: 
     its first sample); without, the scene is rendered as it stands.
     """
     scene.clear_animation()
+    label = ""
     if motion is not None:
         t = float(motion.t[0]) if t is None else float(t)
         scene.describe(motion)
         scene.frame(motion, aspect=size[0] / size[1])
         scene.aim_at(motion, t)
         scene.show_instant(motion, t)
-    return render_html(scene.static_html(), png, size=size, **render_kw)
+        span = next((p for p in reversed(motion.phases) if p.t0 - 1e-12 <= t <= p.t1 + 1e-12), None)
+        phase = span.name.replace("_", " ") if span is not None else ""
+        label = (f'<div style="position:fixed;left:10px;top:8px;font:15px monospace;background:rgba(255,255,255,.85);'
+                 f'padding:3px 6px;border:1px solid #bbb;border-radius:4px">t = {t - float(motion.t[0]):.3f} s<br>'
+                 f'{html_escape(motion.mechanism.replace("_", " "))}{": " + html_escape(phase) if phase else ""}</div>')
+    page = scene.static_html()
+    if label:
+        page = page.replace("</body>", label + "</body>", 1) if "</body>" in page else page + label
+    return render_html(page, png, size=size, **render_kw)
