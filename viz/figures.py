@@ -116,7 +116,7 @@ def sig(x: float, digits: int = 3) -> str:
     if x == 0:
         return "0"
     x = float(f"{x:.{digits}g}")  # rounded first: 9.9995 is 10.0, not 10.00
-    if 1e-3 <= abs(x) < 1e4:
+    if 1e-3 <= abs(x) < 1e5:
         d = max(0, digits - 1 - int(np.floor(np.log10(abs(x)))))
         return f"{x:.{d}f}"
     return f"{x:.{digits - 1}e}"
@@ -311,14 +311,15 @@ def torque_profiles(record: Any, path: str | Path, bm: BipedModel | None = None)
     if az is not None:
         t0, t1, name = short[0]
         pad = max(2.0 * (t1 - t0), 0.01)
-        keep = (m.t >= t0 - pad) & (m.t <= t1 + pad)
+        lo_t, hi_t = max(t0 - pad, float(m.t[0])), min(t1 + pad, float(m.t[-1]))
+        keep = (m.t >= lo_t) & (m.t <= hi_t)
         draw_torques(az, m.t[keep], {j: v[keep] for j, v in torques.items()}, (), limit,
-                     [sp for sp in spans if sp[1] >= t0 - pad and sp[0] <= t1 + pad])
-        az.set_xlim(t0 - pad, t1 + pad)
+                     [sp for sp in spans if sp[1] >= lo_t and sp[0] <= hi_t])
+        az.set_xlim(lo_t, hi_t)
         az.set_ylim(ax.get_ylim())
         az.set_ylabel("")
         az.set_title(f"zoom: {name.replace('_', ' ')} ({(t1 - t0) * 1000:.3g} ms)", fontsize=10)
-        ax.axvspan(t0 - pad, t1 + pad, fill=False, ec="0.3", lw=0.8, ls=":")
+        ax.axvspan(lo_t, hi_t, fill=False, ec="0.3", lw=0.8, ls=":")
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.06 + 0.045 * ((len(labels) - 1) // 4), 1, 1))
@@ -334,7 +335,7 @@ def thigh_phase_portrait(record: Any, path: str | Path, joints: Sequence[str] = 
     marks = [t for t, _ in m.boundaries()]
     for j in joints:
         i = m.index(j)
-        draw_phase_portrait(ax, m.t, m.q[:, i], m.v[:, i], j, SIDE_COLORS.get(side_of(j)), marks)
+        draw_phase_portrait(ax, m.t, m.q[:, i], m.v[:, i], j.replace("_", " "), SIDE_COLORS.get(side_of(j)), marks)
     ax.set_title(f"{m.mechanism}: thigh phase portrait (\u25cb start, \u25a1 end, \u00d7 phase change, dotted: impact)",
                  fontsize=10)
     ax.legend(loc="best", fontsize=8)

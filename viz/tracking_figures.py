@@ -189,7 +189,7 @@ def compute_times(record: Any, path: str | Path) -> Path:
     """PNG: histogram of the per-tick compute and of the QP solve (solved ticks), us, with the targets."""
     r = as_track(record)
     fig, ax = plt.subplots(figsize=(8.0, 5.2))
-    draw_compute_histogram(ax, {"tick (state in -> torque out)": r.tick_us, "QP solve": r.qp_solve_us[r.qp_ok]})
+    draw_compute_histogram(ax, {"tick (state in \u2192 torque out)": r.tick_us, "QP solve": r.qp_solve_us[r.qp_ok]})
     fails = int(np.count_nonzero(~r.qp_ok))
     ax.set_title(f"{r.mechanism}: per-tick compute, {len(r)} ticks" + (f", {fails} QP failures (fallback)" if fails
                                                                        else ", no QP failure"), fontsize=10)
