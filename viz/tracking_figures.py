@@ -28,8 +28,6 @@ per tick), got 1276``.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 

@@ -27,6 +27,8 @@ def register(subparsers) -> None:
                      help="run the keyframe PD demonstration step instead (initial state + PD keyframes; "
                           "default file robots/demo_steps/<mechanism>.toml)")
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
+    p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"),
+                   help="the rigid hybrid simulator (default) or MuJoCo (soft contacts, the plant's own events)")
     p.set_defaults(func=run)
 
 
@@ -37,7 +39,7 @@ def run(args) -> int:
         print(s, flush=True)
 
     sim = run_simulation(args.mechanism, args.params, gait=args.gait, demo=args.demo, steps=args.steps,
-                         sample_dt=args.sample_dt, progress=say)
+                         sample_dt=args.sample_dt, progress=say, plant=args.plant)
     out = sim.to_json(args.out or f"runs/{args.mechanism}_step.json")
     stride, duration = sim.distance, sim.duration
     print(f"  simulated {duration:.3f} s in {sim.wall_time:.2f} s wall; {sim.steps} step(s) completed")

@@ -11,8 +11,8 @@ Method, as the paper describes it:
   periodicity error (:mod:`biped.dynamics.periodicity`) and COT of Eq. 12.
 - **Single shooting**: every evaluation simulates one step through the hybrid simulator
   (:func:`biped.dynamics.replay.simulate`); the phase durations are whatever the events make them.
-- **Successive optimizations** (Fig. 9): each run restarts the optimizer from the previous run's
-  optimum; the progression (error, COT, speed, objective, wall time) is recorded per run.
+- **Successive optimizations** (Fig. 9): each run restarts from the previous run's optimum; the
+  progression (error, COT, speed, objective, wall time) is recorded per run.
 
 Choices the paper leaves open (docs/guide/baseline.md):
 
@@ -34,9 +34,8 @@ Choices the paper leaves open (docs/guide/baseline.md):
   would be for this penalty objective with discontinuities; each restart builds a fresh simplex
   around the previous optimum, which is what makes successive runs escape a collapsed simplex.
   SLSQP and Powell can be chosen instead;
-- the initial guess is the mechanism's demonstration step (``robots/demo_steps``): its initial
-  state, and the PD controller's torques sampled at the knot times of each phase it reaches
-  (zero in the phases it does not reach).
+- the initial guess is the mechanism's demonstration step (``robots/demo_steps``): its initial state,
+  and the PD controller's torques at the knot times of each phase it reaches (zero in the others).
 
 Units: s, m, rad, m/s, rad/s, N m, J; COT is dimensionless.
 """
@@ -54,10 +53,10 @@ import numpy as np
 
 from biped.control.formats.jsonio import write_json
 from biped.control.formats.provenance import software_versions
-from biped.dynamics.model import BipedModel, StateError
-from biped.dynamics.replay import SimOptions, SimResult, simulate
 from biped.dynamics.energy import cost_of_transport
+from biped.dynamics.model import BipedModel, StateError
 from biped.dynamics.periodicity import periodic_error
+from biped.dynamics.replay import SimOptions, SimResult, simulate
 from biped.robots.mechanisms import Phase
 from biped.robots.paths import urdf_record
 
@@ -475,7 +474,8 @@ def _key(bm: BipedModel, layout: Layout, opts: BaselineOptions) -> dict:
 
 
 def save_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, rec: RunRecord) -> Path:
-    return write_json(_checkpoint_path(directory, bm.name, rec.run), {"key": _key(bm, layout, opts), "record": asdict(rec)})
+    doc = {"key": _key(bm, layout, opts), "record": asdict(rec)}
+    return write_json(_checkpoint_path(directory, bm.name, rec.run), doc)
 
 
 def load_run(directory: Path, bm: BipedModel, layout: Layout, opts: BaselineOptions, run: int) -> RunRecord | None:

@@ -43,7 +43,8 @@ Constraints (all as equalities or inequalities of a sparse NLP):
 Jacobians are exact in sparsity, block by block: the shooting segments (the bulk of the work)
 by forward sensitivities of the RK4 steps through Pinocchio's analytic dynamics derivatives
 (:mod:`biped.dynamics.derivatives`), the stiffness column included (d qdd / dk is the
-constrained dynamics' response to the generalized force -(q - rest) on the spring joints); the small blocks of events, impact maps, periodicity and
+constrained dynamics' response to the generalized force -(q - rest) on the spring joints); the small
+blocks of events, impact maps, periodicity and
 node path rows by central differences. The Hessian is IPOPT's limited-memory approximation.
 
 Where the pieces live: the options in :mod:`.options`, the phase bookkeeping and the path rows'
@@ -75,7 +76,8 @@ from biped.control.optimize.schedule import ScheduleMixin
 from biped.control.optimize.shooting import ShootingMixin
 from biped.dynamics.contact import FrictionCone
 from biped.dynamics.model import BipedModel
-from biped.robots.mechanisms import Phase, swap_name as _swap
+from biped.robots.mechanisms import Phase
+from biped.robots.mechanisms import swap_name as _swap
 
 _FD_EPS = 1e-6  # central differences of the small blocks without an analytic Jacobian
 _Block, _SegmentSpec = Block, SegmentSpec  # the former private names

@@ -212,7 +212,8 @@ class ModeQP:
         # cost: constant diagonal Hessian
         w = np.empty(nv)
         for i, jn in enumerate(bm.joint_names):
-            w[i] = gains.w_base if jn.startswith("base_") else gains.w_spring if jn.startswith("shin_") else gains.w_joint
+            w[i] = (gains.w_base if jn.startswith("base_") else gains.w_spring if jn.startswith("shin_")
+                    else gains.w_joint)
         self.wq = w
         self.H = np.diag(np.concatenate([w, np.full(self.nm, gains.w_tau), np.full(self.nf, gains.w_force)]))
         self.g = np.zeros(n)
@@ -283,12 +284,13 @@ class ModeQP:
     def set_cone_bounds(self, drift: list[float], ahead: float) -> None:
         """Friction cone on each held toe at the tick's start and at its predicted end, the forces
         drifted ``ahead`` times ``drift`` (N); the normal-force floor rows are constant (set in __init__)."""
-        mu = self.mu_held
+        rows_of = self.cone.bounded_rows
         lo, up = self.l, self.u
         for c, r in enumerate(self.cone_rows):
-            dx, dz = drift[2 * c] * ahead, drift[2 * c + 1] * ahead
-            up[r + 1] = min(0.0, mu * dz - dx)
-            lo[r + 2] = max(0.0, -dx - mu * dz)
+            # the drift's own rows (f_x -+ mu f_z): the tick's force plus the drift stays in the cone
+            below, above = rows_of(drift[2 * c] * ahead, drift[2 * c + 1] * ahead)
+            up[r + 1] = min(0.0, -below)
+            lo[r + 2] = max(0.0, -above)
 
     def set_lift_rows(self, bm: BipedModel, data, lifting: list[int], M: np.ndarray, rhs: np.ndarray,
                       contacts: frozenset[str], latched: frozenset[str]) -> None:
@@ -317,7 +319,8 @@ class ModeQP:
             self.u[r] = -self.gains.lift_force - f0[iz]
             fid = self.swing_fids[j]
             self.C[r + 1, :nv] = pin.getFrameJacobian(bm.model, data, fid, _LWA)[2]
-            self.l[r + 1] = self.gains.lift_acceleration - pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+            drift_z = pin.getFrameClassicalAcceleration(bm.model, data, fid, _LWA).linear[2]
+            self.l[r + 1] = self.gains.lift_acceleration - drift_z
 
     def set_landing_rows(self, model, data, on: bool) -> None:
         """Each airborne contact's horizontal acceleration x_dd = -landing_rate x_d (m/s^2): it stops
