@@ -370,7 +370,8 @@ def ground_forces(record: Any, path: str | Path, mu: float | None = None, bm: Bi
 
 def filmstrip(record: Any, path: str | Path, bm: BipedModel | None = None, step: int | None = 0, n: int = 7) -> Path:
     """The step as overlaid instants in the side view (:func:`biped.viz.side_view.filmstrip`)."""
-    from biped.viz.side_view import filmstrip as _filmstrip, step_window
+    from biped.viz.side_view import filmstrip as _filmstrip
+    from biped.viz.side_view import step_window
 
     m = as_motion(record)
     bm = model_for(m, bm)

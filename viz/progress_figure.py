@@ -58,8 +58,8 @@ def draw_progress(records: Sequence[dict], title: str = "", target_speed: float 
     failed = np.isnan(err)
     for ax, (y, label, color) in zip(axes, panels):
         ok = np.isfinite(y)
-        ax.plot(runs[ok], y[ok], "o-", color=color, label="completed a step" if label.startswith("periodicity") and ok.any()
-                else None)
+        first = label.startswith("periodicity") and ok.any()
+        ax.plot(runs[ok], y[ok], "o-", color=color, label="completed a step" if first else None)
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, alpha=0.3)
         if failed.any() and not label.startswith("objective"):

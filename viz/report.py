@@ -64,7 +64,8 @@ TRACK_FIGURES = {  # file suffix of biped.viz.tracking_figures.write_all -> titl
 # the robustness benches' committed grids, relative to the bench folder -> (title, the command that writes it)
 ROBUSTNESS_FIGURES = {
     "robustness/repeats/robustness": ("Robustness: every gait under the bar's disturbances, 3 walks per cell with "
-                                      "10 \u00b5m measurement noise", "python bench/robustness.py --repeats 3 --noise 1e-5 "
+                                      "10 \u00b5m measurement noise",
+                                      "python bench/robustness.py --repeats 3 --noise 1e-5 "
                                       "--out bench/robustness/repeats"),
     "robustness/range/robustness": ("Robustness beyond the bar: larger mass errors and pushes, one walk per cell",
                                     "python bench/robustness.py --cells range --out bench/robustness/range"),
@@ -398,8 +399,8 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
         ("tracked COT", f"{num('cot', '.4f')} (gait {num('gait_cot', '.4f')}); max |f_x|/f_z "
                         f"{num('max_friction_ratio', '.3f')} (\u03bc {num('friction', 'g')})"),
         ("per-tick compute", f"median {num('tick_us_p50', '.1f')} \u00b5s, p99 {num('tick_us_p99', '.1f')} \u00b5s; "
-                             f"QP solve median {num('qp_solve_us_p50', '.1f')} \u00b5s, p99 {num('qp_solve_us_p99', '.1f')} "
-                             "\u00b5s; "
+                             f"QP solve median {num('qp_solve_us_p50', '.1f')} \u00b5s, "
+                             f"p99 {num('qp_solve_us_p99', '.1f')} \u00b5s; "
                              f"QP failures {s.get('qp_failures', 'n/a')}"),
     ]
 

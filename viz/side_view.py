@@ -271,7 +271,8 @@ class SideView:
                 arts += ax.plot(*np.array([leg.knee, leg.toe]).T, "-", color=c, lw=lw, solid_capstyle="round",
                                 alpha=alpha, zorder=z)
             if leg.knee_locked:
-                arts += ax.plot(*leg.knee, marker="s", ms=self.pt(2.4 * r_link), color="black", alpha=alpha, zorder=z + 1)
+                arts += ax.plot(*leg.knee, marker="s", ms=self.pt(2.4 * r_link), color="black", alpha=alpha,
+                                zorder=z + 1)
             else:
                 arts += ax.plot(*leg.knee, marker="o", ms=self.pt(2.2 * r_link), mfc="white", mec=c,
                                 mew=max(0.8, self.pt(0.004)), alpha=alpha, zorder=z + 1)
@@ -376,7 +377,9 @@ def side_png(bm: BipedModel, motion: Motion, path: str | Path, t: float | None =
              size: tuple[int, int] = (960, 540), **kw) -> Path:
     """PNG of the instant t (s; default the first sample) of the side view."""
     with SideView(bm, motion, size=size, **kw) as view:
-        return view.render(float(motion.t[0]) if t is None else float(t), path)
+        out = view.render(float(motion.t[0]) if t is None else float(t), path)
+        assert isinstance(out, Path)
+        return out
 
 
 def write_video(frames: Iterator[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:
@@ -478,7 +481,8 @@ def filmstrip(bm: BipedModel, motion: Motion, path: str | Path, n: int = 7, step
             ax.text(hip[0], hip[1] + bm.params.visual.torso_radius + 0.012, f"{(t - t0) * 1000:.0f} ms", ha="center",
                     va="bottom", fontsize=8, color="0.2", alpha=max(alpha, 0.6))
         ax.text(0.01, 0.985, f"{bm.name.replace('_', ' ')}: one step, {t1 - t0:.3f} s, {len(times)} instants (older "
-                f"lighter)\ndashed: CoM path; triangles: footsteps\ngreen: ground force ({view.force_scale * 1000:g} mm/N)"
+                "lighter)\ndashed: CoM path; triangles: footsteps\n"
+                f"green: ground force ({view.force_scale * 1000:g} mm/N)"
                 + ("; black square: locked knee" if view.geo.lockable & {"knee_left", "knee_right"} else "")
                 + ("; coil: springy shin" if view.geo.telescopic else ""),
                 transform=ax.transAxes, ha="left", va="top", fontsize=9, linespacing=1.4)

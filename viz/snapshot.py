@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import os
 import shutil
-from html import escape as html_escape
 import subprocess
 import tempfile
+from html import escape as html_escape
 from pathlib import Path
 
 CHROMIUM = "/usr/bin/chromium"

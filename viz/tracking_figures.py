@@ -28,6 +28,8 @@ per tick), got 1276``.
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -38,9 +40,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from biped.control.formats.track_record import (  # noqa: E402,F401  (the reader, re-exported for the figures' users)
-    TRACK_SCHEMA, TrackRecordError, TrackRun, as_track, is_track_file, load_track, track_from_dict)
-from biped.viz.figures import (SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, draw_phases,  # noqa: E402
-                               side_of, sig)
+    TRACK_SCHEMA,
+    TrackRecordError,
+    TrackRun,
+    as_track,
+    is_track_file,
+    load_track,
+    track_from_dict,
+)
+from biped.viz.figures import SIDE_COLORS, _save, draw_friction_cone, draw_friction_time, draw_phases, side_of, sig  # noqa: E402
 
 TICK_MEDIAN_TARGET_US = 100.0  # issue 4: median per-tick compute
 TICK_P99_TARGET_US = 300.0  # issue 4: 99th percentile per-tick compute
@@ -159,7 +167,8 @@ def tracking_errors(record: Any, path: str | Path) -> Path:
     fig.legend(handles, labels, loc="lower center", ncol=min(5, len(labels)), fontsize=7, frameon=False)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(f"{r.mechanism}: tracking errors (measured \u2212 reference); largest joint error "
-                 f"{sig(float(np.max(r.err_joint)) * 1000)} mrad, hip height {sig(float(np.max(np.abs(r.err_hip_z))) * 1000)} mm"
+                 f"{sig(float(np.max(r.err_joint)) * 1000)} mrad, hip height "
+                 f"{sig(float(np.max(np.abs(r.err_hip_z))) * 1000)} mm"
                  "\n(the reference follows the hip's x, so the hip has no x error to show)", fontsize=9)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return _save(fig, path)
@@ -241,7 +250,8 @@ def actuation(record: Any) -> Actuation | None:
         return None
     tau = np.asarray(ticks["tau"], dtype=float)
     if tau.shape != (len(r), len(r.motors)):
-        raise TrackRecordError(f"{r.source}: ticks.tau: expected {len(r)} rows of {len(r.motors)} numbers (N m per motor)")
+        raise TrackRecordError(f"{r.source}: ticks.tau: expected {len(r)} rows of {len(r.motors)} numbers "
+                               "(N m per motor)")
     idx = [r.joints.index(j) for j in r.motors]
     rate = np.gradient(r.q[:, idx], r.t, axis=0) if len(r) > 1 else np.zeros_like(tau)
     step = np.asarray(ticks.get("step", np.zeros(len(r))), dtype=int)

@@ -51,7 +51,8 @@ def register(subparsers) -> None:
     p.add_argument("--size", type=_size, default=(960, 540), metavar="WxH",
                    help="PNG / video size in px (default 960x540)")
     p.add_argument("--renderer", choices=("side", "meshcat"), default="side",
-                   help="PNG renderer: side (orthographic side view, matplotlib; default) or meshcat (headless Chromium)")
+                   help="PNG renderer: side (orthographic side view, matplotlib; default) "
+                        "or meshcat (headless Chromium)")
     p.add_argument("--video", default=None, metavar="OUT", help="write the motion as a video: .mp4 (H.264) or .gif")
     p.add_argument("--speed-factor", type=float, default=1.0, metavar="S",
                    help="video playback speed, x real time (default 1; 0.25: four times slower)")
