@@ -382,7 +382,7 @@ class RobotScene:
         return html.replace("</body>", extra + "</body>", 1) if "</body>" in html else html + extra
 
     def write_html(self, path: str | Path, motion: Motion | None = None, fps: float = DEFAULT_FPS,
-                   aspect: float = 16 / 9) -> Path:
+                   aspect: float = 16 / 9, com_path: bool = True, footsteps: bool = True) -> Path:
         """Write the scene (framed on the motion, which plays in a loop if given) as one HTML file."""
         from biped.control.formats.jsonio import write_text_atomic
 
@@ -391,6 +391,7 @@ class RobotScene:
         if motion is not None:
             self.describe(motion)
             self.frame(motion, aspect=aspect)
+            self.markers(motion, com_path, footsteps)
             self.display(motion.q[0], {toe: f[0] for toe, f in motion.forces.items()})
             if len(motion) > 1:
                 self.set_animation(motion, fps)
@@ -398,6 +399,29 @@ class RobotScene:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, self.static_html(controls=motion is not None and len(motion) > 1, duration=duration))
         return path
+
+    def markers(self, motion: Motion, com_path: bool = True, footsteps: bool = True) -> None:
+        """The CoM path (a black line in front of the robot) and the footsteps (a small flat marker
+        in the leg's colour where each toe touched down) of the motion; either may be left out."""
+        from biped.viz.side_view import _touchdowns
+
+        self.vis["markers"].delete()
+        if len(motion) < 2:
+            return
+        y = -(self.bm.params.visual.hip_half_width + 0.05)
+        if com_path:
+            sub = motion.q[:: max(1, len(motion) // 400)]
+            pts = np.array([[p.com[0], y, p.com[1]] for p in (self.geometry.pose(q) for q in sub)]).T
+            self.vis["markers/com"].set_object(mg.Line(mg.PointsGeometry(pts.astype(np.float32)),
+                                                       mg.LineBasicMaterial(color=0x222222, linewidth=2)))
+        if footsteps:
+            colours = {"left": 0x3366CC, "right": 0xCC4D33}
+            for k, (side, toe) in enumerate(_touchdowns(motion, self.geometry)):
+                node = self.vis[f"markers/footsteps/{k}"]
+                node.set_object(mg.Box([0.03, 0.004, 0.008]), mg.MeshLambertMaterial(color=colours[side]))
+                T = np.eye(4)
+                T[:3, 3] = [toe[0], -self.bm.params.visual.hip_half_width - 0.13, -0.004]
+                node.set_transform(T)
 
     def describe(self, motion: Motion) -> None:
         """The page's title and the phase names of the time overlay, from the motion."""

@@ -80,7 +80,7 @@ def render_html(html: str, png: str | Path, size: tuple[int, int] = DEFAULT_SIZE
 
 
 def snapshot(scene, png: str | Path, motion=None, t: float | None = None, size: tuple[int, int] = DEFAULT_SIZE,
-             **render_kw) -> Path:
+             com_path: bool = True, footsteps: bool = True, **render_kw) -> Path:
     """PNG of a :class:`~biped.viz.meshcat_view.RobotScene` at one instant.
 
     With a motion, the scene is framed on the whole motion and posed at time ``t`` (s; default
@@ -92,6 +92,7 @@ def snapshot(scene, png: str | Path, motion=None, t: float | None = None, size: 
         t = float(motion.t[0]) if t is None else float(t)
         scene.describe(motion)
         scene.frame(motion, aspect=size[0] / size[1])
+        scene.markers(motion, com_path, footsteps)
         scene.aim_at(motion, t)
         scene.show_instant(motion, t)
         span = next((p for p in reversed(motion.phases) if p.t0 - 1e-12 <= t <= p.t1 + 1e-12), None)

@@ -163,10 +163,13 @@ def _show(scene, args, motion, bm, t: float, live: bool) -> int:
     from biped.viz.snapshot import SnapshotError, snapshot
 
     if args.html is not None:
-        print(f"wrote {scene.write_html(args.html, motion, fps=args.fps, aspect=args.size[0] / args.size[1])}")
+        out = scene.write_html(args.html, motion, fps=args.fps, aspect=args.size[0] / args.size[1],
+                               com_path=not args.no_com, footsteps=not args.no_footsteps)
+        print(f"wrote {out}")
     if args.png is not None and args.renderer == "meshcat":
         try:
-            out = snapshot(scene, args.png, motion, t=t, size=args.size)
+            out = snapshot(scene, args.png, motion, t=t, size=args.size, com_path=not args.no_com,
+                           footsteps=not args.no_footsteps)
         except SnapshotError as exc:
             print(f"biped: error: {exc}", file=sys.stderr)
             return 2
