@@ -50,7 +50,8 @@ def write_figure(out: Path, gaits: list[str], kinds: list[str], results: dict) -
     from biped.viz.robustness_figure import robustness_figure
 
     frac, labels = figure_grid(gaits, kinds, results)
-    return robustness_figure(frac, labels, kinds, gaits, out / "largest.png", FIGURE_TITLE)
+    return robustness_figure(frac, labels, kinds, gaits, out / "largest.png", FIGURE_TITLE,
+                             key="largest walked / the bar (capped at 1)")
 
 
 def main(argv: list[str] | None = None) -> int:

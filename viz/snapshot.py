@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from html import escape as html_escape
 from pathlib import Path
 
 CHROMIUM = "/usr/bin/chromium"
@@ -79,14 +80,27 @@ def render_html(html: str, png: str | Path, size: tuple[int, int] = DEFAULT_SIZE
 
 
 def snapshot(scene, png: str | Path, motion=None, t: float | None = None, size: tuple[int, int] = DEFAULT_SIZE,
-             **render_kw) -> Path:
+             com_path: bool = True, footsteps: bool = True, **render_kw) -> Path:
     """PNG of a :class:`~biped.viz.meshcat_view.RobotScene` at one instant.
 
     With a motion, the scene is framed on the whole motion and posed at time ``t`` (s; default
     its first sample); without, the scene is rendered as it stands.
     """
     scene.clear_animation()
+    label = ""
     if motion is not None:
+        t = float(motion.t[0]) if t is None else float(t)
+        scene.describe(motion)
         scene.frame(motion, aspect=size[0] / size[1])
-        scene.show_instant(motion, float(motion.t[0]) if t is None else float(t))
-    return render_html(scene.static_html(), png, size=size, **render_kw)
+        scene.markers(motion, com_path, footsteps)
+        scene.aim_at(motion, t)
+        scene.show_instant(motion, t)
+        span = next((p for p in reversed(motion.phases) if p.t0 - 1e-12 <= t <= p.t1 + 1e-12), None)
+        phase = span.name.replace("_", " ") if span is not None else ""
+        label = (f'<div style="position:fixed;left:10px;top:8px;font:15px monospace;background:rgba(255,255,255,.85);'
+                 f'padding:3px 6px;border:1px solid #bbb;border-radius:4px">t = {t - float(motion.t[0]):.3f} s<br>'
+                 f'{html_escape(motion.mechanism.replace("_", " "))}{": " + html_escape(phase) if phase else ""}</div>')
+    page = scene.static_html()
+    if label:
+        page = page.replace("</body>", label + "</body>", 1) if "</body>" in page else page + label
+    return render_html(page, png, size=size, **render_kw)
