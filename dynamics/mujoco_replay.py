@@ -35,10 +35,10 @@ def simulate_mujoco(bm: BipedModel, q0: np.ndarray, v0: np.ndarray, torque: Torq
     P = bm.swap_permutation
     result = SimResult(bm.name, bm.joint_names, bm.motors, bm.friction)
     samples: list[tuple] = []
-    key = None
+    key: tuple[int, int] | None = None
 
     def flush() -> None:
-        if not samples:
+        if not samples or key is None:
             return
         step, k = key
         ph = bm.mechanism.phases[k]

@@ -408,7 +408,8 @@ def _track_facts(s: dict, record: Path) -> list[tuple[str, str]]:
 def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits: str | Path | None = None,
                  baseline_dir: str | Path | None = None, runs: str | Path | None = "runs",
                  bench: str | Path | bool | None = True,
-                 track_steps: int | None = None, snapshots: bool = True, params: str | Path | None = None, fps: float = 60.0,
+                 track_steps: int | None = None, snapshots: bool = True, params: str | Path | None = None,
+                 fps: float = 60.0,
                  progress: Callable[[str], None] = print) -> Report:
     """Build the report folder ``out`` (see the module docstring) and return what it holds.
 
@@ -419,7 +420,8 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
     look; a relative path is the working directory's); ``track_steps`` runs a fresh ``biped track``
     of that many steps per mechanism instead (in a child process). ``bench`` is the folder whose
     robustness grids (:data:`ROBUSTNESS_FIGURES`) make the last section (True: the repository's
-    ``bench/``, as ``baseline_dir``; None or False: no such section). ``params`` is a robot parameter file (default TARMER). Writes ``out/index.html`` last.
+    ``bench/``, as ``baseline_dir``; None or False: no such section). ``params`` is a robot parameter file
+    (default TARMER). Writes ``out/index.html`` last.
     """
     from biped.viz.report_html import render
 

@@ -48,7 +48,8 @@ def draw_robustness(ax, walked: np.ndarray, labels: Sequence[Sequence[str]], row
     colour bar's label (None: no colour bar)."""
     walked = np.asarray(walked, dtype=float)
     if walked.shape != (len(rows), len(cols)):
-        raise ValueError(f"robustness grid: walked is {walked.shape}, expected {(len(rows), len(cols))} (rows x columns)")
+        raise ValueError(f"robustness grid: walked is {walked.shape}, expected {(len(rows), len(cols))} "
+                         "(rows x columns)")
     if any(len(r) != len(cols) for r in labels) or len(labels) != len(rows):
         raise ValueError("robustness grid: labels must have one text per cell")
     shown = np.ma.masked_invalid(walked)

@@ -22,8 +22,8 @@ Figures:
   and the measured median and 99th percentile.
 
 :func:`biped.control.formats.track_record.load_track` validates a record and fails with a
-:class:`TrackRecordError` (a ``ValueError``) naming the bad field, e.g. ``run.json: ticks.tick_us: expected 1277 numbers (one
-per tick), got 1276``.
+:class:`TrackRecordError` (a ``ValueError``) naming the bad field, e.g.
+``run.json: ticks.tick_us: expected 1277 numbers (one per tick), got 1276``.
 """
 
 from __future__ import annotations

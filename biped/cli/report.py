@@ -20,7 +20,8 @@ from biped.robots.generate import MECHANISMS
 
 def register(subparsers) -> None:
     """Add ``report`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("report", help="build every figure, animation and Table 1 into one folder with index.html")
+    p = subparsers.add_parser("report",
+                              help="build every figure, animation and Table 1 into one folder with index.html")
     p.add_argument("--out", required=True, metavar="DIR", help="report folder (index.html and its files)")
     p.add_argument("--mechanisms", nargs="+", default=list(MECHANISMS), choices=MECHANISMS, metavar="M",
                    help=f"mechanisms to show (default all: {' '.join(MECHANISMS)})")
