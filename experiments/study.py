@@ -38,6 +38,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from biped.control.formats.jsonio import write_json, write_text_atomic
 from biped.robots.variants import variant
 
 DEFAULT_SPEED = 0.6  # m/s, the seed speed of a study without a seed gait
@@ -283,13 +284,6 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
 
 # ---- the result store -----------------------------------------------------------------------
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _upgrade_config(config: dict) -> dict:
     """A recorded study configuration with renamed transcription options under their new names
     (an older ``study_config.json`` records ``impulse_margin``, now ``impulse_floor``)."""
@@ -305,7 +299,7 @@ class ResultStore:
     """A study folder: one JSON record per finished point (``points/<id>.json``), the converged
     gaits (``gaits/<id>.json``), the tables ``study.csv`` / ``study.json`` and ``study_config.json``.
 
-    Every file is written atomically (a temporary file renamed over it); a point's gait is written
+    Every file is written atomically and as strict JSON (:mod:`biped.control.formats.jsonio`); a point's gait is written
     before its record, so a record always has its gait."""
 
     def __init__(self, out_dir: str | Path):
@@ -329,7 +323,7 @@ class ResultStore:
             if diff:
                 raise ValueError(f"{self.dir}: holds a study with another {', '.join(diff)}; "
                                  "use another --out folder")
-        _atomic_write(path, json.dumps(config, indent=1, sort_keys=True))
+        write_json(path, config, indent=1, sort_keys=True)
 
     def load(self) -> dict[str, dict]:
         """The finished points' records by point id."""
@@ -342,8 +336,8 @@ class ResultStore:
 
     def save(self, row: dict, gait: dict | None) -> None:
         if gait is not None:
-            _atomic_write(self.gait_path(row["point"]), json.dumps(gait))
-        _atomic_write(self.points_dir / f"{row['point']}.json", json.dumps(row, indent=1))
+            write_json(self.gait_path(row["point"]), gait)
+        write_json(self.points_dir / f"{row['point']}.json", row, indent=1)
 
     def write_tables(self, grid: Grid, rows: dict[str, dict], meta: dict) -> None:
         """``study.csv`` (one row per grid point, unfinished ones ``pending``) and ``study.json``."""
@@ -354,8 +348,8 @@ class ResultStore:
         w.writeheader()
         for r in table:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in ROW_FIELDS})
-        _atomic_write(self.dir / "study.csv", buf.getvalue())
-        _atomic_write(self.dir / "study.json", json.dumps({**meta, "points": table}, indent=1))
+        write_text_atomic(self.dir / "study.csv", buf.getvalue())
+        write_json(self.dir / "study.json", {**meta, "points": table}, indent=1)
 
 
 # ---- the driver -----------------------------------------------------------------------------

@@ -171,11 +171,12 @@ def urdf_path(mechanism: str) -> Path:
 
 def write_all(params: RobotParams, out_dir: Path) -> list[Path]:
     """Write the four URDF files into ``out_dir``; return their paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from biped.robots.atomic import write_text_atomic
+
     written = []
     for mech in MECHANISMS:
         path = out_dir / f"{mech}.urdf"
-        path.write_text(urdf_string(params, mech))
+        write_text_atomic(path, urdf_string(params, mech))  # atomic: a killed run leaves the old file whole
         written.append(path)
     return written
 

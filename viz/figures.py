@@ -80,10 +80,13 @@ def _step_mask(motion: Motion, step: int | None) -> np.ndarray:
 
 
 def _save(fig, path: str | Path) -> Path:
+    from biped.control.formats.jsonio import save_figure
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=DPI)  # atomic: rendered in memory, written to a temp file, renamed
+    finally:
+        plt.close(fig)
     return path
 
 

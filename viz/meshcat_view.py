@@ -259,8 +259,9 @@ class RobotScene:
             self.display(motion.q[0], {toe: f[0] for toe, f in motion.forces.items()})
             if len(motion) > 1:
                 self.set_animation(motion, fps)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.static_html())
+        from biped.control.formats.jsonio import write_text_atomic
+
+        write_text_atomic(path, self.static_html())
         return path
 
     # ---- live playback -------------------------------------------------------------------

@@ -65,9 +65,12 @@ def draw_progress(records: Sequence[dict], title: str = "", target_speed: float 
 
 def write_progress_png(records: Sequence[dict], path: str | Path, title: str = "",
                        target_speed: float | None = 0.6) -> Path:
+    from biped.control.formats.jsonio import save_figure
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig = draw_progress(records, title, target_speed)
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
     return path

@@ -34,7 +34,6 @@ import io
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -43,6 +42,13 @@ from typing import Callable, Sequence
 
 from biped.experiments import table1
 from biped.robots.generate import MECHANISMS
+
+def _copy(src, dst) -> Path:
+    """Copy a file atomically (:func:`biped.control.formats.jsonio.write_bytes_atomic`)."""
+    from biped.control.formats.jsonio import write_bytes_atomic
+
+    return write_bytes_atomic(dst, Path(src).read_bytes())
+
 
 GAIT_FIGURES = {  # file suffix of biped.viz.figures.write_all -> title on the page
     "stick_diagram": "Stick diagram of one step with the CoM path (paper Figs. 10, 12, 14, 16)",
@@ -237,9 +243,9 @@ class _Builder:
                 continue
             name = key.replace("/", "_")
             folder.mkdir(parents=True, exist_ok=True)
-            self.add(sec, title, Path(shutil.copyfile(png, folder / f"{name}.png")))
+            self.add(sec, title, _copy(png, folder / f"{name}.png"))
             if md.is_file():
-                self.add(sec, f"{title}: the table", Path(shutil.copyfile(md, folder / f"{name}.md")), "data")
+                self.add(sec, f"{title}: the table", _copy(md, folder / f"{name}.md"), "data")
             else:
                 self.miss(sec, f"{title}: the table", f"no {md} (write it with: {command})")
 
@@ -287,7 +293,7 @@ class _Builder:
             return
         copy = folder / f"{sec.mechanism}_track.json"
         if Path(record).resolve() != copy.resolve():
-            shutil.copyfile(record, copy)
+            _copy(record, copy)
         s = run.summary or {}
         sec.facts += _track_facts(s, record)
         for p in write_all(run, folder):
@@ -387,11 +393,14 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
     b = _Builder(out, Path(params) if params is not None else None, progress, snapshots, fps)
 
     rows = table1.table(baseline_dir, gaits)  # no run_missing: a missing baseline stays "not yet"
-    (out / "table1.md").write_text(table1.markdown(rows))
-    with open(out / "table1.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=table1.COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    from biped.control.formats.jsonio import write_text_atomic
+
+    write_text_atomic(out / "table1.md", table1.markdown(rows))
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=table1.COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    write_text_atomic(out / "table1.csv", buf.getvalue())
     progress(f"[table 1] {out / 'table1.md'}, {out / 'table1.csv'}")
 
     sections = []
@@ -423,7 +432,7 @@ def build_report(out: str | Path, mechanisms: Sequence[str] = MECHANISMS, gaits:
                                           "bench": str(bench)},
                     machine=_machine())
     index = out / "index.html"
-    index.write_text(render(report))
+    write_text_atomic(index, render(report))
     progress(f"[index] {index} ({sum(len(s.artefacts) for s in sections)} artefacts, "
              f"{len(report.missing)} not available)")
     return report

@@ -74,7 +74,9 @@ def render_html(html: str, png: str | Path, size: tuple[int, int] = DEFAULT_SIZE
         if proc.returncode != 0 or not shot.is_file() or shot.stat().st_size == 0:
             tail = proc.stderr.decode(errors="replace").strip().splitlines()[-5:]
             raise SnapshotError(f"chromium exited {proc.returncode} without a screenshot: " + " | ".join(tail))
-        shutil.move(str(shot), png)
+        from biped.control.formats.jsonio import write_bytes_atomic
+
+        write_bytes_atomic(png, shot.read_bytes())  # not a move: across file systems that is a copy
     return png
 
 

@@ -103,8 +103,12 @@ def write_study_figures(study_json: str | Path, out_dir: str | Path) -> list[Pat
         draw_curves(fig, rows, axis, title + fixed)
         path = out / f"study_{axis}_curves.png"
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from biped.control.formats.jsonio import save_figure
+
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     return [path]
 
 

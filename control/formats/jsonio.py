@@ -1,21 +1,25 @@
 """Writing files safely: one atomic writer for every file the project writes, strict JSON.
 
-:func:`write_text_atomic` writes into a temporary file in the target's own folder, flushes and
-fsyncs it, then renames it over the target (``os.replace``, atomic on POSIX): a reader, or a run
-killed mid-write, sees the old file whole or the new file whole, never a truncated one.
+:func:`write_bytes_atomic` and :func:`write_text_atomic` (implemented at the lowest layer,
+:mod:`biped.robots.atomic`, so the URDF generator uses the same code) write into a temporary file
+in the target's own folder, flush and fsync it, then rename it over the target (``os.replace``,
+atomic on POSIX): a reader, or a run killed mid-write, sees the old file whole or the new file
+whole, never a truncated one. A failure is an :class:`OutputError` naming the path.
 :func:`write_json` does the same for a JSON document, written strictly: non-finite floats (NaN,
 inf), which strict JSON parsers reject, are written as ``null`` (the field's documentation says
-what a null means).
+what a null means). :func:`save_figure` writes a matplotlib figure the same way (rendered into
+memory, then written atomically). :func:`check_writable` checks an output path before the work.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from biped.robots.atomic import OutputError, check_writable, write_bytes_atomic, write_text_atomic
 
 
 def strict(obj: Any) -> Any:
@@ -32,29 +36,25 @@ def strict(obj: Any) -> Any:
     return obj
 
 
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
+def dumps(obj: Any, **kw) -> str:
+    """``obj`` as strict JSON text (non-finite floats as null; ``json.dumps`` keywords, e.g. indent)."""
+    return json.dumps(strict(obj), allow_nan=False, **kw)
+
+
+def write_json(path: str | Path, obj: Any, **kw) -> Path:
+    """Write ``obj`` as strict JSON (one line, or ``json.dumps`` keywords such as indent) to ``path`` atomically."""
+    return write_text_atomic(path, dumps(obj, **kw))
+
+
+def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
+    """``fig.savefig`` to ``path`` atomically: rendered into memory (format from the suffix), then
+    written by :func:`write_bytes_atomic`."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    buf = io.BytesIO()
+    fmt = savefig_kw.pop("format", None) or (path.suffix[1:] or "png")
+    fig.savefig(buf, format=fmt, **savefig_kw)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
-def write_json(path: str | Path, obj: Any) -> Path:
-    """Write ``obj`` as strict JSON (one line) to ``path`` atomically."""
-    return write_text_atomic(path, json.dumps(strict(obj), allow_nan=False))
-
-
-__all__ = ["strict", "write_json", "write_text_atomic"]
+__all__ = ["OutputError", "check_writable", "dumps", "save_figure", "strict", "write_bytes_atomic", "write_json",
+           "write_text_atomic"]

@@ -101,15 +101,18 @@ class _Ipopt:
 
 def save_checkpoint(path: Path, z: np.ndarray, nlp: GaitNLP, result: "OptimizationResult | None" = None) -> None:
     """Write the iterate (atomically); with ``result``, the finished solve's status and figures too."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
+    import io
+
+    from biped.control.formats.jsonio import write_bytes_atomic
+
     extra = {}
     if result is not None:
         extra = {"status": result.status, "message": result.message, "iterations": result.iterations,
                  "wall_time": result.wall_time, "cot": result.cot}
-    np.savez(tmp, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments,
+    buf = io.BytesIO()
+    np.savez(buf, z=z, n=nlp.n, m=nlp.m, mechanism=nlp.bm.name, segments=nlp.opts.segments,
              stiffness_bounds=_bounds_record(nlp), options=_options_record(nlp), problem=problem_key(nlp), **extra)
-    tmp.replace(path)
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def _options_record(nlp: GaitNLP) -> str:
