@@ -54,7 +54,12 @@ def run(args) -> int:
     from biped.control.optimize.baseline import BaselineOptions
     from biped.experiments.baseline import baseline_experiment
 
+    from biped.cli._common import set_interrupt_note, writable
+
+    writable(args.out, "--out", folder=True)
+    writable(args.checkpoint_dir, "--checkpoint-dir", folder=True)
     bm = load_robot(args.mechanism, args.params)
+    set_interrupt_note(f"the completed runs are in {args.checkpoint_dir}: run the same command again to resume")
     opts = BaselineOptions(runs=args.runs, evals_per_run=args.evals, run_time=args.run_time, method=args.method)
     from biped.viz.progress_figure import write_progress_png
 

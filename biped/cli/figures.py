@@ -24,7 +24,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.cli.show import _motion_and_model
+
+    writable(args.out, "--out", folder=True)
     from biped.viz.figures import write_all
     from biped.viz.tracking_figures import figures_command, is_track_file
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 SUBCOMMANDS = ("info", "urdf", "simulate", "optimize", "track", "baseline", "study", "show", "figures", "report")
@@ -19,8 +20,9 @@ exit codes:
   0    ok
   1    a flagged result: a fall, a failed replay, a study point or baseline that did not converge
   2    bad input: an unknown mechanism, a malformed or missing file, inconsistent options
+  2    ... or an output that cannot be written (a folder, a file in the path, no permission, a full disk)
   3    solver failure (IPOPT did not converge; rerun the same command to resume)
-  130  interrupted (Ctrl-C)
+  130  interrupted (Ctrl-C or SIGTERM; one line says what was saved and how to resume)
 """
 
 
@@ -47,24 +49,54 @@ def _exit_code(exc: BaseException) -> tuple[int, str] | None:
         return 3, f"biped: {getattr(exc, 'what', 'optimization')} failed: {exc}"
     if isinstance(exc, (ValueError, KeyError, NotImplementedError)):  # ParamsError, GaitFileError, MissingInput, ...
         return 2, f"biped: error: {exc}"
+    if isinstance(exc, OSError) and exc.filename is not None:  # a file that cannot be read or written
+        return 2, f"biped: error: {exc.filename}: {exc.strerror or exc}"
     return None
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a command as Ctrl-C does: its cleanup runs, exit 130
+
+
+def _interrupted() -> int:
+    from biped.cli._common import interrupt_note
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the message short
+    note = interrupt_note()
+    print("biped: interrupted" + (f"; {note}" if note else ""), file=sys.stderr, flush=True)
+    return 130
+
+
 def main(argv: list[str] | None = None) -> int:
+    import threading
+
+    previous = previous_int = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+        previous_int = signal.getsignal(signal.SIGINT)
     try:
-        args = build_parser().parse_args(argv)
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("biped: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # noqa: BLE001 - mapped to an exit code, or re-raised
-        mapped = _exit_code(exc)
-        if mapped is None:
-            raise
-        print(mapped[1], file=sys.stderr)
-        for note in getattr(exc, "__notes__", ()):
-            print(f"  {note}", file=sys.stderr)
-        return mapped[0]
+        try:
+            args = build_parser().parse_args(argv)
+            return args.func(args)
+        except KeyboardInterrupt:
+            return _interrupted()
+        except Exception as exc:  # noqa: BLE001 - mapped to an exit code, or re-raised
+            mapped = _exit_code(exc)
+            if mapped is None:
+                raise
+            print(mapped[1], file=sys.stderr)
+            for note in getattr(exc, "__notes__", ()):
+                print(f"  {note}", file=sys.stderr)
+            return mapped[0]
+    except KeyboardInterrupt:  # during the error report itself
+        return _interrupted()
+    finally:
+        from biped.cli import _common
+
+        _common.set_interrupt_note(None)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":

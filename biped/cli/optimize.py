@@ -1,7 +1,8 @@
 """``biped optimize --mechanism NAME``: the staged gait NLP (IPOPT), exported as a gait file with
 its re-simulation and path checks (:func:`biped.control.optimize.pipeline.optimize_to_gait`);
 resumes from its checkpoints when run again. ``--optimize-stiffness LO:HI`` (springy mechanisms)
-co-optimizes the spring stiffness (N/m); ``--stage-substeps NAME=N,...`` and ``--accept
+co-optimizes the spring stiffness (N/m); the gait goes to ``--out`` (default
+``runs/<mechanism>_gait.json``), an existing file only with ``--force``; ``--stage-substeps NAME=N,...`` and ``--accept
 NAME=VIOL:DUAL,...`` set single stages' RK4 substeps and acceptance points (see
 :func:`biped.control.optimize.solve.select_stages`). Exit 3 when the solver fails.
 """
@@ -19,7 +20,10 @@ def register(subparsers) -> None:
     a = p.add_argument
     a("--speed", type=float, default=0.6, help="average speed, m/s (default 0.6)")
     a("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
-    a("--out", default=None, help="gait file (default gaits/<mechanism>.json, in the working directory)")
+    a("--out", default=None,
+      help="gait file (default runs/<mechanism>_gait.json, in the working directory; never the committed "
+           "gaits/<mechanism>.json unless given)")
+    a("--force", action="store_true", help="overwrite --out if it exists (default: an existing file is an error)")
     a("--checkpoint-dir", default=".checkpoints", help="where stage iterates are saved for a resume")
     a("--friction-margin", type=float, default=T.friction_margin,
       help="the NLP holds forces and impulses inside mu (1 - margin) (default %(default)s)")
@@ -146,6 +150,11 @@ def run(args) -> int:
     from biped.control.optimize.pipeline import OptimizationFailed, RefinementFailed, optimize_to_gait
     from biped.control.optimize.solve import select_stages
 
+    from biped.cli._common import set_interrupt_note, writable
+
+    out = args.out or f"runs/{args.mechanism}_gait.json"
+    writable(out, "--out", overwrite=args.force)  # before the solve: a bad or taken --out costs nothing
+    writable(args.checkpoint_dir, "--checkpoint-dir", folder=True)
     bm = load_robot(args.mechanism, args.params)
     tracking = tracking_gains(args.tracking_gain)
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
@@ -165,13 +174,18 @@ def run(args) -> int:
         from biped.control.optimize.multi_plant import parse_mass_scales
 
         scales = parse_mass_scales(args.mass_scales)
+    set_interrupt_note(f"nothing written to {out}; each stage's iterate is saved every 10 iterations in "
+                       f"{args.checkpoint_dir}: run the same command again to resume")
     try:
         gait = optimize_to_gait(bm, opts, stages, warm_start=args.warm_start, mass_scales=scales,
                                 mass_shared=args.mass_shared, hold_nominal=args.hold_nominal, tracking_gains=tracking,
-                                error_tol=args.error_tol, checkpoint_dir=args.checkpoint_dir, progress=print)
+                                error_tol=args.error_tol, checkpoint_dir=args.checkpoint_dir,
+                                progress=lambda s: print(s, flush=True))
     except OptimizationFailed as exc:
         if not isinstance(exc, RefinementFailed):
             exc.add_note(f"the last iterate is in {args.checkpoint_dir}; run the same command again to resume")
         raise
-    print(f"  wrote {write_gait(gait, args.out or f'gaits/{args.mechanism}.json')}")
+    set_interrupt_note(f"the solve is finished (its checkpoints are in {args.checkpoint_dir}): run the same "
+                       "command again to write the gait")
+    print(f"  wrote {write_gait(gait, out)}", flush=True)
     return 0

@@ -43,8 +43,11 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.robots.paths import MissingInput, gaits_dir
     from biped.viz.report import build_report
+
+    writable(args.out, "--out", folder=True)
 
     if args.runs is not None and args.track_steps is not None:
         raise ValueError("give --runs DIR or --track-steps N, not both")

@@ -79,8 +79,11 @@ def _instant(motion, t: float | None) -> float:
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.viz.meshcat_view import RobotScene
 
+    writable(args.html, "--html")
+    writable(args.png, "--png")
     motion, bm = _motion_and_model(args)
     t = _instant(motion, args.time)
     live = args.html is None and args.png is None

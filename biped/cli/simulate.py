@@ -32,13 +32,17 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from biped.api import run_simulation
+    from biped.cli._common import set_interrupt_note, writable
+
+    out = writable(args.out or f"runs/{args.mechanism}_step.json")
+    set_interrupt_note(f"nothing written to {out}")
 
     def say(s: str) -> None:
         print(s, flush=True)
 
     sim = run_simulation(args.mechanism, args.params, gait=args.gait, demo=args.demo, steps=args.steps,
                          sample_dt=args.sample_dt, progress=say)
-    out = sim.to_json(args.out or f"runs/{args.mechanism}_step.json")
+    out = sim.to_json(out)
     stride, duration = sim.distance, sim.duration
     print(f"  simulated {duration:.3f} s in {sim.wall_time:.2f} s wall; {sim.steps} step(s) completed")
     print(f"  hip advance {stride:.4f} m, mean speed {sim.speed:.3f} m/s")

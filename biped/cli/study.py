@@ -24,7 +24,9 @@ def run(args) -> int:
     from biped.cli.optimize import accept_point, per_stage_option
     from biped.experiments.study_setup import design_study
 
-    out = Path(args.out)
+    from biped.cli._common import writable
+
+    out = writable(args.out, "--out", folder=True)
     try:
         res = design_study(args.mechanism, out, params=args.params, stiffness=args.stiffness, speed=args.speed,
                            segments=args.segments, stages=args.stages.split(",") if args.stages else None,

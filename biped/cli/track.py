@@ -70,8 +70,11 @@ def run(args) -> int:
     from biped.robots.paths import committed_gait
     from biped.robots.params import load_params
 
+    from biped.cli._common import set_interrupt_note, writable
+
     params = load_params(args.params)
     gait = read_gait(args.gait or committed_gait(args.mechanism))
+    out = writable(args.out.format(mechanism=gait.mechanism))  # before the walk: a bad --out costs nothing
     if gait.mechanism != args.mechanism:
         raise ValueError(f"{args.gait}: a {gait.mechanism} gait, not {args.mechanism} (use --mechanism {gait.mechanism})")
     if args.push_time is None and args.push_impulse != 0.0:
@@ -94,10 +97,11 @@ def run(args) -> int:
     if k_file is not None and k_file != params.springy_shin.stiffness:
         print(f"  the file's springs: k = {k_file:g} N/m (the parameters' "
               f"{params.springy_shin.stiffness:g} N/m): the robot walked is the file's", flush=True)
+    set_interrupt_note(f"nothing written to {out} (a record is written at the end of a walk)")
     wall = time.perf_counter()
     rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
     wall = time.perf_counter() - wall
-    out = write_record(rec, args.out.format(mechanism=gait.mechanism))
+    out = write_record(rec, out)
     s = rec["summary"]
     print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {s['duration']:.3f} s simulated ({wall:.1f} s wall), "
           f"{s['distance']:.3f} m at {s['speed']:.3f} m/s; fell: {s['fell']}")

@@ -20,6 +20,10 @@ def run(args) -> int:
     from biped.robots.generate import write_all
     from biped.robots.params import load_params
 
-    for path in write_all(load_params(args.params), Path(args.out)):
+    from biped.cli._common import writable
+
+    params = load_params(args.params)
+    writable(args.out, "--out", folder=True)
+    for path in write_all(params, Path(args.out)):
         print(path)
     return 0

@@ -29,6 +29,7 @@ from __future__ import annotations
 import os
 import pickle
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -85,11 +86,19 @@ def _child_main() -> None:
     its messages ("ready", "done", "error") go pickled to stdout."""
     out = sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing else may write to the message pipe
+    # Ctrl-C at a terminal reaches the whole process group: the parent alone handles it (it kills
+    # this process and frees the block); SIGTERM ends this process quietly
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
+    parent = os.getppid()
     try:
         name, layout, gait, params, gains, control_dt, start_phase, t0, cpu = pickle.load(sys.stdin.buffer)
         shm = shared_memory.SharedMemory(name=name)
     except Exception as exc:
-        _send(out, "error", f"{type(exc).__name__}: {exc}")
+        try:
+            _send(out, "error", f"{type(exc).__name__}: {exc}")
+        except OSError:  # the parent is gone (interrupted while it sent the configuration)
+            pass
         return
     if cpu is not None:  # pinned, as a robot's control loop is
         os.sched_setaffinity(0, {cpu})
@@ -113,6 +122,8 @@ def _child_main() -> None:
                 if polls == _SPIN_YIELD:
                     polls = 0
                     os.sched_yield()
+                    if os.getppid() != parent:  # the parent died (killed): no orphan spinning on
+                        return
             seq = buf[L.seq_in]
             last = seq
             if seq == _STOP:
@@ -138,7 +149,10 @@ def _child_main() -> None:
                             "transitions": list(ctrl.tracker.transitions),
                             "mass_scale": ctrl.mass_scale})
     except Exception as exc:  # report it: the parent raises ControllerProcessError, never hangs
-        _send(out, "error", f"{type(exc).__name__}: {exc}")
+        try:
+            _send(out, "error", f"{type(exc).__name__}: {exc}")
+        except OSError:  # the parent is gone
+            pass
     finally:
         shm.close()
 
@@ -161,6 +175,15 @@ class ControllerProcess:
         self.layout = L = _Layout(bm.nv, len(self.toes), len(self.joints), n_forces)
         self.timeout = float(timeout)  # s without an answer before the parent gives up
         self._shm = shared_memory.SharedMemory(create=True, size=8 * L.size)
+        self._proc = None
+        self._closed = False
+        try:  # an interrupt from here on kills the child and frees the block (no orphan, no leaked segment)
+            self._start(L, gait, params, gains, control_dt, start_phase, t0, cpu)
+        except BaseException:
+            self._kill()
+            raise
+
+    def _start(self, L, gait, params, gains, control_dt, start_phase, t0, cpu) -> None:
         self._buf = np.ndarray((L.size,), dtype=np.float64, buffer=self._shm.buf)
         self._buf[:] = 0.0
         # a fresh interpreter running this module (not multiprocessing's spawn: that re-imports the
@@ -210,11 +233,22 @@ class ControllerProcess:
 
     def _kill(self) -> None:
         self._closed = True
-        if self._alive():
-            self._proc.kill()
-        self._proc.wait(5.0)
-        self._proc.stdout.close()
+        if self._proc is not None:
+            if self._alive():
+                self._proc.kill()
+            self._proc.wait(5.0)
+            for pipe in (self._proc.stdin, self._proc.stdout):
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
         self._release()
+
+    def abort(self) -> None:
+        """Kill the child and free the shared block at once (an interrupted or failed run); a
+        closed controller is left as it is."""
+        if not self._closed:
+            self._kill()
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, contacts: frozenset[str],
                 latched: frozenset[str]) -> np.ndarray:

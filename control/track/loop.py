@@ -151,9 +151,12 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
                                    schedule=schedule)
     try:
         walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0)
-    finally:
+    except BaseException:  # an interrupt or an error: the child is killed, its shared block freed
         if opts.controller_process:
-            ctrl.close()  # also fetches its failure counts and phase switches
+            ctrl.abort()
+        raise
+    if opts.controller_process:
+        ctrl.close()  # also fetches its failure counts and phase switches
     return _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, *walked)
 
 
