@@ -1,7 +1,8 @@
 """Robot parameter files: load, validate, and hold every physical constant of one robot.
 
 A parameter file is TOML (see ``robots/params/tarmer.toml``). Every field is required and
-checked on load; a missing, mistyped, non-finite or out-of-range value raises
+checked on load; a missing, mistyped, non-finite, out-of-range or unphysical value (outside
+``_RANGES``: e.g. a mass above 1e3 kg, a length above 10 m, a stiffness above 1e7 N/m) raises
 :class:`ParamsError` naming the field (``thigh.mass``), never a silent default.
 SI units throughout: kg, m, kg m^2, N/m, N s/m, N m, rad, rad/s, m/s^2.
 """
@@ -125,6 +126,25 @@ class RobotParams:
         return out
 
 
+#: the physical range of every field (least, largest, unit): a robot of a 1e10 kg thigh, a 20 m
+#: shin or a 1e9 N/m spring is a typo, refused naming the field, not a model to simulate. The
+#: ranges are wide (a hobby biped to a large humanoid's leg); the sign rules above still apply.
+_MASS, _LENGTH, _INERTIA = (1e-6, 1e3, "kg"), (1e-6, 10.0, "m"), (1e-12, 1e3, "kg m^2")
+_RANGES: dict[str, dict[str, tuple[float, float, str]]] = {
+    "environment": {"gravity": (1e-3, 100.0, "m/s^2"), "friction": (1e-3, 10.0, "")},
+    "torso": {"mass": _MASS, "inertia": _INERTIA},
+    "thigh": {"mass": _MASS, "length": _LENGTH, "com": _LENGTH, "inertia": _INERTIA, "inertia_axial": _INERTIA},
+    "shin": {"mass": _MASS, "length": _LENGTH, "com": _LENGTH, "inertia": _INERTIA, "inertia_axial": _INERTIA},
+    "springy_shin": {"upper_mass": _MASS, "upper_com": _LENGTH, "upper_inertia": _INERTIA, "lower_mass": _MASS,
+                     "lower_com": _LENGTH, "lower_inertia": _INERTIA, "inertia_axial": _INERTIA,
+                     "stiffness": (1e-3, 1e7, "N/m"), "damping": (0.0, 1e5, "N s/m"), "stroke": _LENGTH},
+    "motors": {"torque_limit": (1e-6, 1e5, "N m"), "velocity_limit": (1e-6, 1e4, "rad/s")},
+    "limits": {"hip_min": (-math.pi, math.pi, "rad"), "hip_max": (-math.pi, math.pi, "rad"),
+               "knee_min": (0.0, math.pi, "rad"), "knee_max": (0.0, math.pi, "rad")},
+    "visual": {"hip_half_width": _LENGTH, "link_radius": _LENGTH, "torso_radius": _LENGTH, "toe_radius": _LENGTH},
+}
+
+
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParamsError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
@@ -165,6 +185,10 @@ def params_from_dict(raw: Mapping[str, Any], source: str = "<dict>") -> RobotPar
                     raise ParamsError(f"{where}: must be >= 0, got {x}")
                 if key not in may_be_zero and x <= 0.0:
                     raise ParamsError(f"{where}: must be > 0, got {x}")
+            lo, hi, unit = _RANGES[section][key]
+            if not lo <= x <= hi:
+                raise ParamsError(f"{where}: {x:g}{' ' + unit if unit else ''} is outside the physical range "
+                                  f"[{lo:g}, {hi:g}]{' ' + unit if unit else ''}")
             values[key] = x
         built[section] = cls(**values)
     p = RobotParams(name=name, source=source, **built)

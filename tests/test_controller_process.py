@@ -97,8 +97,10 @@ def test_a_failure_inside_the_process_is_reported_with_its_message():
     """A gain that only the controller (in the child) rejects: the parent gets the
     child's exception text as a ControllerProcessError at start-up."""
     gait = read_gait(GAIT)
+    gains = WBCGains()
+    object.__setattr__(gains, "phase_variable", "bogus")  # past WBCGains' own check, which refuses it
     with pytest.raises(ControllerProcessError, match="phase_variable"):
-        ControllerProcess(gait, gains=WBCGains(phase_variable="bogus"))
+        ControllerProcess(gait, gains=gains)
 
 
 def test_the_process_can_be_pinned_to_a_core():

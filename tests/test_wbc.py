@@ -437,7 +437,12 @@ def test_the_qp_cone_rows_hold_exactly_the_held_cone_and_the_margin_moves_it(nam
 
 
 def test_a_margin_outside_0_1_is_named():
-    for gains, field in ((WBCGains(friction_margin=1.0), "friction_margin"),
-                         (WBCGains(impulse_friction_margin=-0.1), "impulse_friction_margin")):
+    """Refused when the gains are made (WBCGains checks every field), and by the controller too
+    (gains made around the check)."""
+    for field, value in (("friction_margin", 1.0), ("impulse_friction_margin", -0.1)):
+        with pytest.raises(ValueError, match=f"{field}: must be a fraction"):
+            WBCGains(**{field: value})
+        gains = WBCGains()
+        object.__setattr__(gains, field, value)  # past the dataclass's own check
         with pytest.raises(ValueError, match=f"{field} is a fraction of mu"):
             controller_in_phase("kneed", 0, gains)

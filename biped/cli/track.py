@@ -3,8 +3,8 @@
     biped track --mechanism kneed --steps 20 --out run.json
     biped track -m kneed --mass-scale 1.1 --push-time 0.5 --push-impulse 0.5 --ground-step-x 1.0 --ground-step-height 0.01
 
-Prints the run's summary; exit 0 when the asked steps were walked, 1 when the robot fell (the
-record is written either way), 2 on bad input. The default gait is the mechanism's committed one
+Prints the run's summary; exit 0 when the asked steps were walked, 1 when the robot fell or no QP
+solve succeeded (the record is written either way), 2 on bad input. The default gait is the mechanism's committed one
 (installed with the package); the record goes to ``--out`` (relative: the working directory's).
 """
 
@@ -64,6 +64,14 @@ def parse_gains(items: list[str], base: dict | None = None):
     return parse(items, base)
 
 
+def _fmt(x, spec: str) -> str:
+    """A summary figure formatted, or "n/a" when the run gives none (None, NaN: e.g. the QP solve
+    time of a walk in which no QP solve succeeded)."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return format(x, spec)
+
+
 def run(args) -> int:
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
@@ -103,28 +111,34 @@ def run(args) -> int:
     wall = time.perf_counter() - wall
     out = write_record(rec, out)
     s = rec["summary"]
-    print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {s['duration']:.3f} s simulated ({wall:.1f} s wall), "
-          f"{s['distance']:.3f} m at {s['speed']:.3f} m/s; fell: {s['fell']}")
+    f = _fmt
+    print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {f(s['duration'], '.3f')} s simulated ({wall:.1f} s wall), "
+          f"{f(s['distance'], '.3f')} m at {f(s['speed'], '.3f')} m/s; fell: {s['fell']}")
     if s["failure"]:
-        f = s["failure"]
-        print(f"  FAILURE {f['name']} at t = {f['t']:.4f} s in {f['phase']}: {f['message']}")
-    print(f"  tick (state in -> torque out) p50 {s['tick_us_p50']:.1f} us, p99 {s['tick_us_p99']:.1f} us; "
-          f"QP solve p50 {s['qp_solve_us_p50']:.1f} us; QP failures {s['qp_failures']}")
+        fl = s["failure"]
+        print(f"  FAILURE {fl['name']} at t = {f(fl['t'], '.4f')} s in {fl['phase']}: {fl['message']}")
+    print(f"  tick (state in -> torque out) p50 {f(s['tick_us_p50'], '.1f')} us, p99 {f(s['tick_us_p99'], '.1f')} us; "
+          f"QP solve p50 {f(s['qp_solve_us_p50'], '.1f')} us; QP failures {s['qp_failures']}")
     if s["controller"] == "process":
         print(f"  (timed in the controller's process; round trip through shared memory p50 "
-              f"{s['tick_roundtrip_us_p50']:.1f} us)")
-    cot = f"{s['cot']:.4f}" if s["cot"] is not None else "n/a"
-    print(f"  COT {cot} (gait {s['gait_cot']:.4f}); mean |power| {s['mean_abs_power']:.3f} W "
-          f"(gait {s['gait_mean_abs_power']:.3f} W); max |f_x|/f_z {s['max_friction_ratio']:.3f} (mu {s['friction']})")
+              f"{f(s.get('tick_roundtrip_us_p50'), '.1f')} us)")
+    print(f"  COT {f(s['cot'], '.4f')} (gait {f(s['gait_cot'], '.4f')}); mean |power| {f(s['mean_abs_power'], '.3f')} W "
+          f"(gait {f(s['gait_mean_abs_power'], '.3f')} W); max |f_x|/f_z {f(s['max_friction_ratio'], '.3f')} "
+          f"(mu {s['friction']})")
     if s["instant_support_transfers"]:
         print(f"  {s['instant_support_transfers']} touch-downs released the old toe at once (no double support)")
-    if s["hops"] or s["max_held_pull"] > 0:
+    if s["hops"] or (s["max_held_pull"] or 0) > 0:
         print(f"  {s['hops']} hops (held toes let go: by an impact or a zero ground force); held toes pulled up to "
-              f"{s['max_held_pull']:.2g} N s at impacts")
+              f"{f(s['max_held_pull'], '.2g')} N s at impacts")
     if s["mass_scale_estimate"] is not None:
-        print(f"  the controller's mass-scale estimate at the end {s['mass_scale_estimate']:.4f} "
+        print(f"  the controller's mass-scale estimate at the end {f(s['mass_scale_estimate'], '.4f')} "
               f"(the plant's masses x{args.mass_scale:g})")
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
+    no_qp = bool(s["ticks"]) and s["qp_failures"] >= s["ticks"]
+    if no_qp:
+        reasons = ", ".join(f"{k} {v}" for k, v in (s.get("qp_failure_reasons") or {}).items())
+        print(f"  FLAG no QP solve succeeded: every one of the {s['ticks']} ticks fell back to the PD torque"
+              + (f" ({reasons})" if reasons else ""))
     print(f"  wrote {out}")
-    return 1 if s["fell"] or s["steps_completed"] < s["steps_asked"] else 0
+    return 1 if s["fell"] or s["steps_completed"] < s["steps_asked"] or no_qp else 0

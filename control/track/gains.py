@@ -69,6 +69,43 @@ class WBCGains:
     mass_rate: float = 0.0
     mass_sample_every: int = 2  # the estimate samples one tick in this many (README: 10 walked fewer)
 
+    def __post_init__(self) -> None:
+        """Every number finite and in its range (:data:`RANGES`), the phase variable one of its
+        names: a bad gain fails when the gains are made, before any work, naming the field."""
+        from biped.robots import validate
+
+        for name, (lo, hi, unit) in RANGES.items():
+            x = getattr(self, name)
+            if name in _COUNTS:
+                validate.count(name, x, int(lo))
+                if x > hi:
+                    raise validate.SettingError(f"{name}: must be an integer in [{lo:g}, {hi:g}], got {x!r}")
+            elif name in _FRACTIONS:
+                validate.fraction(name, x)
+            elif name == "phase_lag_max" and x == float("inf"):  # unbounded: the phase time may lag freely
+                continue
+            else:
+                validate.in_range(name, x, lo, hi, unit)
+        if self.phase_variable not in ("hip", "time"):
+            raise validate.SettingError(f"phase_variable: must be 'hip' or 'time', got {self.phase_variable!r}")
+
+
+#: (least, largest, unit) of every numeric gain: wide physical ranges (a gain beyond them is a
+#: typo, not a tuning), checked by ``WBCGains.__post_init__``
+RANGES: dict[str, tuple[float, float, str]] = {
+    "kp": (0.0, 1e6, "1/s^2"), "kd": (0.0, 1e4, "1/s"), "kp_base": (0.0, 1e6, "1/s^2"), "kd_base": (0.0, 1e4, "1/s"),
+    "w_joint": (0.0, 1e6, "(rad/s^2)^-2"), "w_base": (0.0, 1e6, "(m/s^2)^-2"), "w_spring": (0.0, 1e6, ""),
+    "w_tau": (0.0, 1e6, "(N m)^-2"), "w_force": (0.0, 1e6, "N^-2"), "f_min": (0.0, 1e6, "N"),
+    "friction_margin": (0.0, 1.0, ""), "limit_rate": (0.0, 1e6, "1/s"), "eps_abs": (1e-15, 1.0, ""),
+    "max_iter": (1, 100_000, ""), "impulse_friction_margin": (0.0, 1.0, ""), "impulse_horizon": (0.0, 10.0, "s"),
+    "event_horizon": (0.0, 10.0, "s"), "cone_lookahead": (0.0, 1000.0, "ticks"), "lift_force": (0.0, 1e6, "N"),
+    "lift_below": (0.0, 1e6, "N"), "lift_acceleration": (0.0, 1e4, "m/s^2"), "fallback_kp": (0.0, 1e6, "N m/rad"),
+    "fallback_kd": (0.0, 1e4, "N m s/rad"), "phase_lag_max": (0.0, 1e3, "s"), "landing_rate": (0.0, 1e6, "1/s"),
+    "mass_rate": (0.0, 1e6, "1/s"), "mass_sample_every": (1, 1_000_000, ""),
+}
+_COUNTS = frozenset({"max_iter", "mass_sample_every"})
+_FRACTIONS = frozenset({"friction_margin", "impulse_friction_margin"})
+
 
 #: former gain names, and what they are now
 _RENAMED = {"impulse_margin": "impulse_friction_margin, a fraction of mu (the cone held is mu (1 - margin))"}
@@ -112,4 +149,4 @@ def parse_gains(items: list[str], base: dict | None = None, base_name: str = "tr
     return WBCGains(**values)
 
 
-__all__ = ["WBCGains", "parse_gains"]
+__all__ = ["RANGES", "WBCGains", "parse_gains"]

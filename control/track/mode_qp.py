@@ -243,6 +243,7 @@ class ModeQP:
         s.eps_abs = gains.eps_abs
         s.eps_rel = 0.0
         s.max_iter = gains.max_iter
+        s.max_iter_in = 1500  # ProxQP's default, set explicitly: every solve's iterations are bounded
         s.verbose = False
         s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self.warm = True  # the settings ask for a warm start (setting it costs ~3 us: only on a change)

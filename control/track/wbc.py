@@ -57,8 +57,14 @@ _INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 NON_FINITE_MEASUREMENT = "non-finite measurement"
 BAD_SOLUTION = "non-finite or over-limit solution"
+#: a solve that took longer than SOLVE_TIME_CAP (s, wall) is a failure of its tick (the fallback
+#: torque), whatever it returned: a 1 kHz controller's answer that late is no answer. ProxQP's
+#: iterations are capped too (``WBCGains.max_iter``, ``max_iter_in``). A nominal solve takes
+#: 20-100 us: the cap never touches a walk that works
+SOLVE_TIME_CAP = 0.5
+SLOW_SOLVE = "solve over the time cap"
 #: every status a tick can report: ProxQP's outputs, then the controller's own fallback reasons
-STATUSES = tuple(proxsuite.proxqp.QPSolverOutput.__members__) + (NON_FINITE_MEASUREMENT, BAD_SOLUTION)
+STATUSES = tuple(proxsuite.proxqp.QPSolverOutput.__members__) + (NON_FINITE_MEASUREMENT, BAD_SOLUTION, SLOW_SOLVE)
 
 
 @dataclass
@@ -371,8 +377,9 @@ class WholeBodyController:
         tl = tau_m.tolist()  # the limit check on Python floats: tau_m.max() and .min() cost ~2.5 us more
         peak = max(max(tl), -min(tl)) if tl else 0.0  # N m, largest |tau_m|
         # x.dot(x) is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
-        if status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol:
-            reason = status.name if status != _SOLVED else BAD_SOLUTION
+        if status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol or t_done - t_solve > SOLVE_TIME_CAP:
+            reason = (status.name if status != _SOLVED else SLOW_SOLVE if t_done - t_solve > SOLVE_TIME_CAP
+                      else BAD_SOLUTION)
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
         self._prev = (mode, step, tau_m.copy(), x[f0:].copy())
