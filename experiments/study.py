@@ -27,6 +27,7 @@ import csv
 import dataclasses
 import io
 import json
+import logging
 import math
 import os
 import socket
@@ -484,11 +485,17 @@ def run_on_dask(spec: StudySpec, out_dir: str | Path, scheduler: str | None = No
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise ValueError(f"--workers: must be at least 1, got {n}")
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
-            Client(cluster) as client:
+    # the workers log errors only: an interrupted study cancels its running tasks and stops its
+    # workers (busy in IPOPT, the nanny kills them), which Dask reports as warnings, not news
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         if progress:
             progress(f"dask local cluster: {n} worker process(es), 1 thread each; dashboard {cluster.dashboard_link}")
-        return run_study(spec, out_dir, client.get_executor(pure=False), task, progress, retry_failed)
+        try:
+            return run_study(spec, out_dir, client.get_executor(pure=False), task, progress, retry_failed)
+        except BaseException:  # Ctrl-C, SIGTERM: a quiet shutdown (the finished points are saved)
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            raise
 
 
 __all__ = ["Grid", "Point", "ResultStore", "StudySpec", "choose_start", "make_grid", "ordered", "parent",

@@ -124,4 +124,4 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
         options["accept"] = {k: list(v) for k, v in accept.items()}
     spec = StudySpec(mechanism, params, grid, seed_gait=seed, seed_source=source, options=options)
     rows = run_on_dask(spec, out, scheduler=scheduler, workers=workers, retry_failed=retry_failed)
-    return StudyOutcome(rows, [])
+    return StudyOutcome(rows)
