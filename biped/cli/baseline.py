@@ -21,8 +21,8 @@ def _positive(kind):
             val = kind(text)
         except ValueError:
             raise __import__("argparse").ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not val > 0:
-            raise __import__("argparse").ArgumentTypeError(f"must be positive, got {text}")
+        if not (val > 0 and val < float("inf")):  # NaN and inf too: a run of unbounded time never ends
+            raise __import__("argparse").ArgumentTypeError(f"must be a finite number > 0, got {text}")
         return val
     return parse
 

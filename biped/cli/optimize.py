@@ -155,6 +155,9 @@ def run(args) -> int:
     out = args.out or f"runs/{args.mechanism}_gait.json"
     writable(out, "--out", overwrite=args.force)  # before the solve: a bad or taken --out costs nothing
     writable(args.checkpoint_dir, "--checkpoint-dir", folder=True)
+    from biped.robots import validate
+
+    validate.positive("--error-tol", args.error_tol)
     bm = load_robot(args.mechanism, args.params)
     tracking = tracking_gains(args.tracking_gain)
     opts = TranscriptionOptions(speed=args.speed, segments=args.segments, friction_margin=args.friction_margin,
