@@ -31,6 +31,7 @@ import numpy as np
 from robustness import GAITS, ROOT, run_walk, walked
 
 from biped.viz.robustness_figure import robustness_figure
+from biped.control.formats.jsonio import atomic_text, write_text_atomic  # noqa: E402
 
 # kind -> (unit, bar value, cap, magnitude -> Disturbances fields, start phase of a take-off schedule)
 KINDS: dict[str, tuple[str, float, float, Callable[[float], dict], str | None]] = {
@@ -133,7 +134,7 @@ def render(csv_path: Path, steps: int, bisections: int) -> str:
     kinds = [k for k in KINDS if any(kk == k for _, kk in groups)]
     results = {(p, k): result_from_rows(p, k, rs, steps, bisections) for (p, k), rs in groups.items()}
     text = table(gaits, kinds, results)
-    Path(csv_path).with_name("largest.md").write_text(text + "\n")
+    write_text_atomic(Path(csv_path).with_name("largest.md"), text + "\n")
     figure(gaits, kinds, results, Path(csv_path).with_name("largest.png"))
     return text
 
@@ -207,7 +208,7 @@ def main() -> None:
                   f"({len(r['walks'])} walks, {r['wall_s']:.0f} s)", flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "largest.csv", "w", newline="") as f:
+    with atomic_text(out / "largest.csv") as f:
         fields = ["gait", "kind", "magnitude", "steps", "fell", "failure", "cot", "power_ratio", "max_friction_ratio",
                   "hops", "wall_s"]
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
@@ -216,7 +217,7 @@ def main() -> None:
             for row in results[job]["walks"]:
                 w.writerow({**row, "kind": job[1]})
     text = table(gaits, kinds, results)
-    (out / "largest.md").write_text(text + "\n")
+    write_text_atomic(out / "largest.md", text + "\n")
     figure(gaits, kinds, results, out / "largest.png")
     print(text)
     walks = sum(len(r["walks"]) for r in results.values())

@@ -47,6 +47,7 @@ from biped.cli.track import parse_gains
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 from biped.dynamics.model import load_model
 from biped.viz.robustness_figure import robustness_figure
+from biped.control.formats.jsonio import atomic_text, write_text_atomic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -235,7 +236,7 @@ def write_outputs(out: Path, results: dict, gaits: list[tuple[str, str]], cells:
                   steps: int) -> str:
     """robustness.md (:func:`render`) and robustness.png (the grid as a picture) in ``out``; returns the md."""
     text = render(results, gaits, cells, repeats, steps)
-    (out / "robustness.md").write_text(text + "\n")
+    write_text_atomic(out / "robustness.md", text + "\n")
     frac, labels = figure_grid(results, gaits, cells, repeats, steps)
     walks = f"{repeats} walks" if repeats > 1 else "one walk"
     robustness_figure(frac, labels, cells, [name for name, _ in gaits], out / "robustness.png",
@@ -313,7 +314,7 @@ def main() -> None:
                   f"  ({r['wall_s']:.0f} s)", flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "robustness.csv", "w", newline="") as f:
+    with atomic_text(out / "robustness.csv") as f:
         w = csv.DictWriter(f, fieldnames=list(next(iter(results.values()))))
         w.writeheader()
         for job in jobs:

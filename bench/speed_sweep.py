@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from biped.robots.paths import committed_gait
+from biped.control.formats.jsonio import atomic_text, save_figure  # noqa: E402
 
 
 def speeds_from(spec: str) -> list[float]:
@@ -88,7 +89,7 @@ def main() -> int:
         print(f"  {rows[c]}", flush=True)
     table = [rows[c] for c in sorted(rows)]
     csv_path = out / f"{args.mechanism}_speed_sweep.csv"
-    with csv_path.open("w", newline="") as fh:
+    with atomic_text(csv_path) as fh:
         w = csv.DictWriter(fh, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
@@ -109,7 +110,7 @@ def main() -> int:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / f"{args.mechanism}_speed_sweep.png", dpi=120)
+    save_figure(fig, out / f"{args.mechanism}_speed_sweep.png", dpi=120)
     print(f"wrote {csv_path} and {out / f'{args.mechanism}_speed_sweep.png'}")
     return 0 if not bad else 1
 

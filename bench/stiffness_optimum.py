@@ -46,6 +46,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from biped.control.formats.jsonio import atomic_text, dumps, write_text_atomic  # noqa: E402
 
 SPRINGY = ("springy_shin", "semi_telescopic")
 FIELDS = ("mechanism", "run", "status", "stiffness", "cot", "error", "resim_position", "resim_velocity",
@@ -133,12 +134,12 @@ def run(mechanism: str, out: Path, bounds: str, start_dir: Path) -> list[dict]:
 
 
 def write_tables(rows: list[dict], out: Path) -> None:
-    with open(out / "stiffness_optimum.csv", "w", newline="") as fh:
+    with atomic_text(out / "stiffness_optimum.csv") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS)
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k) for k in FIELDS})
-    (out / "stiffness_optimum.json").write_text(json.dumps(rows, indent=1))
+    write_text_atomic(out / "stiffness_optimum.json", dumps(rows, indent=1))
 
     def num(x, fmt):
         return "-" if x is None else format(x, fmt)
@@ -154,7 +155,7 @@ def write_tables(rows: list[dict], out: Path) -> None:
                      f"{num(r.get('iterations'), 'd')} |")
         if r.get("note"):
             notes.append(f"- {r['mechanism']} {r['run']}: {r['note']}")
-    (out / "stiffness_optimum.md").write_text("\n".join(lines + [""] + notes) + "\n")
+    write_text_atomic(out / "stiffness_optimum.md", "\n".join(lines + [""] + notes) + "\n")
 
 
 def main() -> int:

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from biped.experiments.table1 import COLUMNS, markdown, table
+from biped.control.formats.jsonio import atomic_text, write_text_atomic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,10 +40,10 @@ def main(argv=None) -> int:
     text = markdown(rows)
     print(text)
     out = Path(args.out)
-    (out / "table1.md").write_text(
+    write_text_atomic(out / "table1.md",
         "Table 1 (paper) beside the paper's method on our models (baseline) and our method; "
         "written by `python bench/table1.py`.\n\n" + text)
-    with open(out / "table1.csv", "w", newline="") as f:
+    with atomic_text(out / "table1.csv") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)

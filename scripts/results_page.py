@@ -26,6 +26,7 @@ import csv
 import json
 import sys
 from pathlib import Path
+from biped.control.formats.jsonio import write_text_atomic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
@@ -377,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{OUT.relative_to(ROOT)} is up to date")
         return 0
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(text)
+    write_text_atomic(OUT, text)
     print(f"wrote {OUT.relative_to(ROOT)}")
     return 0
 

@@ -13,6 +13,7 @@ memory, then written atomically). :func:`check_writable` checks an output path b
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
@@ -46,6 +47,15 @@ def write_json(path: str | Path, obj: Any, **kw) -> Path:
     return write_text_atomic(path, dumps(obj, **kw))
 
 
+@contextlib.contextmanager
+def atomic_text(path: str | Path):
+    """``with atomic_text(path) as f:`` a text buffer (``newline=""``, for ``csv``) written to
+    ``path`` atomically when the block ends without an error (nothing written otherwise)."""
+    buf = io.StringIO(newline="")
+    yield buf
+    write_text_atomic(path, buf.getvalue())
+
+
 def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
     """``fig.savefig`` to ``path`` atomically: rendered into memory (format from the suffix), then
     written by :func:`write_bytes_atomic`."""
@@ -56,5 +66,5 @@ def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
     return write_bytes_atomic(path, buf.getvalue())
 
 
-__all__ = ["OutputError", "check_writable", "dumps", "save_figure", "strict", "write_bytes_atomic", "write_json",
+__all__ = ["OutputError", "atomic_text", "check_writable", "dumps", "save_figure", "strict", "write_bytes_atomic", "write_json",
            "write_text_atomic"]
