@@ -451,3 +451,40 @@ def test_a_study_interrupt_shuts_dask_down_quietly(tmp_path):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "interrupted" in lines[0] and "resume" in lines[0], err
     assert not left
+
+
+# ---- bounded work ----------------------------------------------------------------------------------
+
+def test_a_qp_over_its_time_cap_fails_the_tick_and_three_end_the_walk(tmp_path, capsys, monkeypatch):
+    """Every solve 'too slow' (a cap of 0 s): the tick falls back, is not retried, and three in a
+    row end the walk, flagged; the summary prints n/a for the QP time, exit 1."""
+    import biped.control.track.wbc as wbc
+
+    monkeypatch.setattr(wbc, "SOLVE_TIME_CAP", 0.0)
+    out = tmp_path / "t.json"
+    assert main(["track", "--steps", "1", "--out", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert "controller:too_slow" in text and "QP solve p50 n/a" in text and "FLAG no QP solve succeeded" in text
+    rec = _strict(out.read_text())
+    assert rec["summary"]["ticks"] == 3
+
+
+_HEAVY = r"""
+import sys
+import biped.robots.params as P
+P._RANGES["thigh"]["mass"] = (1e-6, 1e300, "kg")  # past the parameter check: the controller's own bound
+from biped.cli.main import main
+sys.exit(main(["track", "--steps", "1", "--params", sys.argv[1], "--out", sys.argv[2]]))
+"""
+
+
+def test_a_robot_that_stalls_the_qp_ends_flagged_not_hanging(tmp_path):
+    """A 1e10 kg thigh (refused by the parameter check, let through here) made each ProxQP solve
+    take seconds and the walk minutes per tick: now three solves over the cap end it."""
+    p = _params(tmp_path, "mass = 0.55 ", "mass = 1e10 ")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", _HEAVY, str(p), str(tmp_path / "t.json")], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert "controller:too_slow" in r.stdout and "Traceback" not in r.stderr
+    assert time.monotonic() - t0 < 300

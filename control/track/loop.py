@@ -31,7 +31,7 @@ from biped.control.track.controller_process import ControllerProcess
 from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
 from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
 from biped.control.track.mass_schedule import tracking_references
-from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
+from biped.control.track.wbc import SLOW_SOLVE, SOLVE_TIME_CAP, WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
 from biped.dynamics.hybrid import Tolerances
@@ -39,6 +39,8 @@ from biped.dynamics.plant import Ground, Plant, PlantOptions, plant_model
 from biped.robots import validate
 from biped.robots.params import RobotParams, load_params
 
+#: a walk ends (flagged "controller:too_slow") after this many QP solves in a row over SOLVE_TIME_CAP
+SLOW_TICKS_MAX = 3
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
                                               "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
+    slow = 0  # consecutive ticks whose QP solve took longer than SOLVE_TIME_CAP
     wall0 = time.perf_counter()
     for i in range(n_ticks):
         if plant.failed is not None or plant.step >= opts.steps + partial:
@@ -235,6 +238,11 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         ticks["forces"].append([[float(x) for x in forces.get(t, (0.0, 0.0))] for t in toes])
         ticks["q"].append([float(x) for x in q_true])  # m, rad, physical names
         ticks["q_ref"].append([float(x) for x in q_ref])
+        slow = slow + 1 if info.status == SLOW_SOLVE else 0
+        if slow >= SLOW_TICKS_MAX:  # bounded work: a controller this slow ends the walk, flagged
+            plant.core.fail(plant.t, "controller:too_slow",
+                            f"{slow} QP solves in a row took longer than {SOLVE_TIME_CAP} s", canonical=False)
+            break
         steps_before = plant.step
         plant.advance(tau, dt)
         if progress and plant.step > steps_before:

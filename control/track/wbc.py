@@ -196,8 +196,8 @@ class WholeBodyController:
         for level in (2, 1, 0):
             # the margins cannot all be kept: solve again without the touch-down impulse's cone, then
             # also without the next mode's cone, then also without the look-ahead and the knee barrier
-            if self.info.ok or self.info.status == NON_FINITE_MEASUREMENT:
-                break
+            if self.info.ok or self.info.status in (NON_FINITE_MEASUREMENT, SLOW_SOLVE):
+                break  # a solve over the time cap is not retried: the tick's time is gone
             self._uncount(self.info.status)
             out = self._tick(t_in, t, q, v, contacts, latched, margins=level)
         if est is not None:
@@ -378,7 +378,7 @@ class WholeBodyController:
         peak = max(max(tl), -min(tl)) if tl else 0.0  # N m, largest |tau_m|
         # x.dot(x) is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
         if status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol or t_done - t_solve > SOLVE_TIME_CAP:
-            reason = (status.name if status != _SOLVED else SLOW_SOLVE if t_done - t_solve > SOLVE_TIME_CAP
+            reason = (SLOW_SOLVE if t_done - t_solve > SOLVE_TIME_CAP else status.name if status != _SOLVED
                       else BAD_SOLUTION)
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
