@@ -488,3 +488,26 @@ def test_a_robot_that_stalls_the_qp_ends_flagged_not_hanging(tmp_path):
     assert r.returncode == 1, r.stderr
     assert "controller:too_slow" in r.stdout and "Traceback" not in r.stderr
     assert time.monotonic() - t0 < 300
+
+
+def test_optimize_keeps_its_solve_when_the_gait_cannot_be_written(tmp_path, capsys, monkeypatch):
+    """The disk fills during the solve: exit 2, the gait not written, the finished solve in the
+    checkpoints, and the same command again writes it without solving."""
+    import biped.control.formats.gait as gait_format
+    from biped.control.formats.jsonio import OutputError
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["optimize", "-m", "semi_compass", *TINY, "--checkpoint-dir", "ck", "--out", "g.json"]
+    real = gait_format.write_gait
+
+    def full(*a, **k):
+        raise OutputError("cannot write g.json: no space left on the device")
+
+    monkeypatch.setattr(gait_format, "write_gait", full)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "no space left" in err and "run the same command again" in err and "Traceback" not in err
+    monkeypatch.setattr(gait_format, "write_gait", real)
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "finished before" in out and "wrote g.json" in out

@@ -190,5 +190,13 @@ def run(args) -> int:
         raise
     set_interrupt_note(f"the solve is finished (its checkpoints are in {args.checkpoint_dir}): run the same "
                        "command again to write the gait")
-    print(f"  wrote {write_gait(gait, out)}", flush=True)
+    from biped.control.formats.jsonio import OutputError
+
+    try:
+        written = write_gait(gait, out)
+    except OutputError as exc:  # e.g. the disk filled during the solve: the solve itself is kept
+        exc.add_note(f"the solve is finished and kept in {args.checkpoint_dir}: run the same command again "
+                     "(or with another --out) to write the gait without solving again")
+        raise
+    print(f"  wrote {written}", flush=True)
     return 0
