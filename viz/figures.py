@@ -102,10 +102,13 @@ def output_path(path: str | Path) -> Path:
 
 def _save(fig, path: str | Path) -> Path:
     """Write the figure in the current output format (see :func:`set_output`); returns the path written."""
+    from biped.control.formats.jsonio import save_figure
+
     path = output_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=OUTPUT["dpi"], metadata={"Date": None} if path.suffix == ".svg" else None)
-    plt.close(fig)
+    try:  # atomic: rendered in memory, written to a temp file, renamed
+        save_figure(fig, path, dpi=OUTPUT["dpi"], metadata={"Date": None} if path.suffix == ".svg" else None)
+    finally:
+        plt.close(fig)
     return path
 
 

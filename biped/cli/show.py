@@ -127,8 +127,11 @@ def _side(args, motion, bm, t: float) -> None:
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.viz.meshcat_view import RobotScene
 
+    writable(args.html, "--html")
+    writable(args.png, "--png")
     motion, bm = _motion_and_model(args)
     t = _instant(motion, args.time)
     for option in ("video", "filmstrip"):
