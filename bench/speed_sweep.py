@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from biped.robots.paths import committed_gait
 from biped.control.formats.jsonio import atomic_text, save_figure  # noqa: E402
+from biped.robots.paths import committed_gait
 
 
 def speeds_from(spec: str) -> list[float]:

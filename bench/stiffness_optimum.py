@@ -41,11 +41,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import subprocess
 import sys
 import time
 from pathlib import Path
+
 from biped.control.formats.jsonio import atomic_text, dumps, write_text_atomic  # noqa: E402
 
 SPRINGY = ("springy_shin", "semi_telescopic")

@@ -17,8 +17,8 @@ import csv
 import sys
 from pathlib import Path
 
-from biped.experiments.table1 import COLUMNS, markdown, table
 from biped.control.formats.jsonio import atomic_text, write_text_atomic  # noqa: E402
+from biped.experiments.table1 import COLUMNS, markdown, table
 
 ROOT = Path(__file__).resolve().parents[1]
 

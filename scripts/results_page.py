@@ -26,6 +26,7 @@ import csv
 import json
 import sys
 from pathlib import Path
+
 from biped.control.formats.jsonio import write_text_atomic  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

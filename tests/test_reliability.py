@@ -328,9 +328,9 @@ def _strict(text: str):
 
 
 def test_strict_json_writer():
-    from biped.control.formats.jsonio import write_json
-
     import tempfile
+
+    from biped.control.formats.jsonio import write_json
     with tempfile.TemporaryDirectory() as d:
         p = write_json(Path(d) / "x.json", {"a": float("nan"), "b": [float("inf"), 1.0]})
         assert _strict(p.read_text()) == {"a": None, "b": [None, 1.0]}

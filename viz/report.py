@@ -43,6 +43,7 @@ from typing import Callable, Sequence
 from biped.experiments import table1
 from biped.robots.generate import MECHANISMS
 
+
 def _copy(src, dst) -> Path:
     """Copy a file atomically (:func:`biped.control.formats.jsonio.write_bytes_atomic`)."""
     from biped.control.formats.jsonio import write_bytes_atomic

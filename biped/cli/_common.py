@@ -26,7 +26,8 @@ def add_common(p, mechanism: bool = True) -> None:
         add_mechanism(p)
 
 
-def writable(path: str | Path | None, option: str = "--out", folder: bool = False, overwrite: bool = True) -> Path | None:
+def writable(path: str | Path | None, option: str = "--out", folder: bool = False,
+             overwrite: bool = True) -> Path | None:
     """``path`` (None passes) if a file (``folder``: a folder) can be written there, else an
     OutputError (exit 2) naming ``option``, the path and the reason: a folder where a file is
     expected, a file in its parent path, a device, a folder without write permission, a full

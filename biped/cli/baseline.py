@@ -51,10 +51,9 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from biped.api import load_robot
+    from biped.cli._common import set_interrupt_note, writable
     from biped.control.optimize.baseline import BaselineOptions
     from biped.experiments.baseline import baseline_experiment
-
-    from biped.cli._common import set_interrupt_note, writable
 
     writable(args.out, "--out", folder=True)
     writable(args.checkpoint_dir, "--checkpoint-dir", folder=True)

@@ -145,12 +145,11 @@ def tracking_gains(items: list[str]) -> dict:
 
 def run(args) -> int:
     from biped.api import load_robot
+    from biped.cli._common import set_interrupt_note, writable
     from biped.control.formats.gait import write_gait
     from biped.control.optimize.nlp import TranscriptionOptions
     from biped.control.optimize.pipeline import OptimizationFailed, RefinementFailed, optimize_to_gait
     from biped.control.optimize.solve import select_stages
-
-    from biped.cli._common import set_interrupt_note, writable
 
     out = args.out or f"runs/{args.mechanism}_gait.json"
     writable(out, "--out", overwrite=args.force)  # before the solve: a bad or taken --out costs nothing

@@ -15,16 +15,14 @@ converged, 1 when some failed (they are in the table), 2 on bad input.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from biped.cli._common import add_mechanism, add_params
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.cli.optimize import accept_point, per_stage_option
     from biped.experiments.study_setup import design_study
-
-    from biped.cli._common import writable
 
     out = writable(args.out, "--out", folder=True)
     try:

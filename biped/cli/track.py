@@ -1,7 +1,8 @@
 """``biped track``: walk a gait file in closed loop with the ProxQP whole-body controller.
 
     biped track --mechanism kneed --steps 20 --out run.json
-    biped track -m kneed --mass-scale 1.1 --push-time 0.5 --push-impulse 0.5 --ground-step-x 1.0 --ground-step-height 0.01
+    biped track -m kneed --mass-scale 1.1 --push-time 0.5 --push-impulse 0.5 \
+        --ground-step-x 1.0 --ground-step-height 0.01
 
 Prints the run's summary; exit 0 when the asked steps were walked, 1 when the robot fell or no QP
 solve succeeded (the record is written either way), 2 on bad input. The default gait is the mechanism's committed one
@@ -24,19 +25,24 @@ def register(subparsers) -> None:
     p.add_argument("--gait", default=None, metavar="FILE",
                    help="gait file (default the mechanism's committed gait, gaits/<mechanism>.json)")
     p.add_argument("--steps", type=int, default=20, help="steps to walk (default 20)")
-    p.add_argument("--out", default="runs/{mechanism}_track.json", help="run record (default runs/<mechanism>_track.json)")
-    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="plant link masses x S (controller unaware)")
+    p.add_argument("--out", default="runs/{mechanism}_track.json",
+                   help="run record (default runs/<mechanism>_track.json)")
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S",
+                   help="plant link masses x S (controller unaware)")
     p.add_argument("--push-time", type=float, default=None, metavar="T", help="time of a hip push, s")
-    p.add_argument("--push-impulse", type=float, default=0.0, metavar="P", help="horizontal hip impulse, N s (+ forward)")
+    p.add_argument("--push-impulse", type=float, default=0.0, metavar="P",
+                   help="horizontal hip impulse, N s (+ forward)")
     p.add_argument("--push-duration", type=float, default=0.0, metavar="D",
                    help="s: 0 = an impulse (velocity jump, default); else the force P / D held on the hip for D")
-    p.add_argument("--ground-step-x", type=float, default=math.inf, metavar="X", help="the ground changes height beyond x = X, m")
+    p.add_argument("--ground-step-x", type=float, default=math.inf, metavar="X",
+                   help="the ground changes height beyond x = X, m")
     p.add_argument("--ground-step-height", type=float, default=0.0, metavar="H", help="... by H, m (+ up)")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="std of q measurement noise, m and rad")
     p.add_argument("--noise-rate", type=float, default=None, metavar="SIGMA_V",
                    help="std of v measurement noise, m/s and rad/s (default 10 x SIGMA per s)")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
-    p.add_argument("--realtime", action="store_true", help="pace the loop at 1 kHz on the wall clock, count deadline misses")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the loop at 1 kHz on the wall clock, count deadline misses")
     p.add_argument("--start-phase", default=None, metavar="PHASE",
                    help="start at the first sample of this phase of the gait file (default: its first phase); "
                         "a phase that begins at a touch-down holds every toe, a state consistent for any --mass-scale")
@@ -49,7 +55,8 @@ def register(subparsers) -> None:
     p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                    help="a controller gain or weight (any WBCGains field, e.g. impulse_horizon=0.02); repeatable")
     p.add_argument("--strict-impacts", action="store_true",
-                   help="an impact that would pull a held toe, or a held toe's force reaching zero inside a phase, is a "
+                   help="an impact that would pull a held toe, or a held toe's force reaching zero inside a phase, "
+                        "is a "
                         "failure (the simulator's rule) instead of releasing it (a hop)")
     p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
                    help="m: a toe an impact releases that would rise and slide less than this before landing "
@@ -76,18 +83,18 @@ def _fmt(x, spec: str) -> str:
 
 
 def run(args) -> int:
+    from biped.cli._common import set_interrupt_note, writable
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
     from biped.robots.params import load_params
     from biped.robots.paths import committed_gait
 
-    from biped.cli._common import set_interrupt_note, writable
-
     params = load_params(args.params)
     gait = read_gait(args.gait or committed_gait(args.mechanism))
     out = writable(args.out.format(mechanism=gait.mechanism))  # before the walk: a bad --out costs nothing
     if gait.mechanism != args.mechanism:
-        raise ValueError(f"{args.gait}: a {gait.mechanism} gait, not {args.mechanism} (use --mechanism {gait.mechanism})")
+        raise ValueError(f"{args.gait}: a {gait.mechanism} gait, not {args.mechanism} "
+                         f"(use --mechanism {gait.mechanism})")
     if args.push_time is None and args.push_impulse != 0.0:
         raise ValueError("--push-impulse needs --push-time")
     dist = Disturbances(mass_scale=args.mass_scale, push_time=args.push_time, push_impulse=args.push_impulse,
@@ -115,7 +122,8 @@ def run(args) -> int:
     out = write_record(rec, out)
     s = rec["summary"]
     f = _fmt
-    print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {f(s['duration'], '.3f')} s simulated ({wall:.1f} s wall), "
+    print(f"  {s['steps_completed']} / {s['steps_asked']} steps in {f(s['duration'], '.3f')} s simulated "
+          f"({wall:.1f} s wall), "
           f"{f(s['distance'], '.3f')} m at {f(s['speed'], '.3f')} m/s; fell: {s['fell']}")
     if s["failure"]:
         fl = s["failure"]
@@ -128,7 +136,8 @@ def run(args) -> int:
     print(f"  plant {s['plant']}: max toe slip {f(s['max_toe_slip'] * 1e3, '.2f')} mm; torque at its limit in "
           f"{f(100 * s['torque_saturation'], '.1f')} % of the ticks"
           + "".join(f"; {j} latch {a:.2f}..{b:.2f} N m" for j, (a, b) in s["latch_torque"].items()))
-    print(f"  COT {f(s['cot'], '.4f')} (gait {f(s['gait_cot'], '.4f')}); mean |power| {f(s['mean_abs_power'], '.3f')} W "
+    print(f"  COT {f(s['cot'], '.4f')} (gait {f(s['gait_cot'], '.4f')}); "
+          f"mean |power| {f(s['mean_abs_power'], '.3f')} W "
           f"(gait {f(s['gait_mean_abs_power'], '.3f')} W); max |f_x|/f_z {f(s['max_friction_ratio'], '.3f')} "
           f"(mu {s['friction']})")
     if s["instant_support_transfers"]:

@@ -17,10 +17,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from biped.cli._common import writable
     from biped.robots.generate import write_all
     from biped.robots.params import load_params
-
-    from biped.cli._common import writable
 
     params = load_params(args.params)
     writable(args.out, "--out", folder=True)

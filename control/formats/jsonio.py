@@ -66,5 +66,6 @@ def save_figure(fig, path: str | Path, **savefig_kw) -> Path:
     return write_bytes_atomic(path, buf.getvalue())
 
 
-__all__ = ["OutputError", "atomic_text", "check_writable", "dumps", "save_figure", "strict", "write_bytes_atomic", "write_json",
+__all__ = ["OutputError", "atomic_text", "check_writable", "dumps", "save_figure", "strict", "write_bytes_atomic",
+           "write_json",
            "write_text_atomic"]

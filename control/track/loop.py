@@ -65,7 +65,8 @@ class Disturbances:
             raise validate.SettingError("push_impulse: needs push_time (s), when the push happens")
         validate.nonnegative("push_duration", self.push_duration, "s")
         if not (self.ground_step_x == math.inf or math.isfinite(self.ground_step_x)):
-            raise validate.SettingError(f"ground_step_x: must be a finite position (m) or inf (no step), got {self.ground_step_x!r}")
+            raise validate.SettingError(f"ground_step_x: must be a finite position (m) or inf (no step), "
+                                        f"got {self.ground_step_x!r}")
         validate.in_range("ground_step_height", self.ground_step_height, -0.1, 0.1, "m")
         if self.ground_step_height != 0.0 and self.ground_step_x == math.inf:
             raise validate.SettingError("ground_step_height: needs ground_step_x (m), where the ground changes height")
@@ -106,7 +107,8 @@ class TrackOptions:
         validate.positive("control_dt", self.control_dt, "s")
         validate.positive("plant_dt", self.plant_dt, "s")
         if self.plant_dt > self.control_dt:
-            raise validate.SettingError(f"plant_dt: must not exceed control_dt ({self.control_dt} s), got {self.plant_dt} s")
+            raise validate.SettingError(f"plant_dt: must not exceed control_dt ({self.control_dt} s), "
+                                        f"got {self.plant_dt} s")
         if self.max_time is not None:
             validate.positive("max_time", self.max_time, "s")
         validate.nonnegative("hop_tol", self.hop_tol, "m")
@@ -148,7 +150,8 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     if opts.gains is None:
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
-    ref, schedule = tracking_references(bm, gait, opts.gains.mass_rate)  # a multi-mass file's members, with the estimate
+    # a multi-mass file's members, with the estimate
+    ref, schedule = tracking_references(bm, gait, opts.gains.mass_rate)
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
     t_file, q0, v0 = ref.phase_start(k0)
     t0 = t_file if k0 else 0.0  # s: the plant's clock at the start (the file's own, for a later phase)
@@ -197,7 +200,8 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
     toes = list(bm.toe_frame)
     remote = isinstance(ctrl, ControllerProcess)
     ticks: dict[str, list] = {k: [] for k in ("t", "tick_us", "tick_roundtrip_us", "qp_update_us", "qp_solve_us",
-                                              "qp_iter", "mass_scale", "qp_ok", "phase", "step", "err_joint", "err_hip_x", "err_hip_z", "tau", "forces",
+                                              "qp_iter", "mass_scale", "qp_ok", "phase", "step", "err_joint",
+                                              "err_hip_x", "err_hip_z", "tau", "forces",
                                               "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
@@ -311,7 +315,8 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
         "qp_failures": int(ctrl.failures),
         "qp_failure_reasons": dict(ctrl.statuses),
         "max_friction_ratio": float(plant.max_friction_ratio),
-        # m: the largest horizontal travel of a loaded toe (the MuJoCo plant; 0 on the rigid plant: held toes do not move)
+        # m: the largest horizontal travel of a loaded toe (the MuJoCo plant; 0 on the rigid plant: held toes
+        # do not move)
         "max_toe_slip": float(getattr(plant, "max_slip", 0.0)),
         # fraction of ticks with a motor torque at its limit
         "torque_saturation": float(np.mean(saturated)) if len(saturated) else 0.0,

@@ -380,7 +380,8 @@ class WholeBodyController:
         tl = tau_m.tolist()  # the limit check on Python floats: tau_m.max() and .min() cost ~2.5 us more
         peak = max(max(tl), -min(tl)) if tl else 0.0  # N m, largest |tau_m|
         # x.dot(x) is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
-        if status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol or t_done - t_solve > SOLVE_TIME_CAP:
+        if (status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol
+                or t_done - t_solve > SOLVE_TIME_CAP):
             reason = (SLOW_SOLVE if t_done - t_solve > SOLVE_TIME_CAP else status.name if status != _SOLVED
                       else BAD_SOLUTION)
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
