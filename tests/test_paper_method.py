@@ -191,15 +191,20 @@ def test_bad_mechanism_is_a_clear_error(capsys):
         load_model("hexapod")
 
 
-def test_progress_figure_draws_three_panels_and_skips_failed_runs():
+def test_progress_figure_draws_the_figures_of_completed_runs_and_marks_failed_ones():
+    """Fig. 9: the objective of every run, and error, COT and speed of the runs that completed a step
+    (a failed run is drawn as a failure mark, never as a zero)."""
     from biped.viz.progress_figure import draw_progress
 
-    recs = [{"run": 0, "completed": False, "error": None, "cot": None, "speed": None},
-            {"run": 1, "completed": True, "error": 0.5, "cot": 1.2, "speed": 0.55},
-            {"run": 2, "completed": True, "error": 0.05, "cot": 1.0, "speed": 0.6}]
+    recs = [{"run": 0, "completed": False, "error": None, "cot": None, "speed": None, "objective": 2000.0},
+            {"run": 1, "completed": True, "error": 0.5, "cot": 1.2, "speed": 0.55, "objective": 2.0},
+            {"run": 2, "completed": True, "error": 0.05, "cot": 1.0, "speed": 0.6, "objective": 1.1}]
     fig = draw_progress(recs)
-    assert len(fig.axes) == 3
-    assert np.allclose(fig.axes[1].lines[0].get_ydata()[1:], [1.2, 1.0])
+    assert len(fig.axes) == 4
+    cot_panel = next(a for a in fig.axes if a.get_ylabel().startswith("COT"))
+    assert np.allclose(cot_panel.lines[0].get_ydata(), [1.2, 1.0])  # the completed runs only
+    assert all(0.0 not in list(line.get_ydata()) for a in fig.axes[1:] for line in a.lines
+               if line.get_label().startswith("completed") or line.get_label() == "_child0")
     with pytest.raises(ValueError):
         draw_progress([])
     with pytest.raises(ValueError, match="record 0"):

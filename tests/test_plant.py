@@ -184,7 +184,7 @@ def test_a_passive_robot_falls_and_the_plant_reports_it():
 
 
 def test_failure_texts_are_relabelled_to_physical_names():
-    from biped.dynamics.plant import swap_sides
+    from biped.dynamics.hybrid import swap_sides
 
     assert swap_sides("slip:toe_left") == "slip:toe_right"
     assert swap_sides("touch-down of toe_right needs a pulling impulse on toe_left, knee_left") == \

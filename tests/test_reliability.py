@@ -316,7 +316,8 @@ def test_checkpoints_and_figures_are_written_by_the_atomic_writer():
                 "viz/figures.py", "viz/progress_figure.py", "viz/study_figures.py", "viz/meshcat_view.py"):
         src = (root / rel).read_text()
         assert ".write_text(" not in src and "savefig(path" not in src and "tmp.replace(" not in src, rel
-        assert "_atomic" in src or "save_figure" in src, rel
+        # the atomic writer itself, or the figures' _save (which goes through save_figure)
+        assert "_atomic" in src or "save_figure" in src or "from biped.viz.figures import _save" in src, rel
 
 
 # ---- strict JSON -----------------------------------------------------------------------------------
