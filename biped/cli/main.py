@@ -429,6 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     register_track(sub)
     from biped.cli.study import register as register_study
     register_study(sub)
+    from biped.cli.stability import register as register_stability; register_stability(sub)  # noqa: E702
     return ap
 
 

@@ -1,0 +1,294 @@
+"""Orbital stability of a gait: the Poincare return map at the touch-down and its Floquet multipliers.
+
+**Section** (:mod:`biped.control.track.return_map`): the post-impact state of the schedule's one
+touch-down, in the step's canonical names (stance = left), base_x removed. Why there: the
+touch-down is the one event every schedule has, sensed by a foot switch on the robot (the
+step-to-step controller acts there), and its impact projects the state onto a smaller manifold
+(the new toe held: its velocity rows vanish), so the section needs no transversality argument
+and no phase direction is left in it: the reduced coordinates are a chart of the post-impact
+manifold (positions: held toes on the ground, joints locked before or by the impact at their
+values; velocities: the impact's J v = 0), of dimension d = 4 (kneed, semi_compass,
+semi_telescopic: 5, 4, 5) to 9 (springy_shin). Multipliers of directions the section leaves
+are not computed (there is no such direction); a chart direction the map does not reach (e.g. a
+joint the next impact locks again) shows as a multiplier 0.
+
+**Maps.** *Closed loop*: the plant and the whole-body controller over one step
+(:func:`biped.control.track.return_map.closed_loop_step`), the controller's model nominal.
+*Open loop*: the replay simulator (:func:`biped.dynamics.replay.simulate`, DOP853, located
+events) with the gait's torques on the gait's own clock re-timed to the simulated events
+(:class:`biped.control.open_loop.gait.GaitReplay`), stopped at the first state of the section's
+phase in the next step.
+
+**Jacobian.** Central differences in the chart (:func:`biped.control.track.return_map.fd_jacobian`)
+at the gait's section state x* = 0, with steps ``h_q`` = 1e-4 (m, rad) and ``h_v`` = 1e-3 (m/s,
+rad/s): the size of the disturbances of interest (sensor noise 0.1 mm, pushes of 0.1 to 0.5
+N s give 0.02 to 0.1 m/s), well above the integrators' error (the plant's events are located to
+1e-10 s, the replay runs at rtol 1e-10, so the rounding error of a difference is ~1e-8 / h) and
+small enough for the truncation error, O(h^2), to be negligible against multipliers of order
+0.1 to 10. The closed loop is sampled (1 kHz): a perturbation that moves an event across a tick
+changes the map by a small jump, so each column reports its asymmetry (half the difference of
+the forward and backward differences): a column much more asymmetric than the others straddles
+such a jump. The gait is a fixed point of the open-loop map (up to the file's re-integration);
+the closed loop's fixed point differs a little (the controller's orbit is not exactly the
+file's): its residual R(x*) - x* and the Newton estimate of the fixed point,
+x_fp = x* + (I - A)^-1 (R(x*) - x*), are written.
+
+**Step-to-step** (:mod:`biped.control.track.step_to_step`): B = dR/dp by central differences
+(``h_p`` = 2e-3 rad) with the parameters held for one step; the DLQR gain K on (A, B) with
+Q = diag(1/sq^2, 1/sv^2) (sq = 1e-3, sv = 1e-2) and R = 1/sp^2 (sp = 0.02 rad); the predicted
+multipliers eig(A - B K) and, when asked, the multipliers of the closed loop *with* the
+controller running, by the same central differences (the map then includes the clip and the
+sampled update: its own Jacobian, not a prediction).
+
+**File** ``biped-stability/1`` (:func:`write_stability`), JSON:
+
+- ``schema``: "biped-stability/1"; ``mechanism``; ``gait``: the gait file's path; ``period`` (s);
+- ``section``: ``phase`` (index and name of the phase the touch-down starts), ``dim_q``, ``dim_v``
+  (chart dimensions), ``q_star``, ``v_star`` (the chart's origin: canonical section state, m,
+  rad, m/s, rad/s), ``Bq``, ``Bv`` (the chart's bases, n x dim, rows in ``joints`` order),
+  ``joints``; ``h_q``, ``h_v`` (the difference steps);
+- ``open_loop``, ``closed_loop``, ``step_to_step`` (each present when computed, else null):
+  ``jacobian`` (d x d), ``multipliers`` (list of [re, im]), ``moduli`` (sorted, descending),
+  ``spectral_radius``, ``residual`` (R(x*) - x*, the chart), ``step_time`` (s, the map's step
+  duration at x*), ``asymmetry`` (per column), ``failed_columns`` (columns whose step failed: the
+  Jacobian is then not computed, ``spectral_radius`` null), ``wall_s`` (s of CPU time);
+  ``closed_loop`` also ``fixed_point`` (the Newton estimate, chart); ``step_to_step`` also
+  ``B`` (d x m), ``predicted_multipliers``, ``predicted_radius`` (of A - B K), ``gain``
+  (:meth:`biped.control.track.step_to_step.StepToStepGain.to_dict`: K, the target, the joints,
+  the bump duration, the clip).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from biped.control.formats.gait import Gait
+from biped.control.formats.jsonio import write_json
+from biped.control.open_loop.gait import GaitReplay
+from biped.control.track.return_map import ClosedLoop, Section, StepFailed, closed_loop_step, fd_jacobian
+from biped.control.track.step_to_step import StepToStep, StepToStepGain
+from biped.dynamics.hybrid import Tolerances
+from biped.dynamics.model import load_model
+from biped.dynamics.replay import SimOptions, simulate
+from biped.robots.variants import variant
+
+SCHEMA = "biped-stability/1"
+H_Q, H_V, H_P = 2e-5, 2e-4, 2e-3
+OPEN_FRICTION = 10.0  # the open-loop map's toes: the cone is a failure test, not the dynamics
+OPEN_IMPULSE_TOL = 1e-2  # N s: an impact's pull on a held toe below this counts as none (open loop)
+
+
+class _AtSection(Exception):
+    def __init__(self, t, q, v):
+        self.t, self.q, self.v = t, q.copy(), v.copy()
+
+
+def open_loop_step(cl: ClosedLoop, q0: np.ndarray, v0: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """One step of the open-loop replay from a section state: (duration s, q, v) at the next section."""
+    sec = cl.section
+    bm = _open_loop_model(cl)
+    replay = GaitReplay(bm, cl.gait)
+
+    def torque(t, q, v, phase, step):
+        if step == 1 and phase.name == cl.bm.mechanism.phases[sec.k].name:
+            raise _AtSection(t, q, v)  # the first evaluation of the phase: its entry state
+        return replay(t, q, v, phase, step)
+
+    try:
+        res = simulate(bm, q0, v0, torque, steps=2, options=SimOptions(tol=Tolerances(impulse_tol=OPEN_IMPULSE_TOL)),
+                       t0=sec.t_star, start_phase=sec.k)
+    except _AtSection as hit:
+        return hit.t - sec.t_star, hit.q, hit.v
+    why = f"{res.flags[0].name}: {res.flags[0].message}" if res.flags else "the replay ended before the section"
+    raise StepFailed(why)
+
+
+def _open_loop_model(cl: ClosedLoop):
+    """The replay's model: the gait's robot with a friction of OPEN_FRICTION (see the module docstring)."""
+    bm = getattr(cl, "_open_bm", None)
+    if bm is None:
+        bm = cl._open_bm = load_model(cl.gait.mechanism, variant(cl.bm.params, friction=OPEN_FRICTION))
+    return bm
+
+
+def _map(cl: ClosedLoop, step: Callable) -> Callable[[np.ndarray], np.ndarray]:
+    sec = cl.section
+
+    def fn(x):
+        q, v = sec.state(x)
+        _, q1, v1 = step(q, v)
+        return sec.coords(q1, v1)
+    return fn
+
+
+def _steps(sec: Section, h_q: float, h_v: float) -> np.ndarray:
+    return np.r_[np.full(sec.Bq.shape[1], h_q), np.full(sec.Bv.shape[1], h_v)]
+
+
+def _multipliers(J: np.ndarray) -> dict:
+    ev = np.linalg.eigvals(J)
+    mod = np.sort(np.abs(ev))[::-1]
+    return {"multipliers": [[float(e.real), float(e.imag)] for e in ev], "moduli": mod.tolist(),
+            "spectral_radius": float(mod[0]) if len(mod) else 0.0}
+
+
+def analyze(cl: ClosedLoop, step: Callable, h_q: float = H_Q, h_v: float = H_V, x0: np.ndarray | None = None) -> dict:
+    """The return map's Jacobian at x0 (default: the gait's section state) and its multipliers."""
+    sec = cl.section
+    fn = _map(cl, step)
+    x0 = np.zeros(sec.dim) if x0 is None else x0
+    wall = time.process_time()
+    out: dict = {"failed_columns": []}
+    try:
+        q, v = sec.state(x0)
+        T, q1, v1 = step(q, v)
+        out["step_time"] = float(T)
+        out["residual"] = (sec.coords(q1, v1) - x0).tolist()
+        J, _, asym = _fd_robust(fn, x0, _steps(sec, h_q, h_v), out)
+    except StepFailed as exc:
+        out.update(jacobian=None, multipliers=None, moduli=None, spectral_radius=None, error=str(exc))
+        out["wall_s"] = time.process_time() - wall
+        return out
+    out["jacobian"] = J.tolist() if J is not None else None
+    out["asymmetry"] = asym.tolist() if asym is not None else None
+    out.update(_multipliers(J) if J is not None else {"multipliers": None, "moduli": None, "spectral_radius": None})
+    out["wall_s"] = time.process_time() - wall
+    return out
+
+
+def _fd_robust(fn, x0, h, out):
+    """fd_jacobian, noting the columns whose perturbed step fails (the Jacobian is then None)."""
+    failed = []
+
+    def safe(x):
+        try:
+            return fn(x)
+        except StepFailed as exc:
+            j = int(np.argmax(np.abs(x - x0)))
+            failed.append((j, str(exc)))
+            return np.full(len(x0), np.nan)
+    J, _, asym = fd_jacobian(safe, x0, h)  # asym: the slopes' spread
+    out["failed_columns"] = [{"column": j, "error": e} for j, e in failed]
+    if failed:
+        return None, None, None
+    return J, None, asym
+
+
+def closed_loop_map(cl: ClosedLoop, s2s_factory: Callable | None = None) -> Callable:
+    """The closed-loop step as a function of (q0, v0); with ``s2s_factory()`` -> StepToStep, that
+    controller runs in the loop (a fresh one per step)."""
+    def step(q, v):
+        if s2s_factory is None:
+            return closed_loop_step(cl, q, v)
+        s2s = s2s_factory()
+        return closed_loop_step(cl, q, v, reference=s2s.reference,
+                                on_tick=lambda t, meas, ctrl: s2s.after_tick(t, meas.q, meas.v, ctrl))
+    return step
+
+
+def open_loop_map(cl: ClosedLoop) -> Callable:
+    return lambda q, v: open_loop_step(cl, q, v)
+
+
+def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The discrete LQR gain K (u = -K x) of x+ = A x + B u."""
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def design_step_to_step(cl: ClosedLoop, A: np.ndarray, x_fp: np.ndarray, joints: tuple[str, ...] | None = None,
+                        h_p: float = H_P, sq: float = 1e-3, sv: float = 1e-2, sp: float = 0.02,
+                        p_max: float = 0.05) -> tuple[StepToStepGain, np.ndarray, dict]:
+    """B = dR/dp at the gait's section state by central differences, and the DLQR gain: (gain, B, predicted)."""
+    sec, bm = cl.section, cl.bm
+    joints = tuple(joints) if joints is not None else tuple(bm.motors)
+    q0, v0 = sec.state(np.zeros(sec.dim))
+    duration = float(cl.gait.period)
+    B = np.zeros((sec.dim, len(joints)))
+    for j in range(len(joints)):
+        cols = []
+        for sgn in (1.0, -1.0):
+            p = np.zeros(len(joints))
+            p[j] = sgn * h_p
+            s2s = StepToStep(bm, cl.ref, fixed=p, control_dt=cl.control_dt, joints=joints,
+                             section_phase=sec.k, duration=duration)
+            _, q1, v1 = closed_loop_step(cl, q0, v0, reference=s2s.reference,
+                                         on_tick=lambda t, meas, ctrl, s=s2s: s.after_tick(t, meas.q, meas.v, ctrl))
+            cols.append(sec.coords(q1, v1))
+        B[:, j] = (cols[0] - cols[1]) / (2 * h_p)
+    nq = sec.Bq.shape[1]
+    Q = np.diag(np.r_[np.full(nq, sq ** -2), np.full(sec.Bv.shape[1], sv ** -2)])
+    R = np.eye(len(joints)) * sp ** -2
+    K = dlqr(A, B, Q, R)
+    gain = StepToStepGain(bm.name, sec.k, joints, duration, sec.q_star.copy(), sec.v_star.copy(), sec.Bq.copy(),
+                          sec.Bv.copy(), np.asarray(x_fp, float), K, p_max)
+    pred = _multipliers(A - B @ K)
+    return gain, B, {"predicted_multipliers": pred["multipliers"], "predicted_radius": pred["spectral_radius"]}
+
+
+def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = ("open", "closed", "step_to_step"),
+                     h_q: float = H_Q, h_v: float = H_V, progress: Callable[[str], None] | None = None,
+                     cl: ClosedLoop | None = None) -> dict:
+    """The ``biped-stability/1`` document of a gait (see the module docstring)."""
+    cl = cl if cl is not None else ClosedLoop.build(gait)
+    sec, bm = cl.section, cl.bm
+    say = progress or (lambda s: None)
+    doc = {"schema": SCHEMA, "mechanism": gait.mechanism, "gait": str(gait_path), "period": float(gait.period),
+           "joints": list(bm.joint_names),
+           "section": {"phase": sec.k, "phase_name": bm.mechanism.phases[sec.k].name, "dim_q": sec.Bq.shape[1],
+                       "dim_v": sec.Bv.shape[1], "q_star": sec.q_star.tolist(), "v_star": sec.v_star.tolist(),
+                       "Bq": sec.Bq.tolist(), "Bv": sec.Bv.tolist()},
+           "h_q": h_q, "h_v": h_v, "open_loop": None, "closed_loop": None, "step_to_step": None}
+    if "open" in loops:
+        say("open loop: the replay's return map ...")
+        doc["open_loop"] = analyze(cl, open_loop_map(cl), h_q, h_v)
+    if "closed" in loops or "step_to_step" in loops:
+        say("closed loop: plant + controller ...")
+        c = analyze(cl, closed_loop_map(cl), h_q, h_v)
+        if c.get("jacobian") is not None:
+            A = np.asarray(c["jacobian"])
+            r = np.asarray(c["residual"])
+            try:
+                c["fixed_point"] = np.linalg.solve(np.eye(len(r)) - A, r).tolist()
+            except np.linalg.LinAlgError:
+                c["fixed_point"] = None
+        doc["closed_loop"] = c
+    if "step_to_step" in loops and doc["closed_loop"].get("jacobian") is not None:
+        say("step-to-step: B and the gain ...")
+        c = doc["closed_loop"]
+        A = np.asarray(c["jacobian"])
+        x_fp = np.asarray(c["fixed_point"] if c.get("fixed_point") is not None else np.zeros(sec.dim))
+        wall = time.process_time()
+        gain, B, pred = design_step_to_step(cl, A, x_fp)
+        say(f"  predicted radius with it {pred['predicted_radius']:.3f}; its own return map ...")
+        s = analyze(cl, closed_loop_map(cl, lambda: StepToStep(bm, cl.ref, gain, control_dt=cl.control_dt)), h_q, h_v)
+        s.update(pred)
+        s["B"] = B.tolist()
+        s["gain"] = gain.to_dict()
+        s["wall_s"] += time.process_time() - wall
+        doc["step_to_step"] = s
+    return doc
+
+
+def write_stability(doc: dict, path: str | Path) -> Path:
+    return write_json(path, doc)
+
+
+def read_gain(path: str | Path, mechanism: str) -> StepToStepGain:
+    """The step-to-step gain of a ``biped-stability/1`` file (ValueError when it has none, or is for another mechanism)."""
+    import json
+
+    doc = json.loads(Path(path).read_text())
+    if doc.get("schema") != SCHEMA:
+        raise ValueError(f"{path}: not a {SCHEMA} file")
+    if doc.get("mechanism") != mechanism:
+        raise ValueError(f"{path}: a {doc.get('mechanism')} file, not {mechanism}")
+    s = doc.get("step_to_step")
+    if not s or not s.get("gain"):
+        raise ValueError(f"{path}: no step-to-step gain (run biped stability with the closed loop)")
+    return StepToStepGain.from_dict(s["gain"])
