@@ -19,22 +19,31 @@ events) with the gait's torques on the gait's own clock re-timed to the simulate
 (:class:`biped.control.open_loop.gait.GaitReplay`), stopped at the first state of the section's
 phase in the next step.
 
-**Jacobian.** Central differences in the chart (:func:`biped.control.track.return_map.fd_jacobian`)
-at the gait's section state x* = 0, with steps ``h_q`` = 1e-4 (m, rad) and ``h_v`` = 1e-3 (m/s,
-rad/s): the size of the disturbances of interest (sensor noise 0.1 mm, pushes of 0.1 to 0.5
-N s give 0.02 to 0.1 m/s), well above the integrators' error (the plant's events are located to
-1e-10 s, the replay runs at rtol 1e-10, so the rounding error of a difference is ~1e-8 / h) and
-small enough for the truncation error, O(h^2), to be negligible against multipliers of order
-0.1 to 10. The closed loop is sampled (1 kHz): a perturbation that moves an event across a tick
-changes the map by a small jump, so each column reports its asymmetry (half the difference of
-the forward and backward differences): a column much more asymmetric than the others straddles
-such a jump. The gait is a fixed point of the open-loop map (up to the file's re-integration);
-the closed loop's fixed point differs a little (the controller's orbit is not exactly the
-file's): its residual R(x*) - x* and the Newton estimate of the fixed point,
-x_fp = x* + (I - A)^-1 (R(x*) - x*), are written.
+**Jacobian.** Finite differences in the chart at the gait's section state x* = 0
+(:func:`biped.control.track.return_map.fd_jacobian`: per column the map at x* + s h e_j,
+s = -2..2, and the median of the four interval slopes: the central difference for a smooth map,
+with a jump in one interval discarded). Steps, closed loop: ``h_q`` = 2e-5 (m, rad), ``h_v`` =
+2e-4 (m/s, rad/s). The closed loop is sampled at 1 kHz: a perturbation that moves an event (the
+sensed touch-down, knee lock, the controller's lift-off) across a tick changes the map by a jump
+of ~1e-4 (a scan of semi_compass's map at 2e-4 spacing shows them), so the step is kept small
+enough that few columns straddle one (and the median discards a single one), and large enough
+that the plant's rounding (events located to 1e-10 s, the QP solved to 1e-9: differences ~1e-9 /
+h ~ 1e-4 relative) and the truncation (O(h^2)) stay negligible against multipliers of 0.01 to
+100; perturbations of 1e-4 already make semi_compass's swing toe scuff. Open loop: the steps
+x 0.1 (``OPEN_STEP_SCALE``): its multipliers reach 100 (kneed), so the perturbed orbit leaves
+the linear range sooner, and the replay's DOP853 at rtol 1e-10 allows it. The replay's failure
+tests are relaxed for the open-loop map (friction 10, an impact's pull below 1e-2 N s counted as
+none): the minimum-COT gaits touch down with the old toe's impulse at zero and the new toe's at
+the cone's edge, so the strict tests would fail half the perturbed steps; the map is that of the
+gait's hybrid dynamics, not a test of its admissibility. Each column's spread (largest minus
+smallest slope) is written: a column much more spread than the others straddles jumps. The gait
+is a fixed point of the open-loop map (up to the file's re-integration); the closed loop's fixed
+point differs a little (the controller's orbit is not exactly the file's): its residual
+R(x*) - x* and the Newton estimate of the fixed point, x_fp = x* + (I - A)^-1 (R(x*) - x*), are
+written.
 
 **Step-to-step** (:mod:`biped.control.track.step_to_step`): B = dR/dp by central differences
-(``h_p`` = 2e-3 rad) with the parameters held for one step; the DLQR gain K on (A, B) with
+(the same stencil, ``h_p`` = 2e-3 rad: the offsets are tens of mrad) with the parameters held for one step; the DLQR gain K on (A, B) with
 Q = diag(1/sq^2, 1/sv^2) (sq = 1e-3, sv = 1e-2) and R = 1/sp^2 (sp = 0.02 rad); the predicted
 multipliers eig(A - B K) and, when asked, the multipliers of the closed loop *with* the
 controller running, by the same central differences (the map then includes the clip and the
@@ -50,7 +59,7 @@ sampled update: its own Jacobian, not a prediction).
 - ``open_loop``, ``closed_loop``, ``step_to_step`` (each present when computed, else null):
   ``jacobian`` (d x d), ``multipliers`` (list of [re, im]), ``moduli`` (sorted, descending),
   ``spectral_radius``, ``residual`` (R(x*) - x*, the chart), ``step_time`` (s, the map's step
-  duration at x*), ``asymmetry`` (per column), ``failed_columns`` (columns whose step failed: the
+  duration at x*), ``asymmetry`` (per column: the spread of its slopes), ``failed_columns`` (columns whose step failed: the
   Jacobian is then not computed, ``spectral_radius`` null), ``wall_s`` (s of CPU time);
   ``closed_loop`` also ``fixed_point`` (the Newton estimate, chart); ``step_to_step`` also
   ``B`` (d x m), ``predicted_multipliers``, ``predicted_radius`` (of A - B K), ``gain``
@@ -80,6 +89,7 @@ from biped.robots.variants import variant
 SCHEMA = "biped-stability/1"
 H_Q, H_V, H_P = 2e-5, 2e-4, 2e-3
 OPEN_FRICTION = 10.0  # the open-loop map's toes: the cone is a failure test, not the dynamics
+OPEN_STEP_SCALE = 0.1  # the open loop's difference steps: h_q, h_v x this
 OPEN_IMPULSE_TOL = 1e-2  # N s: an impact's pull on a held toe below this counts as none (open loop)
 
 
@@ -209,18 +219,15 @@ def design_step_to_step(cl: ClosedLoop, A: np.ndarray, x_fp: np.ndarray, joints:
     joints = tuple(joints) if joints is not None else tuple(bm.motors)
     q0, v0 = sec.state(np.zeros(sec.dim))
     duration = float(cl.gait.period)
-    B = np.zeros((sec.dim, len(joints)))
-    for j in range(len(joints)):
-        cols = []
-        for sgn in (1.0, -1.0):
-            p = np.zeros(len(joints))
-            p[j] = sgn * h_p
-            s2s = StepToStep(bm, cl.ref, fixed=p, control_dt=cl.control_dt, joints=joints,
-                             section_phase=sec.k, duration=duration)
-            _, q1, v1 = closed_loop_step(cl, q0, v0, reference=s2s.reference,
-                                         on_tick=lambda t, meas, ctrl, s=s2s: s.after_tick(t, meas.q, meas.v, ctrl))
-            cols.append(sec.coords(q1, v1))
-        B[:, j] = (cols[0] - cols[1]) / (2 * h_p)
+
+    def of_p(p):
+        s2s = StepToStep(bm, cl.ref, fixed=p, control_dt=cl.control_dt, joints=joints, section_phase=sec.k,
+                         duration=duration)
+        _, q1, v1 = closed_loop_step(cl, q0, v0, reference=s2s.reference,
+                                     on_tick=lambda t, meas, ctrl: s2s.after_tick(t, meas.q, meas.v, ctrl))
+        return sec.coords(q1, v1)
+
+    B, _, _ = fd_jacobian(of_p, np.zeros(len(joints)), h_p)
     nq = sec.Bq.shape[1]
     Q = np.diag(np.r_[np.full(nq, sq ** -2), np.full(sec.Bv.shape[1], sv ** -2)])
     R = np.eye(len(joints)) * sp ** -2
@@ -246,7 +253,7 @@ def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = (
            "h_q": h_q, "h_v": h_v, "open_loop": None, "closed_loop": None, "step_to_step": None}
     if "open" in loops:
         say("open loop: the replay's return map ...")
-        doc["open_loop"] = analyze(cl, open_loop_map(cl), h_q, h_v)
+        doc["open_loop"] = analyze(cl, open_loop_map(cl), h_q * OPEN_STEP_SCALE, h_v * OPEN_STEP_SCALE)
     if "closed" in loops or "step_to_step" in loops:
         say("closed loop: plant + controller ...")
         c = analyze(cl, closed_loop_map(cl), h_q, h_v)
@@ -292,3 +299,29 @@ def read_gain(path: str | Path, mechanism: str) -> StepToStepGain:
     if not s or not s.get("gain"):
         raise ValueError(f"{path}: no step-to-step gain (run biped stability with the closed loop)")
     return StepToStepGain.from_dict(s["gain"])
+
+
+def gain_for(gait: Gait, path: str | Path | None = None, progress: Callable[[str], None] | None = None
+             ) -> StepToStepGain:
+    """The step-to-step gain of ``gait``: from a ``biped-stability/1`` file when given (its section
+    state must be the gait's own), else designed now (the closed loop's A, then B and the DLQR gain:
+    ~4 (d + m) one-step walks, about a minute)."""
+    cl = ClosedLoop.build(gait)
+    sec = cl.section
+    if path is not None:
+        gain = read_gain(path, gait.mechanism)
+        if gain.q_star.shape != sec.q_star.shape or not (np.allclose(gain.q_star, sec.q_star, atol=1e-9)
+                                                           and np.allclose(gain.v_star, sec.v_star, atol=1e-9)):
+            raise ValueError(f"{path}: its section state is not this gait's (a gain for another gait file)")
+        return gain
+    say = progress or (lambda s: None)
+    say("designing the step-to-step gain: the closed loop's return map ...")
+    c = analyze(cl, closed_loop_map(cl))
+    if c.get("jacobian") is None:
+        raise StepFailed(f"the closed loop's return map failed: {c.get('error') or c['failed_columns']}")
+    A = np.asarray(c["jacobian"])
+    x_fp = np.linalg.solve(np.eye(len(A)) - A, np.asarray(c["residual"]))
+    gain, _, pred = design_step_to_step(cl, A, x_fp)
+    say(f"  closed-loop radius {c['spectral_radius']:.3f}, with the step-to-step gain (predicted) "
+        f"{pred['predicted_radius']:.3f}")
+    return gain

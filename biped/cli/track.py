@@ -53,6 +53,11 @@ def register(subparsers) -> None:
     p.add_argument("--hop-tol", type=float, default=1e-6, metavar="M",
                    help="m: a toe an impact releases that would rise and slide less than this before landing "
                         "again is held instead, with its small pull (default 1e-6; 0: every such toe hops)")
+    p.add_argument("--step-to-step", nargs="?", const="auto", default=None, metavar="FILE",
+                   help="the step-to-step controller (event-based updates of the reference at each touch-down): its "
+                        "gain from a biped-stability/1 file (biped stability --out), default "
+                        "bench/stability/<mechanism>.json if it is this gait's, else designed now (~1 min); the walk "
+                        "starts at the touch-down sample unless --start-phase says otherwise")
     p.set_defaults(func=cmd_track)
 
 
@@ -61,6 +66,30 @@ def parse_gains(items: list[str], base: dict | None = None):
     from biped.control.track.wbc import parse_gains as parse
 
     return parse(items, base)
+
+
+def _step_to_step_gain(args, gait):
+    """The gain --step-to-step asks for (a file, the committed one if it fits, or designed now)."""
+    from pathlib import Path
+
+    from biped.experiments.stability import gain_for
+
+    path = args.step_to_step
+    if path == "auto":
+        default = Path(f"bench/stability/{gait.mechanism}.json")
+        path = None
+        if default.exists() and not args.gait:
+            path = default
+    say = (lambda s: print("  " + s, flush=True))
+    try:
+        gain = gain_for(gait, path, progress=say)
+    except ValueError:
+        if args.step_to_step != "auto":
+            raise
+        gain = gain_for(gait, None, progress=say)  # the committed file is for another gait: design one
+    print(f"  step-to-step controller: offsets of {', '.join(gain.joints)} (|p| <= {gain.p_max} rad), "
+          f"{'from ' + str(path) if path else 'designed now'}", flush=True)
+    return gain
 
 
 def cmd_track(args) -> int:
@@ -78,7 +107,8 @@ def cmd_track(args) -> int:
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
                         noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
     file_gains = tracking_gains(gait)
-    opts = TrackOptions(steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
+    s2s = _step_to_step_gain(args, gait) if args.step_to_step else None
+    opts = TrackOptions(step_to_step=s2s, steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
@@ -117,6 +147,10 @@ def cmd_track(args) -> int:
     if s["mass_scale_estimate"] is not None:
         print(f"  the controller's mass-scale estimate at the end {s['mass_scale_estimate']:.4f} "
               f"(the plant's masses x{args.mass_scale:g})")
+    if "step_to_step" in rec:
+        u = rec["step_to_step"]
+        print(f"  step-to-step: {s['step_to_step_updates']} updates, largest offset {s['step_to_step_max_offset']:.4f} rad, "
+              f"update {u['update_us_p50'] or 0:.0f} us (p50, after the tick's torque)")
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
     print(f"  wrote {out}")

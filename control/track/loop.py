@@ -31,6 +31,7 @@ from biped.control.track.controller_process import ControllerProcess
 from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
 from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
 from biped.control.track.mass_schedule import tracking_references
+from biped.control.track.step_to_step import StepToStep, StepToStepGain
 from biped.control.track.wbc import WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.model import load_model
@@ -71,6 +72,10 @@ class TrackOptions:
     start_phase: str | None = None
     # None: the gait file's tracking_gains over the WBCGains defaults (gaitfile.tracking_gains)
     gains: WBCGains | None = None
+    # the step-to-step controller (biped.control.track.step_to_step): its gain (a biped-stability/1
+    # file's, biped.experiments.stability.read_gain), None: off. With it and no start_phase the
+    # walk starts at the gait's touch-down sample (every toe held), the section it acts at.
+    step_to_step: StepToStepGain | None = None
 
 
 def push_force(dist: Disturbances, t: float, dt: float) -> float:
@@ -108,6 +113,18 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         opts = replace(opts, gains=parse_gains([], tracking_gains(gait)))
     bm = load_model(gait.mechanism, params)
     ref, schedule = tracking_references(bm, gait, opts.gains.mass_rate)  # a multi-mass file's members, with the estimate
+    s2s = None
+    if opts.step_to_step is not None:
+        gain = opts.step_to_step
+        if opts.controller_process or schedule is not None:
+            raise ValueError("the step-to-step controller runs in the loop's process on a single-gait reference "
+                             "(not with --controller-process or a multi-mass file)")
+        if gain.mechanism != gait.mechanism or len(gain.q_star) != bm.nv:
+            raise ValueError(f"a step-to-step gain for {gain.mechanism}, not this {gait.mechanism} gait")
+        if opts.start_phase is None:
+            opts = replace(opts, start_phase=gait.phases[gain.section_phase].name)
+        s2s = StepToStep(bm, ref, gain, control_dt=opts.control_dt)
+        ref = s2s.reference
     k0 = ref.phase_index(opts.start_phase) if opts.start_phase is not None else 0
     t_file, q0, v0 = ref.phase_start(k0)
     t0 = t_file if k0 else 0.0  # s: the plant's clock at the start (the file's own, for a later phase)
@@ -118,15 +135,24 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0,
                                    schedule=schedule)
     try:
-        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0)
+        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0, s2s)
     finally:
         if opts.controller_process:
             ctrl.close()  # also fetches its failure counts and phase switches
-    return _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, *walked)
+    rec = _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, *walked[:-1])
+    rec["options"]["step_to_step"] = s2s is not None
+    if s2s is not None:
+        us = walked[-1]
+        rec["step_to_step"] = {"updates": s2s.updates, "gain": opts.step_to_step.to_dict(),
+                               "update_us_p50": float(np.percentile(us, 50)) if us else None,
+                               "update_us_max": float(np.max(us)) if us else None}
+        rec["summary"]["step_to_step_updates"] = len(s2s.updates)
+        rec["summary"]["step_to_step_max_offset"] = max([max(abs(p) for p in u["p"]) for u in s2s.updates] + [0.0])
+    return rec
 
 
 def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: np.ndarray,
-          v0: np.ndarray) -> tuple:
+          v0: np.ndarray, s2s: StepToStep | None = None) -> tuple:
     """The loop of :func:`run_tracking` (``ctrl``: a controller in this process or in its own),
     from the first sample (q0, v0) of phase k0 at time t0 (s)."""
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
@@ -150,6 +176,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
                                               "q", "q_ref")}
     pushed = dist.push_time is None
     misses = overruns = 0
+    s2s_us: list[float] = []  # the step-to-step controller's work per tick, us (once per step: the update)
     wall0 = time.perf_counter()
     for i in range(n_ticks):
         if plant.failed is not None or plant.step >= opts.steps + partial:
@@ -175,6 +202,12 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         tau = ctrl.compute(meas.t, meas.q, meas.v, meas.contacts, meas.latched)
         t_out = time.perf_counter()
         ctrl.after_tick()  # the torque is out: the estimator's work (not in the tick's time)
+        if s2s is not None:  # the torque is out: the step-to-step update at a section (not in the tick's time)
+            n_up = len(s2s.updates)
+            t_s = time.perf_counter()
+            s2s.after_tick(meas.t, meas.q, meas.v, ctrl)
+            if len(s2s.updates) > n_up:
+                s2s_us.append((time.perf_counter() - t_s) * 1e6)
         if opts.realtime and t_out > release + dt:
             misses += 1
         info = ctrl.info
@@ -208,7 +241,7 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         if opts.realtime and time.perf_counter() > wall0 + (i + 1) * dt:
             overruns += 1
             wall0 = time.perf_counter() - (i + 1) * dt  # re-base: the next tick is released now
-    return pbm, plant, ticks, toes, misses, overruns
+    return pbm, plant, ticks, toes, misses, overruns, s2s_us
 
 
 def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes, misses, overruns) -> dict:
