@@ -37,13 +37,16 @@ none): the minimum-COT gaits touch down with the old toe's impulse at zero and t
 the cone's edge, so the strict tests would fail half the perturbed steps; the map is that of the
 gait's hybrid dynamics, not a test of its admissibility. Each column's spread (largest minus
 smallest slope) is written: a column much more spread than the others straddles jumps. The gait
-is a fixed point of the open-loop map (up to the file's re-integration); the closed loop's fixed
-point differs a little (the controller's orbit is not exactly the file's): its residual
-R(x*) - x* and the Newton estimate of the fixed point, x_fp = x* + (I - A)^-1 (R(x*) - x*), are
-written.
+is a fixed point of the open-loop map (up to the file's re-integration: the open loop's
+Jacobian is taken at x* = 0); the closed loop's orbit is not exactly the file's (its fixed point
+differs by ~1e-3), and its map's Jacobian changes at that scale (the sampled loop's event
+timing), so the closed loop's Jacobian is taken at its own fixed point x_fp, found by iterating
+the map from x* (it contracts; :func:`fixed_point`), and the step-to-step gain is designed and
+checked there too (its target is x_fp).
 
 **Step-to-step** (:mod:`biped.control.track.step_to_step`): B = dR/dp by central differences
-(the same stencil, ``h_p`` = 2e-3 rad: the offsets are tens of mrad) with the parameters held for one step; the DLQR gain K on (A, B) with
+(the same stencil, ``h_p`` = 5e-4 rad, a quarter of that when a perturbed step fails: kneed's
+touch-down impulse leaves the cone for offsets of 4 mrad) with the parameters held for one step; the DLQR gain K on (A, B) with
 Q = diag(1/sq^2, 1/sv^2) (sq = 1e-3, sv = 1e-2) and R = 1/sp^2 (sp = 0.02 rad); the predicted
 multipliers eig(A - B K) and, when asked, the multipliers of the closed loop *with* the
 controller running, by the same central differences (the map then includes the clip and the
@@ -58,10 +61,11 @@ sampled update: its own Jacobian, not a prediction).
   ``joints``; ``h_q``, ``h_v`` (the difference steps);
 - ``open_loop``, ``closed_loop``, ``step_to_step`` (each present when computed, else null):
   ``jacobian`` (d x d), ``multipliers`` (list of [re, im]), ``moduli`` (sorted, descending),
-  ``spectral_radius``, ``residual`` (R(x*) - x*, the chart), ``step_time`` (s, the map's step
+  ``spectral_radius``, ``residual`` (R(x0) - x0 at the Jacobian's point x0, the chart), ``step_time`` (s, the map's step
   duration at x*), ``asymmetry`` (per column: the spread of its slopes), ``failed_columns`` (columns whose step failed: the
   Jacobian is then not computed, ``spectral_radius`` null), ``wall_s`` (s of CPU time);
-  ``closed_loop`` also ``fixed_point`` (the Newton estimate, chart); ``step_to_step`` also
+  ``closed_loop`` also ``fixed_point`` (x_fp, chart; the Jacobian's point) and
+  ``fixed_point_iterations`` (the iteration's step sizes); ``step_to_step`` also
   ``B`` (d x m), ``predicted_multipliers``, ``predicted_radius`` (of A - B K), ``gain``
   (:meth:`biped.control.track.step_to_step.StepToStepGain.to_dict`: K, the target, the joints,
   the bump duration, the clip).
@@ -87,7 +91,7 @@ from biped.dynamics.replay import SimOptions, simulate
 from biped.robots.variants import variant
 
 SCHEMA = "biped-stability/1"
-H_Q, H_V, H_P = 2e-5, 2e-4, 2e-3
+H_Q, H_V, H_P = 2e-5, 2e-4, 5e-4
 OPEN_FRICTION = 10.0  # the open-loop map's toes: the cone is a failure test, not the dynamics
 OPEN_STEP_SCALE = 0.1  # the open loop's difference steps: h_q, h_v x this
 OPEN_IMPULSE_TOL = 1e-2  # N s: an impact's pull on a held toe below this counts as none (open loop)
@@ -171,6 +175,26 @@ def analyze(cl: ClosedLoop, step: Callable, h_q: float = H_Q, h_v: float = H_V, 
     return out
 
 
+def fixed_point(cl: ClosedLoop, step: Callable, x0: np.ndarray | None = None, iterations: int = 8,
+                tol: float = 1e-6) -> tuple[np.ndarray, list[float]]:
+    """The map's fixed point by iteration from x0 (default the gait's section state): x <- R(x),
+    until a change below ``tol`` or ``iterations``; the changes' sizes too. A map that does not
+    contract (the changes grow twice in a row) returns x0 (its fixed point is not reached so)."""
+    sec = cl.section
+    fn = _map(cl, step)
+    x = np.zeros(sec.dim) if x0 is None else np.asarray(x0, float)
+    start, sizes = x.copy(), []
+    for _ in range(iterations):
+        x_new = fn(x)
+        sizes.append(float(np.max(np.abs(x_new - x))))
+        x = x_new
+        if sizes[-1] < tol:
+            break
+        if len(sizes) >= 3 and sizes[-1] > sizes[-2] > sizes[-3]:
+            return start, sizes
+    return x, sizes
+
+
 def _fd_robust(fn, x0, h, out):
     """fd_jacobian, noting the columns whose perturbed step fails (the Jacobian is then None)."""
     failed = []
@@ -217,7 +241,7 @@ def design_step_to_step(cl: ClosedLoop, A: np.ndarray, x_fp: np.ndarray, joints:
     """B = dR/dp at the gait's section state by central differences, and the DLQR gain: (gain, B, predicted)."""
     sec, bm = cl.section, cl.bm
     joints = tuple(joints) if joints is not None else tuple(bm.motors)
-    q0, v0 = sec.state(np.zeros(sec.dim))
+    q0, v0 = sec.state(x_fp)  # B at the fixed point, where A is
     duration = float(cl.gait.period)
 
     def of_p(p):
@@ -227,7 +251,14 @@ def design_step_to_step(cl: ClosedLoop, A: np.ndarray, x_fp: np.ndarray, joints:
                                      on_tick=lambda t, meas, ctrl: s2s.after_tick(t, meas.q, meas.v, ctrl))
         return sec.coords(q1, v1)
 
-    B, _, _ = fd_jacobian(of_p, np.zeros(len(joints)), h_p)
+    for h in (h_p, h_p / 4):
+        try:
+            B, _, _ = fd_jacobian(of_p, np.zeros(len(joints)), h)
+            break
+        except StepFailed:
+            continue
+    else:
+        raise StepFailed("the offsets' steps fail (the touch-down's margins): no B")
     nq = sec.Bq.shape[1]
     Q = np.diag(np.r_[np.full(nq, sq ** -2), np.full(sec.Bv.shape[1], sv ** -2)])
     R = np.eye(len(joints)) * sp ** -2
@@ -240,8 +271,9 @@ def design_step_to_step(cl: ClosedLoop, A: np.ndarray, x_fp: np.ndarray, joints:
 
 def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = ("open", "closed", "step_to_step"),
                      h_q: float = H_Q, h_v: float = H_V, progress: Callable[[str], None] | None = None,
-                     cl: ClosedLoop | None = None) -> dict:
-    """The ``biped-stability/1`` document of a gait (see the module docstring)."""
+                     cl: ClosedLoop | None = None, previous: dict | None = None) -> dict:
+    """The ``biped-stability/1`` document of a gait (see the module docstring). ``previous``: a
+    document of the same gait and section whose open-loop result is kept (not computed again)."""
     cl = cl if cl is not None else ClosedLoop.build(gait)
     sec, bm = cl.section, cl.bm
     say = progress or (lambda s: None)
@@ -251,19 +283,26 @@ def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = (
                        "dim_v": sec.Bv.shape[1], "q_star": sec.q_star.tolist(), "v_star": sec.v_star.tolist(),
                        "Bq": sec.Bq.tolist(), "Bv": sec.Bv.tolist()},
            "h_q": h_q, "h_v": h_v, "open_loop": None, "closed_loop": None, "step_to_step": None}
-    if "open" in loops:
+    if previous is not None and previous.get("section", {}).get("q_star") == doc["section"]["q_star"] \
+            and previous.get("section", {}).get("v_star") == doc["section"]["v_star"]:
+        for key, name in (("open_loop", "open"),):
+            if previous.get(key) and previous[key].get("jacobian") is not None and name in loops:
+                doc[key] = previous[key]
+                say(f"{name} loop: kept from the previous file")
+    if "open" in loops and doc["open_loop"] is None:
         say("open loop: the replay's return map ...")
         doc["open_loop"] = analyze(cl, open_loop_map(cl), h_q * OPEN_STEP_SCALE, h_v * OPEN_STEP_SCALE)
-    if "closed" in loops or "step_to_step" in loops:
-        say("closed loop: plant + controller ...")
-        c = analyze(cl, closed_loop_map(cl), h_q, h_v)
-        if c.get("jacobian") is not None:
-            A = np.asarray(c["jacobian"])
-            r = np.asarray(c["residual"])
-            try:
-                c["fixed_point"] = np.linalg.solve(np.eye(len(r)) - A, r).tolist()
-            except np.linalg.LinAlgError:
-                c["fixed_point"] = None
+    if ("closed" in loops or "step_to_step" in loops) and doc["closed_loop"] is None:
+        say("closed loop: plant + controller: its fixed point ...")
+        step = closed_loop_map(cl)
+        try:
+            x_fp, sizes = fixed_point(cl, step)
+        except StepFailed as exc:
+            x_fp, sizes = np.zeros(sec.dim), [f"failed: {exc}"]
+        say("closed loop: the Jacobian at it ...")
+        c = analyze(cl, step, h_q, h_v, x0=x_fp)
+        c["fixed_point"] = x_fp.tolist()
+        c["fixed_point_iterations"] = sizes
         doc["closed_loop"] = c
     if "step_to_step" in loops and doc["closed_loop"].get("jacobian") is not None:
         say("step-to-step: B and the gain ...")
@@ -271,9 +310,14 @@ def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = (
         A = np.asarray(c["jacobian"])
         x_fp = np.asarray(c["fixed_point"] if c.get("fixed_point") is not None else np.zeros(sec.dim))
         wall = time.process_time()
-        gain, B, pred = design_step_to_step(cl, A, x_fp)
+        try:
+            gain, B, pred = design_step_to_step(cl, A, x_fp)
+        except StepFailed as exc:
+            doc["step_to_step"] = {"error": str(exc), "spectral_radius": None, "failed_columns": []}
+            return doc
         say(f"  predicted radius with it {pred['predicted_radius']:.3f}; its own return map ...")
-        s = analyze(cl, closed_loop_map(cl, lambda: StepToStep(bm, cl.ref, gain, control_dt=cl.control_dt)), h_q, h_v)
+        s = analyze(cl, closed_loop_map(cl, lambda: StepToStep(bm, cl.ref, gain, control_dt=cl.control_dt)), h_q, h_v,
+                    x0=x_fp)
         s.update(pred)
         s["B"] = B.tolist()
         s["gain"] = gain.to_dict()
@@ -316,11 +360,12 @@ def gain_for(gait: Gait, path: str | Path | None = None, progress: Callable[[str
         return gain
     say = progress or (lambda s: None)
     say("designing the step-to-step gain: the closed loop's return map ...")
-    c = analyze(cl, closed_loop_map(cl))
+    step = closed_loop_map(cl)
+    x_fp, _ = fixed_point(cl, step)
+    c = analyze(cl, step, x0=x_fp)
     if c.get("jacobian") is None:
         raise StepFailed(f"the closed loop's return map failed: {c.get('error') or c['failed_columns']}")
     A = np.asarray(c["jacobian"])
-    x_fp = np.linalg.solve(np.eye(len(A)) - A, np.asarray(c["residual"]))
     gain, _, pred = design_step_to_step(cl, A, x_fp)
     say(f"  closed-loop radius {c['spectral_radius']:.3f}, with the step-to-step gain (predicted) "
         f"{pred['predicted_radius']:.3f}")

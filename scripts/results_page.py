@@ -61,6 +61,18 @@ TABLES = [
      "python bench/robustness.py --repeats 3 --noise 1e-5 --gaits \"kneed robust\" --gain phase_variable=time "
      "--out bench/robustness/kneed_robust_time",
      "One gait, the noisy grid, the reference looked up by time instead of by the hip's progress."),
+    ("stability/stability.md", "Orbital stability: the return map's spectral radius",
+     "bench/stability_table.py",
+     "for m in kneed springy_shin semi_telescopic semi_compass; do biped stability -m $m --out bench/stability/$m.json; "
+     "done; python bench/stability_table.py",
+     "The Floquet multipliers of each default gait's Poincare map at the touch-down section "
+     "([stability](guide/stability.md)): the open-loop replay, the closed loop (plant + QP) at its fixed point, "
+     "and the closed loop with the step-to-step controller (in brackets the radius its design predicted). "
+     "Below 1: an error decays from step to step by about that factor."),
+    ("step_to_step/walks.md", "Step-to-step",
+     "bench/step_to_step.py", "python bench/step_to_step.py",
+     "The issue-28 disturbances on the default gaits, 20 steps from the touch-down sample, the QP alone (off) "
+     "and with the step-to-step controller (on): the steps walked, else the steps and the failure."),
     ("largest_survived/largest.md", "The largest disturbance each gait walks",
      "bench/largest_survived.py", "python bench/largest_survived.py",
      "Per gait and kind of disturbance, noise-free walks of 20 steps at the bar value b, 2b, 4b, ... "
@@ -198,6 +210,7 @@ def tables(used: set[Path]) -> list[str]:
         csv_path = path.with_suffix(".csv")
         src = [path] + ([csv_path] if csv_path.is_file() else [])
         used.update(p for p in (png, csv_path) if p.is_file())
+        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/")) else ())
         lines += section(title, script, command, what, src)
         body = path.read_text().strip().splitlines()
         lines += body + [""]

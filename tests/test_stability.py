@@ -153,3 +153,43 @@ def test_closed_loop_radius_of_a_committed_gait(tmp_path):
     assert 0.0 < cl["step_time"] < 2 * gait.period
     assert doc["open_loop"] is None and doc["step_to_step"] is None
     assert cl["spectral_radius"] < 1.0  # semi_compass walks every disturbed walk of issue 28 today
+
+
+def test_step_to_step_offsets_are_a_continuous_bump():
+    """The reference with offsets: the base rows while inactive, q + p w, v + p w' / T, a + p w'' / T^2
+    inside the bump, relabelled on the phases of the next step; the gain's file round trip."""
+    from biped.control.formats.gait import read_gait
+    from biped.control.track.reference import GaitReference
+    from biped.control.track.step_to_step import OffsetReference, StepToStepGain, bump
+    from biped.dynamics.model import load_model
+
+    assert bump(0.0) == (0.0, 0.0, 0.0) and bump(1.0) == (0.0, 0.0, 0.0)
+    w, dw, _ = bump(1e-6)
+    assert w < 1e-10 and abs(dw) < 1e-4
+    h = 1e-6
+    for s in (0.2, 0.5, 0.9):
+        assert bump(s)[1] == pytest.approx((bump(s + h)[0] - bump(s - h)[0]) / (2 * h), rel=1e-6)
+        assert bump(s)[2] == pytest.approx((bump(s + h)[1] - bump(s - h)[1]) / (2 * h), rel=1e-5)
+    bm = load_model("semi_compass")
+    gait = read_gait(ROOT / "gaits" / "semi_compass.json")
+    base = GaitReference(bm, gait)
+    ref = OffsetReference.of(base)
+    n = bm.nv
+    assert np.array_equal(ref.row(0, 0.1), base.row(0, 0.1))
+    off = np.zeros(n)
+    off[bm.idx("hip_right")] = 0.01
+    T = 0.33
+    ref.set_offsets(off, 1.0, T, 1, bm.swap_permutation)  # section phase 1: phase 0 is the next step
+    ref.now = 1.0 + 0.25 * T
+    w, dw, ddw = bump(0.25)
+    d = ref.row(1, 0.1) - base.row(1, 0.1)
+    assert np.allclose(d[:n], w * off) and np.allclose(d[n:2 * n], dw / T * off)
+    assert np.allclose(d[2 * n:3 * n], ddw / T ** 2 * off) and not np.any(d[3 * n:])
+    d0 = ref.row(0, 0.1) - base.row(0, 0.1)  # the next step: the offset on the other (physical) leg
+    assert np.allclose(d0[:n], w * off[bm.swap_permutation]) and d0[bm.idx("hip_left")] > 0
+    ref.now = 1.0 + 1.1 * T
+    assert np.array_equal(ref.row(1, 0.1), base.row(1, 0.1))
+    g = StepToStepGain("semi_compass", 0, tuple(bm.motors), T, np.zeros(n), np.ones(n), np.eye(n)[:, :2],
+                       np.eye(n)[:, 2:4], np.arange(4.0), np.arange(16.0).reshape(4, 4), 0.03)
+    g2 = StepToStepGain.from_dict(json.loads(json.dumps(g.to_dict())))
+    assert g2.joints == g.joints and np.array_equal(g2.K, g.K) and np.array_equal(g2.Bv, g.Bv) and g2.p_max == 0.03

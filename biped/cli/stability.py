@@ -11,6 +11,9 @@ differentiated (a perturbed step failed), 2 on bad input.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 from biped.robots.generate import MECHANISMS
 
 LOOPS = ("open", "closed", "step_to_step")
@@ -30,6 +33,8 @@ def register(subparsers) -> None:
                    help="which maps: a comma list of open, closed, step_to_step (default all)")
     p.add_argument("--h-q", type=float, default=None, metavar="H", help="difference step of positions, m and rad")
     p.add_argument("--h-v", type=float, default=None, metavar="H", help="difference step of rates, m/s and rad/s")
+    p.add_argument("--reuse", action="store_true",
+                   help="keep the open- and closed-loop results of an existing --out file of the same gait")
     p.set_defaults(func=run)
 
 
@@ -56,9 +61,11 @@ def run(args) -> int:
     sec = cl.section
     print(f"{gait.mechanism}: section after the touch-down, at the start of {cl.bm.mechanism.phases[sec.k].name} "
           f"({sec.Bq.shape[1]} positions + {sec.Bv.shape[1]} rates)", flush=True)
+    out_path = Path(args.out.format(mechanism=gait.mechanism))
+    previous = json.loads(out_path.read_text()) if args.reuse and out_path.exists() else None
     doc = stability_report(gait, path, loops, h_q=args.h_q or H_Q, h_v=args.h_v or H_V, cl=cl,
-                           progress=lambda s: print("  " + s, flush=True))
-    out = write_stability(doc, args.out.format(mechanism=gait.mechanism))
+                           progress=lambda s: print("  " + s, flush=True), previous=previous)
+    out = write_stability(doc, out_path)
     failed = False
     for key, name in (("open_loop", "open loop"), ("closed_loop", "closed loop"), ("step_to_step", "step-to-step")):
         r = doc.get(key)
@@ -66,7 +73,7 @@ def run(args) -> int:
             continue
         if r.get("spectral_radius") is None:
             failed = True
-            why = r.get("error") or "; ".join(f"column {c['column']}: {c['error']}" for c in r["failed_columns"])
+            why = r.get("error") or "; ".join(f"column {c['column']}: {c['error']}" for c in r.get("failed_columns", []))
             print(f"  {name:<13} not differentiable here: {why}")
             continue
         mults = ", ".join(_fmt(m) for m in sorted(r["multipliers"], key=lambda m: -abs(complex(*m))))

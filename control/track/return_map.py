@@ -227,12 +227,24 @@ class ClosedLoop:
                    make_section(bm, gait))
 
 
+def touch_down_ratio(events) -> float | None:
+    """|L_x| / L_z of the new toe's impulse at the last touch-down among ``events`` (None: none)."""
+    for e in reversed(events):
+        if e.kind == "touch_down":
+            imp = dict(zip(e.rows, e.impulse))
+            lz = imp.get(f"{e.target}.z", 0.0)
+            return abs(imp.get(f"{e.target}.x", 0.0)) / lz if lz > 0 else math.inf
+    return None
+
+
 def closed_loop_step(cl: ClosedLoop, q0: np.ndarray, v0: np.ndarray, reference: GaitReference | None = None,
-                     on_tick: Callable | None = None, max_time: float | None = None) -> tuple[float, np.ndarray, np.ndarray]:
+                     on_tick: Callable | None = None, max_time: float | None = None,
+                     info: dict | None = None) -> tuple[float, np.ndarray, np.ndarray]:
     """One step of the closed loop from the section state (q0, v0) (canonical = physical at step 0):
     (duration s, q, v) at the next section, canonical. ``reference``: the controller's reference
     (default ``cl.ref``); ``on_tick(t, meas, ctrl)``: called after each tick's compute (the
-    step-to-step controller's hook). :class:`StepFailed` if the plant fails first."""
+    step-to-step controller's hook); ``info``: a dict that receives the step's touch-down impulse
+    ratio (``td_ratio``). :class:`StepFailed` if the plant fails first."""
     sec = cl.section
     t0 = sec.t_star
     ref = reference if reference is not None else cl.ref
@@ -253,6 +265,8 @@ def closed_loop_step(cl: ClosedLoop, q0: np.ndarray, v0: np.ndarray, reference: 
         why = f"{plant.failed.name}: {plant.failed.message}" if plant.failed is not None else "no touch-down in time"
         raise StepFailed(why)
     t1, q1, v1, k1, air = plant.section_state
+    if info is not None:
+        info["td_ratio"] = touch_down_ratio(plant.events)
     if k1 != sec.k or air:
         raise StepFailed(f"the step entered phase {k1} (airborne {air}), not the section's {sec.k}")
     return t1 - t0, q1, v1
