@@ -64,29 +64,43 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--out", default=str(ROOT / "bench" / "step_to_step"))
+    ap.add_argument("--merge", default=None, metavar="A.json,B.json",
+                    help="walk nothing: merge these walks.json files into --out's table")
     a = ap.parse_args()
-    jobs = [(g, c, m, a.steps) for g in a.gaits.split(",") for c in a.cells.split(",") for m in a.modes.split(",")]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    with ProcessPoolExecutor(a.workers) as ex:
-        for r in ex.map(walk, *zip(*jobs)):
-            rows.append(r)
-            print(f"{r['gait']:<16} {r['cell']:<14} {r['mode']:<3} {r['steps']:>2}/{r['asked']} "
-                  f"{r['failure'] or ''} offset {r['max_offset']}", flush=True)
+    if a.merge:
+        for f in a.merge.split(","):
+            rows += json.loads(Path(f).read_text())
+    else:
+        jobs = [(g, c, m, a.steps) for g in a.gaits.split(",") for c in a.cells.split(",") for m in a.modes.split(",")]
+        with ProcessPoolExecutor(a.workers) as ex:
+            for r in ex.map(walk, *zip(*jobs)):
+                rows.append(r)
+                print(f"{r['gait']:<16} {r['cell']:<14} {r['mode']:<3} {r['steps']:>2}/{r['asked']} "
+                      f"{r['failure'] or ''} offset {r['max_offset']}", flush=True)
     (out / "walks.json").write_text(json.dumps(rows, indent=1))
-    modes = a.modes.split(",")
-    lines = ["| gait | " + " | ".join(f"{c} ({m})" for c in CELLS if c in a.cells.split(",") for m in modes) + " |"]
-    lines.append("|---" * (1 + len(lines[0].split("|")) - 3) + "|")
-    for g in a.gaits.split(","):
-        cells = []
-        for c in a.cells.split(","):
-            for m in modes:
-                r = next(x for x in rows if x["gait"] == g and x["cell"] == c and x["mode"] == m)
-                cells.append(str(r["steps"]) if r["failure"] is None else f"{r['steps']} {r['failure']}")
-        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    lines = table(rows)
     (out / "walks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+def table(rows: list[dict]) -> list[str]:
+    """Rows gait x mode, columns the cells: the steps walked, else the steps and the failure."""
+    cells = [c for c in CELLS if any(r["cell"] == c for r in rows)]
+    lines = ["| gait | step-to-step | " + " | ".join(cells) + " |", "|---|---|" + "---|" * len(cells)]
+    for g in GAITS:
+        for m in ("off", "on"):
+            mine = {r["cell"]: r for r in rows if r["gait"] == g and r["mode"] == m}
+            if not mine:
+                continue
+            out = []
+            for c in cells:
+                r = mine.get(c)
+                out.append("" if r is None else str(r["steps"]) if r["failure"] is None else f"{r['steps']} {r['failure']}")
+            lines.append(f"| {g} | {m} | " + " | ".join(out) + " |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -286,7 +286,7 @@ def stability_report(gait: Gait, gait_path: str = "", loops: tuple[str, ...] = (
     if previous is not None and previous.get("section", {}).get("q_star") == doc["section"]["q_star"] \
             and previous.get("section", {}).get("v_star") == doc["section"]["v_star"]:
         for key, name in (("open_loop", "open"),):
-            if previous.get(key) and previous[key].get("jacobian") is not None and name in loops:
+            if previous.get(key) and name in loops:
                 doc[key] = previous[key]
                 say(f"{name} loop: kept from the previous file")
     if "open" in loops and doc["open_loop"] is None:

@@ -107,6 +107,8 @@ class OffsetReference(GaitReference):
         out.off = np.zeros(base.nv)  # offsets in the section step's canonical names
         out.off_next = np.zeros(base.nv)  # ... relabelled for the step after it
         out.active = False
+        out._coef = np.zeros((3, 1))  # w, w' / T, w'' / T^2 of the tick (scratch, no allocation per tick)
+        out._tmp = np.zeros((3, base.nv))
         return out
 
     def set_offsets(self, off: np.ndarray, t_sec: float, duration: float, k_sec: int, perm: np.ndarray) -> None:
@@ -121,11 +123,10 @@ class OffsetReference(GaitReference):
             T = self.duration_s2s
             w, dw, ddw = bump((self.now - self.t_sec) / T)
             if w or dw or ddw:
-                n = self.nv
-                off = self.off if k >= self.k_sec else self.off_next
-                out[:n] += w * off
-                out[n: 2 * n] += (dw / T) * off
-                out[2 * n: 3 * n] += (ddw / (T * T)) * off
+                c, tmp = self._coef, self._tmp
+                c[0, 0], c[1, 0], c[2, 0] = w, dw / T, ddw / (T * T)
+                np.multiply(c, self.off if k >= self.k_sec else self.off_next, out=tmp)
+                out[: 3 * self.nv] += tmp.ravel()  # q, v, a: the rows' first 3 n entries
         return out
 
 
