@@ -7,7 +7,8 @@ ground step up and down at x = 1 m, measurement noise of 1e-4 m / rad (seed 0). 
 whole-body QP alone, ``on`` the same with the step-to-step gain of ``bench/stability/<M>.json``
 (``biped stability``). A cell prints the steps walked (``20``), else the steps and the failure.
 
-Run:  python bench/step_to_step.py [--gaits kneed,...] [--modes off,on] [--workers 2] [--steps 20]
+Run:  python bench/step_to_step.py [--gaits kneed,...] [--modes off,on] [--workers 2] [--steps 20] [--gain NAME=VALUE]
+      python bench/step_to_step.py --merge A.json,B.json   (one table of walks already run)
 Writes bench/step_to_step/walks.json and walks.md.
 """
 
@@ -19,7 +20,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from biped.control.formats.gait import read_gait
+from biped.control.formats.gait import read_gait, tracking_gains
+from biped.control.track.wbc import parse_gains
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
 from biped.control.track.return_map import section_phase
 from biped.dynamics.model import load_model
@@ -39,16 +41,17 @@ CELLS = {
 }
 
 
-def walk(mech: str, cell: str, mode: str, steps: int) -> dict:
+def walk(mech: str, cell: str, mode: str, steps: int, gain_items: tuple[str, ...] = (), suffix: str = "") -> dict:
     gait = read_gait(ROOT / "gaits" / f"{mech}.json")
     start = gait.phases[section_phase(load_model(mech))].name
-    gain = gain_for(gait, ROOT / "bench" / "stability" / f"{mech}.json") if mode == "on" else None
+    gain = gain_for(gait, ROOT / "bench" / "stability" / f"{mech}{suffix}.json") if mode == "on" else None
     t = time.process_time()
-    rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start, step_to_step=gain),
+    gains = parse_gains(list(gain_items), tracking_gains(gait))
+    rec = run_tracking(gait, TrackOptions(steps=steps, start_phase=start, step_to_step=gain, gains=gains),
                        Disturbances(**CELLS[cell]))
     s = rec["summary"]
     f = s["failure"]
-    return {"gait": mech, "cell": cell, "mode": mode, "steps": s["steps_completed"], "asked": steps,
+    return {"gait": mech, "cell": cell, "mode": mode + "".join(f" {g}" for g in gain_items), "steps": s["steps_completed"], "asked": steps,
             "failure": f["name"] if f else None, "t_fail": f["t"] if f else None,
             "max_offset": s.get("step_to_step_max_offset"), "updates": s.get("step_to_step_updates"),
             "update_us_p50": rec.get("step_to_step", {}).get("update_us_p50"),
@@ -64,6 +67,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--out", default=str(ROOT / "bench" / "step_to_step"))
+    ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                    help="a WBCGains field over the gait file's own gains, as biped track --gain (the step-to-step "
+                         "gain is the committed one, designed with the default gains)")
+    ap.add_argument("--suffix", default="", help="the gain file bench/stability/<gait><SUFFIX>.json (e.g. one "
+                    "designed with the --gain options: biped stability --gain ...)")
     ap.add_argument("--merge", default=None, metavar="A.json,B.json",
                     help="walk nothing: merge these walks.json files into --out's table")
     a = ap.parse_args()
@@ -74,7 +82,8 @@ def main() -> None:
         for f in a.merge.split(","):
             rows += json.loads(Path(f).read_text())
     else:
-        jobs = [(g, c, m, a.steps) for g in a.gaits.split(",") for c in a.cells.split(",") for m in a.modes.split(",")]
+        jobs = [(g, c, m, a.steps, tuple(a.gain), a.suffix) for g in a.gaits.split(",") for c in a.cells.split(",")
+                for m in a.modes.split(",")]
         with ProcessPoolExecutor(a.workers) as ex:
             for r in ex.map(walk, *zip(*jobs)):
                 rows.append(r)
@@ -91,7 +100,8 @@ def table(rows: list[dict]) -> list[str]:
     cells = [c for c in CELLS if any(r["cell"] == c for r in rows)]
     lines = ["| gait | step-to-step | " + " | ".join(cells) + " |", "|---|---|" + "---|" * len(cells)]
     for g in GAITS:
-        for m in ("off", "on"):
+        modes = dict.fromkeys(r["mode"] for r in rows if r["gait"] == g)
+        for m in sorted(modes, key=lambda m: (len(m.split()), m.split()[0] != "off")):
             mine = {r["cell"]: r for r in rows if r["gait"] == g and r["mode"] == m}
             if not mine:
                 continue

@@ -55,6 +55,7 @@ sampled update: its own Jacobian, not a prediction).
 **File** ``biped-stability/1`` (:func:`write_stability`), JSON:
 
 - ``schema``: "biped-stability/1"; ``mechanism``; ``gait``: the gait file's path; ``period`` (s);
+  ``gain_options``: the controller gains asked over the file's own (``biped stability --gain``);
 - ``section``: ``phase`` (index and name of the phase the touch-down starts), ``dim_q``, ``dim_v``
   (chart dimensions), ``q_star``, ``v_star`` (the chart's origin: canonical section state, m,
   rad, m/s, rad/s), ``Bq``, ``Bv`` (the chart's bases, n x dim, rows in ``joints`` order),

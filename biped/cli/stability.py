@@ -33,6 +33,8 @@ def register(subparsers) -> None:
                    help="which maps: a comma list of open, closed, step_to_step (default all)")
     p.add_argument("--h-q", type=float, default=None, metavar="H", help="difference step of positions, m and rad")
     p.add_argument("--h-v", type=float, default=None, metavar="H", help="difference step of rates, m/s and rad/s")
+    p.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                   help="a controller gain (any WBCGains field) over the gait file's own, as biped track --gain; repeatable")
     p.add_argument("--reuse", action="store_true",
                    help="keep the open- and closed-loop results of an existing --out file of the same gait")
     p.set_defaults(func=run)
@@ -57,7 +59,10 @@ def run(args) -> int:
     gait = read_gait(path)
     if gait.mechanism != args.mechanism:
         raise ValueError(f"{path}: a {gait.mechanism} gait, not {args.mechanism} (use --mechanism {gait.mechanism})")
-    cl = ClosedLoop.build(gait, load_params(args.params))
+    from biped.control.formats.gait import tracking_gains
+    from biped.control.track.wbc import parse_gains
+
+    cl = ClosedLoop.build(gait, load_params(args.params), gains=parse_gains(args.gain, tracking_gains(gait)))
     sec = cl.section
     print(f"{gait.mechanism}: section after the touch-down, at the start of {cl.bm.mechanism.phases[sec.k].name} "
           f"({sec.Bq.shape[1]} positions + {sec.Bv.shape[1]} rates)", flush=True)
@@ -65,6 +70,7 @@ def run(args) -> int:
     previous = json.loads(out_path.read_text()) if args.reuse and out_path.exists() else None
     doc = stability_report(gait, path, loops, h_q=args.h_q or H_Q, h_v=args.h_v or H_V, cl=cl,
                            progress=lambda s: print("  " + s, flush=True), previous=previous)
+    doc["gain_options"] = list(args.gain)
     out = write_stability(doc, out_path)
     failed = False
     for key, name in (("open_loop", "open loop"), ("closed_loop", "closed loop"), ("step_to_step", "step-to-step")):
