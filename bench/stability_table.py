@@ -1,6 +1,7 @@
 """The spectral radii of every default gait's return map: open loop, closed loop, with the step-to-step controller.
 
-Reads bench/stability/<mechanism>.json (``biped stability -m <mechanism> --out bench/stability/<mechanism>.json``,
+Reads bench/stability/<mechanism>.json (``biped stability -m <mechanism> --out bench/stability/<mechanism>.json``;
+then any other file there, e.g. one with controller gains, ``biped stability --gain ...``;
 schema ``biped-stability/1``) and writes bench/stability/stability.md: per gait the section's
 dimension, the spectral radius of the open-loop replay's map, of the closed loop (plant + QP, at its
 fixed point), of the closed loop with the step-to-step controller (its own map; in brackets the
@@ -34,11 +35,13 @@ def main() -> None:
     lines = ["| gait | section (positions + rates) | open loop | closed loop | step-to-step (predicted) | "
              "closed-loop moduli | fixed point: iterations' last change |",
              "|---|---|---|---|---|---|---|"]
-    for m in GAITS:
-        path = ROOT / "bench" / "stability" / f"{m}.json"
+    here = ROOT / "bench" / "stability"
+    paths = [here / f"{m}.json" for m in GAITS] + sorted(p for p in here.glob("*.json") if p.stem not in GAITS)
+    for path in paths:
         if not path.is_file():
             continue
         d = json.loads(path.read_text())
+        m = d["mechanism"] + "".join(f" (--gain {g})" for g in d.get("gain_options") or [])
         sec = d["section"]
         c = d.get("closed_loop") or {}
         mod = ", ".join(f"{x:.3g}" for x in (c.get("moduli") or [])[:3])

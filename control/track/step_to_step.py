@@ -28,10 +28,11 @@ to section interval of the nominal duration T by the bump w(s) = sin^2(pi s), s 
 zero slope: the reference stays continuous at the update and at the next section, so the update
 adds no torque step (the QP's cone and limits are not stressed by it).
 
-**Cost.** The update (a chart projection and a small matrix-vector product, ~20 us) runs once
-per step in the loop's slack after a tick's torque is out (:meth:`StepToStep.after_tick`);
-inside the tick, the reference lookup adds one vector update of q, v, a (~2 us) while the bump
-is active.
+**Cost.** The update (a chart projection and a small matrix-vector product: 78 us p50 measured
+in a walk on the loaded 2-core machine) runs once per step in the loop's slack after a tick's
+torque is out (:meth:`StepToStep.after_tick`), not in the tick's timing; inside the tick, the
+reference lookup adds the bump and one product into a scratch array while the bump is active
+(measured +15 us on the same loaded machine, where the plain lookup took 9 us; a few us unloaded).
 
 **Measurement.** The controller senses the touch-down at the first tick after it (up to one
 tick late): the positions are taken back half a tick along the measured velocity, the mean delay.
