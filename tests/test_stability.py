@@ -193,3 +193,23 @@ def test_step_to_step_offsets_are_a_continuous_bump():
                        np.eye(n)[:, 2:4], np.arange(4.0), np.arange(16.0).reshape(4, 4), 0.03)
     g2 = StepToStepGain.from_dict(json.loads(json.dumps(g.to_dict())))
     assert g2.joints == g.joints and np.array_equal(g2.K, g.K) and np.array_equal(g2.Bv, g.Bv) and g2.p_max == 0.03
+
+
+def test_track_with_the_step_to_step_controller_starts_at_the_touch_down():
+    """run_tracking with the committed kneed gain: the walk starts at the touch-down sample (double
+    support, every toe held), updates at each section, records the updates and stays within the clip."""
+    from biped.control.formats.gait import read_gait
+    from biped.control.track.loop import TrackOptions, run_tracking
+    from biped.experiments.stability import gain_for
+
+    gait = read_gait(ROOT / "gaits" / "kneed.json")
+    gain = gain_for(gait, ROOT / "bench" / "stability" / "kneed.json")
+    rec = run_tracking(gait, TrackOptions(steps=1, step_to_step=gain))
+    s = rec["summary"]
+    assert rec["options"]["start_phase"] == "double_support" and rec["options"]["step_to_step"]
+    assert not s["fell"] and s["steps_completed"] == 1
+    ups = rec["step_to_step"]["updates"]
+    assert len(ups) == s["step_to_step_updates"] == 2  # at the start and at the next touch-down
+    assert all(abs(p) <= gain.p_max for u in ups for p in u["p"])
+    with pytest.raises(ValueError):
+        run_tracking(gait, TrackOptions(steps=1, step_to_step=gain, controller_process=True))
