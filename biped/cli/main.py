@@ -13,7 +13,8 @@ import importlib
 import signal
 import sys
 
-SUBCOMMANDS = ("info", "urdf", "simulate", "optimize", "track", "baseline", "study", "show", "figures", "report")
+SUBCOMMANDS = ("info", "urdf", "simulate", "optimize", "track", "stability", "baseline", "study", "show", "figures",
+               "report")
 
 EXIT_CODES = """\
 exit codes:
