@@ -19,21 +19,14 @@ from __future__ import annotations
 import argparse
 import platform
 import time
-import timeit
 
 import numpy as np
 import pinocchio as pin
 
-from biped.dynamics.impact import impact_map
 from biped.dynamics.model import load_model
-from biped.dynamics.phase import forward_dynamics
+from biped.experiments.timing import dynamics_call_times
 from biped.robots.generate import MECHANISMS
 from biped.robots.paths import gaits_dir
-
-
-def _median_us(fn, repeat: int, number: int = 200) -> float:
-    times = timeit.repeat(fn, repeat=repeat, number=number)
-    return 1e6 * float(np.median(times)) / number
 
 
 def main() -> None:
@@ -45,34 +38,10 @@ def main() -> None:
     header = f"{'mechanism':<16} {'phase':<24} {'rows':>4} {'raw pin':>9} {'aba':>7} {'fwd dyn':>9} {'impact':>8}  (us/call)"
     print(header)
     print("-" * len(header))
-    rng = np.random.default_rng(0)
     for mech in MECHANISMS:
-        bm = load_model(mech)
-        model, data = bm.model, bm.create_data()
-        q = np.zeros(bm.nv)
-        q[bm.idx("base_z")] = 0.42
-        for j in bm.joint_names:
-            if j.startswith(("hip_", "knee_")):
-                q[bm.idx(j)] = 0.1 + 0.3 * rng.random()
-        v = rng.standard_normal(bm.nv)
-        tau = np.zeros(bm.nv)
-        tau[bm.motor_indices] = rng.standard_normal(len(bm.motors))
-        zero = np.zeros(bm.nv)
-
-        def raw():
-            pin.crba(model, data, q)
-            pin.nonLinearEffects(model, data, q, v)
-            pin.computeJointJacobians(model, data, q)
-            pin.forwardKinematics(model, data, q, v, zero)
-            pin.updateFramePlacements(model, data)
-
-        t_raw = _median_us(raw, args.repeat)
-        t_aba = _median_us(lambda: pin.aba(model, data, q, v, tau), args.repeat)
-        for ph in bm.mechanism.phases:
-            cs = ph.constraints
-            t_fd = _median_us(lambda: forward_dynamics(bm, data, q, v, tau, cs), args.repeat)
-            t_im = _median_us(lambda: impact_map(bm, data, q, v, cs), args.repeat)
-            print(f"{mech:<16} {ph.name:<24} {cs.rows:>4} {t_raw:>9.1f} {t_aba:>7.1f} {t_fd:>9.1f} {t_im:>8.1f}")
+        for r in dynamics_call_times(mech, args.repeat):
+            print(f"{mech:<16} {r['phase']:<24} {r['rows']:>4} {r['raw']:>9.1f} {r['aba']:>7.1f} "
+                  f"{r['forward_dynamics']:>9.1f} {r['impact_map']:>8.1f}")
     print()
     from biped.control.formats.gait import read_gait
     from biped.control.open_loop.gait import GaitReplay

@@ -28,14 +28,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import TrackOptions, run_tracking
-from biped.dynamics.impact import impact_map
-from biped.dynamics.model import load_model
-from biped.dynamics.phase import forward_dynamics
-from biped.experiments.timing import median_us, reference_workload
+from biped.experiments.timing import dynamics_call_times, reference_workload
 from biped.robots.paths import committed_gait
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,39 +48,6 @@ def closed_loop(steps: int, plant: str) -> tuple[float, float, dict]:
     wall = time.perf_counter() - t0
     s = rec["summary"]
     return s["duration"] / wall, wall, s
-
-
-def dynamics_per_call() -> list[tuple[str, float, float, float]]:
-    """(phase, raw pin us, forward dynamics us, impact map us) for kneed's phases at a generic state."""
-    import pinocchio as pin
-
-    bm = load_model("kneed")
-    model, data = bm.model, bm.create_data()
-    rng = np.random.default_rng(0)
-    q = np.zeros(bm.nv)
-    q[bm.idx("base_z")] = 0.42
-    for j in bm.joint_names:
-        if j.startswith(("hip_", "knee_")):
-            q[bm.idx(j)] = 0.1 + 0.3 * rng.random()
-    v = rng.standard_normal(bm.nv)
-    tau = np.zeros(bm.nv)
-    tau[bm.motor_indices] = rng.standard_normal(len(bm.motors))
-    zero = np.zeros(bm.nv)
-
-    def raw():
-        pin.crba(model, data, q)
-        pin.nonLinearEffects(model, data, q, v)
-        pin.computeJointJacobians(model, data, q)
-        pin.forwardKinematics(model, data, q, v, zero)
-        pin.updateFramePlacements(model, data)
-
-    t_raw = median_us(raw)
-    out = []
-    for ph in bm.mechanism.phases:
-        cs = ph.constraints
-        out.append((ph.name, t_raw, median_us(lambda cs=cs: forward_dynamics(bm, data, q, v, tau, cs)),
-                    median_us(lambda cs=cs: impact_map(bm, data, q, v, cs))))
-    return out
 
 
 def cold_line(args: list[str], committed: str) -> tuple[float, float, float]:
@@ -119,7 +81,8 @@ def main() -> None:
             f"{s['duration']:.2f} s walked in {wall:.1f} s wall: {speed:.2f}x real time", target)
         if plant == "rigid":
             tick = s
-    for phase, raw, fd, im in dynamics_per_call():
+    for r in dynamics_call_times("kneed"):
+        phase, raw, fd, im = r["phase"], r["raw"], r["forward_dynamics"], r["impact_map"]
         row(f"kneed {phase}: forward dynamics / impact map per call",
             f"{fd:.1f} / {im:.1f} us against {raw:.1f} us raw ({fd / raw:.1f}x / {im / raw:.1f}x)", "within 2x of raw")
     row("controller tick p50 / p99 (rigid walk above)", f"{tick['tick_us_p50']:.1f} / {tick['tick_us_p99']:.1f} us",

@@ -45,4 +45,49 @@ def median_us(fn: Callable[[], object], repeat: int = 7, number: int = 200) -> f
     return 1e6 * float(np.median(times)) / number
 
 
-__all__ = ["median_us", "reference_workload"]
+def dynamics_call_times(mechanism: str, repeat: int = 7, seed: int = 0) -> list[dict]:
+    """Per phase of ``mechanism``, at a generic state (hip 0.42 m up, legs bent 0.1-0.4 rad, random
+    rates and torques of the given seed): the median us per call of the raw Pinocchio calls one
+    constrained forward-dynamics call needs (crba, nonLinearEffects, computeJointJacobians,
+    forwardKinematics(q, v, 0), updateFramePlacements), of ``aba`` (Pinocchio's unconstrained forward
+    dynamics, for scale), of :func:`biped.dynamics.phase.forward_dynamics` and of
+    :func:`biped.dynamics.impact.impact_map` onto the phase's constraint set:
+    [{phase, rows, raw, aba, forward_dynamics, impact_map}]."""
+    import pinocchio as pin
+
+    from biped.dynamics.impact import impact_map
+    from biped.dynamics.model import load_model
+    from biped.dynamics.phase import forward_dynamics
+
+    bm = load_model(mechanism)
+    model, data = bm.model, bm.create_data()
+    rng = np.random.default_rng(seed)
+    q = np.zeros(bm.nv)
+    q[bm.idx("base_z")] = 0.42
+    for j in bm.joint_names:
+        if j.startswith(("hip_", "knee_")):
+            q[bm.idx(j)] = 0.1 + 0.3 * rng.random()
+    v = rng.standard_normal(bm.nv)
+    tau = np.zeros(bm.nv)
+    tau[bm.motor_indices] = rng.standard_normal(len(bm.motors))
+    zero = np.zeros(bm.nv)
+
+    def raw():
+        pin.crba(model, data, q)
+        pin.nonLinearEffects(model, data, q, v)
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, zero)
+        pin.updateFramePlacements(model, data)
+
+    t_raw = median_us(raw, repeat)
+    t_aba = median_us(lambda: pin.aba(model, data, q, v, tau), repeat)
+    out = []
+    for ph in bm.mechanism.phases:
+        cs = ph.constraints
+        out.append({"phase": ph.name, "rows": cs.rows, "raw": t_raw, "aba": t_aba,
+                    "forward_dynamics": median_us(lambda cs=cs: forward_dynamics(bm, data, q, v, tau, cs), repeat),
+                    "impact_map": median_us(lambda cs=cs: impact_map(bm, data, q, v, cs), repeat)})
+    return out
+
+
+__all__ = ["dynamics_call_times", "median_us", "reference_workload"]
