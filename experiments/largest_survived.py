@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from biped.control.formats.jsonio import write_text_atomic
 from biped.experiments.bench_runs import ResultsFile, parse_walk
 from biped.experiments.robustness import GAITS, run_walk, walked
 
@@ -160,7 +161,7 @@ def write_outputs(out: str | Path, gaits: list[str], kinds: list[str], results: 
     """largest.md (:func:`table`) in ``out``; returns its text. (largest.png, the grid of
     :func:`figure_grid`, is the bench's, drawn by :mod:`biped.viz.robustness_figure`.)"""
     text = table(gaits, kinds, results)
-    (Path(out) / "largest.md").write_text(text + "\n")
+    write_text_atomic(Path(out) / "largest.md", text + "\n")
     return text
 
 

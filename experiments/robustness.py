@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from biped.control.formats.jsonio import write_text_atomic
 from biped.experiments.bench_runs import ResultsFile, parse_walk
 
 # column name -> gait file
@@ -253,7 +254,7 @@ def write_outputs(out: Path, results: dict, gaits: list[tuple[str, str]], cells:
     """robustness.md (:func:`render`) in ``out``; returns its text. (robustness.png, the grid of
     :func:`figure_grid`, is the bench's, drawn by :mod:`biped.viz.robustness_figure`.)"""
     text = render(results, gaits, cells, repeats, steps)
-    (Path(out) / "robustness.md").write_text(text + "\n")
+    write_text_atomic(Path(out) / "robustness.md", text + "\n")
     return text
 
 

@@ -32,6 +32,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from biped.robots.atomic import write_text_atomic
 from biped.robots.generate import MECHANISMS, SIDES, SPRINGY
 from biped.robots.mechanisms import load_mechanism
 from biped.robots.params import RobotParams, load_params
@@ -226,7 +227,7 @@ def write_all(params: RobotParams, out_dir: Path, contact: ContactOptions = Cont
     written = []
     for mech in MECHANISMS:
         path = out_dir / f"{mech}.xml"
-        path.write_text(mjcf_string(params, mech, contact))
+        write_text_atomic(path, mjcf_string(params, mech, contact))  # atomic: a killed run leaves the old file whole
         written.append(path)
     return written
 
