@@ -385,8 +385,11 @@ def _interrupt(argv: list[str], cwd: Path, wait_for: str, sig: int, delay: float
     marker = f"BIPED_TEST_MARK={uuid.uuid4().hex}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1", marker.split("=")[0]: marker.split("=")[1]}
     shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    # a terminal's Ctrl-C: SIGINT at its default in the child, even where this test runs with it
+    # ignored (a background job, as CI may run us), so that Python installs its KeyboardInterrupt
     p = subprocess.Popen([sys.executable, "-m", "biped.cli.main", *argv], cwd=cwd, env=env, text=True,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         seen = []
         deadline = time.monotonic() + timeout
