@@ -171,26 +171,34 @@ def urdf_path(mechanism: str) -> Path:
     return URDF_DIR / f"{mechanism}.urdf"
 
 
-def write_all(params: RobotParams, out_dir: Path) -> list[Path]:
-    """Write the four URDF files into ``out_dir``; return their paths."""
+def write_mechanism_files(out_dir: Path, suffix: str, text_of) -> list[Path]:
+    """Write ``text_of(mechanism)`` to ``out_dir/<mechanism><suffix>`` for the four mechanisms
+    (atomically: a killed run leaves the old files whole); return their paths. The URDF and MJCF
+    exports both write through this."""
     from biped.robots.atomic import write_text_atomic
 
-    written = []
-    for mech in MECHANISMS:
-        path = out_dir / f"{mech}.urdf"
-        write_text_atomic(path, urdf_string(params, mech))  # atomic: a killed run leaves the old file whole
-        written.append(path)
-    return written
+    return [write_text_atomic(Path(out_dir) / f"{mech}{suffix}", text_of(mech)) for mech in MECHANISMS]
+
+
+def generator_main(argv: list[str] | None, what: str, default_dir: Path, write) -> int:
+    """The command line of an export (``python -m biped.robots.generate`` / ``.mjcf``): ``write(params,
+    out_dir)`` for ``--params`` and ``--out``, the paths printed."""
+    ap = argparse.ArgumentParser(description=f"Generate the four mechanism {what} files from a parameter file.")
+    ap.add_argument("--params", default=None, help="TOML parameter file (default: TARMER reference set)")
+    ap.add_argument("--out", default=str(default_dir), help=f"output folder (default: robots/{default_dir.name})")
+    args = ap.parse_args(argv)
+    for path in write(load_params(args.params), Path(args.out)):
+        print(path)
+    return 0
+
+
+def write_all(params: RobotParams, out_dir: Path) -> list[Path]:
+    """Write the four URDF files into ``out_dir``; return their paths."""
+    return write_mechanism_files(out_dir, ".urdf", lambda mech: urdf_string(params, mech))
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Generate the four mechanism URDFs from a parameter file.")
-    ap.add_argument("--params", default=None, help="TOML parameter file (default: TARMER reference set)")
-    ap.add_argument("--out", default=str(URDF_DIR), help="output folder (default: robots/urdf)")
-    args = ap.parse_args(argv)
-    for path in write_all(load_params(args.params), Path(args.out)):
-        print(path)
-    return 0
+    return generator_main(argv, "URDF", URDF_DIR, write_all)
 
 
 if __name__ == "__main__":

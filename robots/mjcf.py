@@ -25,17 +25,15 @@ options (``python -m biped.robots.mjcf`` rewrites them; a test checks they are u
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from biped.robots.atomic import write_text_atomic
-from biped.robots.generate import MECHANISMS, SIDES, SPRINGY
+from biped.robots.generate import MECHANISMS, SIDES, SPRINGY, generator_main, write_mechanism_files
 from biped.robots.mechanisms import load_mechanism
-from biped.robots.params import RobotParams, load_params
+from biped.robots.params import RobotParams
 
 MJCF_DIR = Path(__file__).with_name("mjcf")
 INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
@@ -223,23 +221,11 @@ def mjcf_path(mechanism: str) -> Path:
 
 def write_all(params: RobotParams, out_dir: Path, contact: ContactOptions = ContactOptions()) -> list[Path]:
     """Write the four MJCF files into ``out_dir``; return their paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    for mech in MECHANISMS:
-        path = out_dir / f"{mech}.xml"
-        write_text_atomic(path, mjcf_string(params, mech, contact))  # atomic: a killed run leaves the old file whole
-        written.append(path)
-    return written
+    return write_mechanism_files(out_dir, ".xml", lambda mech: mjcf_string(params, mech, contact))
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Generate the four mechanism MJCF files from a parameter file.")
-    ap.add_argument("--params", default=None, help="TOML parameter file (default: TARMER reference set)")
-    ap.add_argument("--out", default=str(MJCF_DIR), help="output folder (default: robots/mjcf)")
-    args = ap.parse_args(argv)
-    for path in write_all(load_params(args.params), Path(args.out)):
-        print(path)
-    return 0
+    return generator_main(argv, "MJCF", MJCF_DIR, write_all)
 
 
 if __name__ == "__main__":
