@@ -209,7 +209,10 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
     exactly), ``accept`` ({stage: [violation, dual]}, the stage's acceptance point; see
     :func:`biped.control.optimize.solve.select_stages`), ``transcription`` (other
     ``TranscriptionOptions`` fields), ``check`` (re-simulation check of the exported gait, default
-    True). Never raises for a failed optimization: the dict has
+    True), ``warm_stages`` (``stages`` / ``substeps`` / ``stage_substeps`` / ``accept`` in their
+    place when the point starts from ``warm_gait``: a converged gait's continuation, e.g. min_cot
+    alone at the seed's own substeps, which at the seed's own speed and stiffness is the seed's own
+    NLP and returns its optimum in a few iterations). Never raises for a failed optimization: the dict has
     ``status`` "converged" or "failed", ``reason``, the figures (COT, error, stride m, period s,
     peak |torque| N m, wall_time s), ``worker``, ``iterations``, ``log`` (stage lines) and
     ``gait`` (the exported gait mapping, or None).
@@ -238,10 +241,12 @@ def solve_point(mechanism: str, params: dict, speed: float, warm_gait: dict | No
                            "resim_velocity": None, "gait": None}
     try:
         bm = load_model(mechanism, params_from_dict(params, source="<study>"))
-        names = list(options.get("stages") or (st.name for st in DEFAULT_STAGES))
+        staged = {**options, **options["warm_stages"]} if warm_gait is not None and options.get("warm_stages") \
+            else options
+        names = list(staged.get("stages") or (st.name for st in DEFAULT_STAGES))
         # a stiff model's finer integrator in every stage, single stages' own, acceptance points
-        stages = select_stages(names, substeps=options.get("substeps"), stage_substeps=options.get("stage_substeps"),
-                               accept={k: tuple(v) for k, v in (options.get("accept") or {}).items()})
+        stages = select_stages(names, substeps=staged.get("substeps"), stage_substeps=staged.get("stage_substeps"),
+                               accept={k: tuple(v) for k, v in (staged.get("accept") or {}).items()})
         # (an older seed's or study's options may name a renamed option by its old name)
         opts = TranscriptionOptions(speed=float(speed), segments=int(options.get("segments", 10)),
                                     **upgrade_option_names(dict(options.get("transcription") or {})))

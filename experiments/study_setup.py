@@ -31,6 +31,20 @@ def seed_options(seed: dict | None) -> dict:
     return {k: v for k, v in rec.items() if k in known and k not in _PER_POINT}
 
 
+def warm_stages(seed: dict) -> dict:
+    """The solve of a study point started from a converged gait when the study names no stages: the
+    minimum-COT stage alone, at the seed's own RK4 substeps (the ``substeps`` its file records).
+    At the seed's own speed and stiffness that is the seed's own NLP, so the point returns the
+    seed's optimum in a few iterations (springy_shin: 10); a neighbouring point continues from
+    there. The default stages (a torque-regularized feasible stage first) would leave the seed's
+    basin: springy_shin's own point ended at COT 0.0092 against its seed's 0.0072 in 458 s."""
+    n = seed.get("substeps")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"seed gait: 'substeps' must be a positive integer (the RK4 substeps it was solved "
+                         f"with), got {n!r}")
+    return {"stages": ["min_cot"], "stage_substeps": {"min_cot": n}}
+
+
 def nlp_options(items: list[str], base: dict | None = None) -> dict:
     """``NAME=VALUE`` pairs -> TranscriptionOptions fields (numbers), checked against its fields,
     over ``base``."""
@@ -99,6 +113,7 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
     grid = make_grid(mechanism, bool(bm.springs), stiffness, speed, params.springy_shin.stiffness)
     if segments < 1:
         raise ValueError(f"--segments: must be at least 1, got {segments}")
+    given_stages = bool(stages)
     stages = list(stages) if stages else [st.name for st in DEFAULT_STAGES]
     select_stages(stages, substeps=substeps, stage_substeps=stage_substeps, accept=accept)  # checks them
     seed_path = seed_gait if seed_gait is not None else gaits_dir() / f"{mechanism}.json"
@@ -115,6 +130,12 @@ def design_study(mechanism: str, out: str | Path, *, params: str | Path | None =
         progress("transcription options of the seed gait: " + (", ".join(f"{k}={v}" for k, v in own.items())
                  or "the defaults") + " (--nlp-option NAME=VALUE overrides)")
     options = {"segments": segments, "stages": stages, "transcription": nlp}
+    if seed is not None and not (given_stages or substeps is not None or stage_substeps or accept):
+        options["warm_stages"] = warm_stages(seed)
+        if progress:
+            progress(f"points started from a converged gait solve {options['warm_stages']['stages'][0]} at "
+                     f"{seed.get('substeps')} RK4 substeps, the seed's own (cold points: {','.join(stages)}; "
+                     "--stages overrides both)")
     if substeps is not None:
         options["substeps"] = substeps
     if stage_substeps:
