@@ -7,7 +7,7 @@ it names (so each row tests one line), and its gait is compared with the committ
 (:mod:`biped.experiments.regenerate`: COT to 1e-6 relative, samples to 1e-5). The lines run on
 Dask, as ``biped study`` and the robustness benches (``--workers``, ``--scheduler``); each row is
 written to regenerate.csv as it returns, so an interrupted run loses nothing and the same command
-again runs only the rest (``--fresh`` starts over).
+again runs only the rest, and the lines edited since (``--fresh`` starts over).
 
 Run:  python bench/regenerate_gaits.py [--workers N] [--only PATH,...] [--fresh]
 Writes bench/regenerate/regenerate.{csv,md} (or --out DIR).
@@ -16,6 +16,7 @@ Writes bench/regenerate/regenerate.{csv,md} (or --out DIR).
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from concurrent.futures import as_completed
@@ -40,11 +41,13 @@ def _g(x: object, digits: int = 4) -> str:
         return str(x)
 
 
+def _done(row: dict | None, args: list[str]) -> bool:
+    """A row of this very line (a line edited since its row was written runs again)."""
+    return row is not None and row.get("line") == "biped optimize " + shlex.join(args)
+
+
 def table(rows: list[dict], ref_us: float | None) -> str:
-    lines = ["# Do the committed gaits come out of their make_gaits.sh lines?", "",
-             "Written by `python bench/regenerate_gaits.py` (each line of `scripts/make_gaits.sh` rerun "
-             f"and compared with its file: reproduces = COT within {COT_RTOL:g} relative and every "
-             f"sample within {SAMPLE_TOL:g}).", ""]
+    lines = [f"Reproduces: the COT within {COT_RTOL:g} relative and every sample within {SAMPLE_TOL:g}.", ""]
     if ref_us is not None:
         lines += [f"Reference workload of this run: {ref_us:.2f} us (wall times compare within one run).", ""]
     lines += ["| committed file | status | COT file | COT line | stride file (m) | stride line (m) | "
@@ -88,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"reference workload (crba + nle + jacobians + kinematics, kneed): {ref:.2f} us", flush=True)
     try:
         results = ResultsFile(out / "regenerate.csv", FIELDS, key=lambda r: r["out"], fresh=args.fresh,
-                              config={"script": Path(args.script).read_text()}, order=lambda keys: list(todo))
+                              order=lambda keys: list(todo))
     except ValueError as exc:
         print(f"bench/regenerate_gaits.py: {exc}", file=sys.stderr)
         return 2
@@ -96,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with dask_executor(args.scheduler, args.workers, progress=lambda s: print(s, flush=True)) as executor:
             futures = {executor.submit(regenerate_line, a, ROOT, args.work, args.timeout): o
-                       for o, a in todo.items() if o not in results}
+                       for o, a in todo.items() if not _done(results.get(o), a)}
             for k, f in enumerate(as_completed(futures), 1):
                 row = f.result()
                 results.add(row)

@@ -80,6 +80,10 @@ TABLES = [
      "Per gait and kind of disturbance, noise-free walks of 20 steps at the bar value b, 2b, 4b, ... "
      "up to a cap, then three bisections: **bold** the largest magnitude walked, then the smallest "
      "that failed above it and how."),
+    ("regenerate/regenerate.md", "Reproducible gaits: each make_gaits.sh line against its file",
+     "bench/regenerate_gaits.py", "python bench/regenerate_gaits.py",
+     "Every `biped optimize` line of scripts/make_gaits.sh rerun with today's code from the committed "
+     "files it names, and its gait compared with the committed file it writes."),
 ]
 
 # Speed sweeps: CSV name -> command (bench/speed_sweep.py records no options in its CSV)
@@ -212,7 +216,7 @@ def tables(used: set[Path]) -> list[str]:
         csv_path = path.with_suffix(".csv")
         src = [path] + ([csv_path] if csv_path.is_file() else [])
         used.update(p for p in (png, csv_path) if p.is_file())
-        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/")) else ())
+        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/", "regenerate/")) else ())
         lines += section(title, script, command, what, src)
         body = path.read_text().strip().splitlines()
         lines += body + [""]
