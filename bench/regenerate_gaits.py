@@ -84,14 +84,14 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
     # a file written by two lines (the second starts from the first's output) is checked by its last line
-    todo = {a[a.index("--out") + 1]: a for a in lines}
-    todo = {o: a for o, a in todo.items() if not only or o in only}
+    every = {a[a.index("--out") + 1]: a for a in lines}
+    todo = {o: a for o, a in every.items() if not only or o in only}
     out = Path(args.out)
     ref = reference_workload()
     print(f"reference workload (crba + nle + jacobians + kinematics, kneed): {ref:.2f} us", flush=True)
     try:
         results = ResultsFile(out / "regenerate.csv", FIELDS, key=lambda r: r["out"], fresh=args.fresh,
-                              order=lambda keys: list(todo))
+                              order=lambda keys: list(every))
     except ValueError as exc:
         print(f"bench/regenerate_gaits.py: {exc}", file=sys.stderr)
         return 2
@@ -113,8 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"bench/regenerate_gaits.py: {exc}", file=sys.stderr)
         return 2
-    rows = [results.get(o) for o in todo if o in results]
-    text = table([r for r in rows if r is not None], ref)
+    # the table: every line's row this file holds, of this script's lines as they are now
+    shown = [r for o, a in every.items() if _done(r := results.get(o), a)]
+    rows = [results.get(o) for o in todo]
+    text = table([r for r in shown if r is not None], ref)
     write_text_atomic(out / "regenerate.md", text)
     print(text)
     return 0 if all(r and r["status"] == "reproduces" for r in rows) else 1
