@@ -60,7 +60,7 @@ def check_seed(bm, gait, path) -> None:
     try:
         guess_from_gait(GaitNLP(bm, TranscriptionOptions(segments=1, substeps=1, cot_weight=0.0)), gait)
     except ValueError as exc:
-        raise ValueError(f"--seed-gait {path}: not a start for {bm.name}: {exc}") from None
+        raise ValueError(f"--gait {path}: not a start for {bm.name}: {exc}") from None
 
 
 @dataclass

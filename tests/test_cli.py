@@ -59,7 +59,7 @@ def test_optimize_rejects_an_unknown_stage_and_a_foreign_warm_start(capsys, tmp_
     assert main(["optimize", "--mechanism", "kneed", "--stages", "feasible,fastest"]) == 2
     assert "unknown stage 'fastest'" in capsys.readouterr().err
     # a gait file of another mechanism is not a warm start for this one
-    assert main(["optimize", "--mechanism", "semi_compass", "--warm-start", "gaits/kneed.json",
+    assert main(["optimize", "--mechanism", "semi_compass", "--gait", "gaits/kneed.json",
                  "--checkpoint-dir", str(tmp_path)]) == 2
     assert "gait file is for kneed" in capsys.readouterr().err
 
@@ -75,8 +75,8 @@ def test_optimize_rejects_malformed_per_stage_settings(capsys):
                       (["--tracking-gain", "friction_margin=tight"], "friction_margin takes a float"),
                       (["--mass-scales", "0.9,heavy"], "--mass-scales: expected comma-separated numbers"),
                       (["--mass-scales", "0.9,0"], "mass scales: each must be a positive number"),
-                      (["--mass-scales", "0.9", "--hold-nominal"], "--hold-nominal needs --mass-scales and --warm-start"),
-                      (["--warm-start", "gaits/kneed.json", "--hold-nominal"], "--hold-nominal needs"),
+                      (["--mass-scales", "0.9", "--hold-nominal"], "--hold-nominal needs --mass-scales and --gait"),
+                      (["--gait", "gaits/kneed.json", "--hold-nominal"], "--hold-nominal needs"),
                       (["--approach-impulse"], "approach_impulse: needs touchdown_approach")):
         assert main(["optimize", "--mechanism", "kneed", *argv]) == 2
         assert msg in capsys.readouterr().err
@@ -91,7 +91,7 @@ def test_optimize_writes_the_tracking_gains_into_the_gait_file(tmp_path):
 
     out = tmp_path / "g.json"
     assert main(["optimize", "-m", "semi_compass", "--touchdown-steepness", "1", "--straight-clearance", "0.01",
-                 "--warm-start", "gaits/robust/semi_compass_step.json", "--stages", "min_cot",
+                 "--gait", "gaits/robust/semi_compass_step.json", "--stages", "min_cot",
                  "--tracking-gain", "friction_margin=0.2", "--tracking-gain", "lift_below=5",
                  "--out", str(out), "--checkpoint-dir", str(tmp_path / "ck")]) == 0
     gait = read_gait(out)
@@ -204,7 +204,7 @@ def test_a_solver_failure_is_exit_3_with_the_resume_hint(monkeypatch, tmp_path, 
 def test_a_missing_input_file_is_a_one_line_error(tmp_path, capsys):
     for argv in (["simulate", "-m", "kneed", "--gait", str(tmp_path / "nope.json")],
                  ["track", "-m", "kneed", "--gait", str(tmp_path / "nope.json")],
-                 ["optimize", "-m", "kneed", "--warm-start", str(tmp_path / "nope.json"),
+                 ["optimize", "-m", "kneed", "--gait", str(tmp_path / "nope.json"),
                   "--checkpoint-dir", str(tmp_path)]):
         assert main(argv + ["--out", str(tmp_path / "x.json")]) == 2
         err = capsys.readouterr().err

@@ -82,8 +82,8 @@ def test_cli_refuses_stiffness_without_springs_with_exit_2(capsys, tmp_path):
     assert "not among the stages run" in capsys.readouterr().err
     assert main(["study", "-m", "kneed", "--stage-substeps", "min_cot", "--out", str(tmp_path)]) == 2
     assert "--stage-substeps: expected NAME=VALUE" in capsys.readouterr().err
-    assert main(["study", "-m", "semi_compass", "--seed-gait", "gaits/kneed.json", "--out", str(tmp_path)]) == 2
-    assert "--seed-gait gaits/kneed.json: not a start for semi_compass" in capsys.readouterr().err
+    assert main(["study", "-m", "semi_compass", "--gait", "gaits/kneed.json", "--out", str(tmp_path)]) == 2
+    assert "--gait gaits/kneed.json: not a start for semi_compass" in capsys.readouterr().err
 
 
 def test_a_study_solves_the_seed_gaits_own_nlp_unless_told_otherwise():

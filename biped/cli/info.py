@@ -3,12 +3,13 @@ degrees of freedom each phase leaves."""
 
 from __future__ import annotations
 
-from biped.cli._common import add_common
+from biped.cli._common import add_common, add_json, emit
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("info", help="show a mechanism's model and phase schedule")
     add_common(p)
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -33,10 +34,19 @@ def run(args) -> int:
     for s in bm.springs:
         print(f"  spring    {s.joint}: k = {s.stiffness} N/m, rest {s.rest} m, damping {s.damping} N s/m")
     print("  phases (one step, left leg in stance):")
+    phases = []
     for ph in bm.mechanism.phases:
         n = dof(bm, data, q, ph.constraints)
         print(
             f"    {ph.name:<24} n = {n}, m = {len(ph.motors)}  contacts [{', '.join(ph.contacts)}]"
             f"  locked [{', '.join(ph.locked)}]  ends at {ph.end.kind}({ph.end.target})"
         )
+        phases.append({"name": ph.name, "dof": n, "motors": list(ph.motors), "contacts": list(ph.contacts),
+                       "locked": list(ph.locked), "end": f"{ph.end.kind}({ph.end.target})"})
+    emit(args, {"mechanism": bm.name, "description": bm.mechanism.description, "urdf": str(bm.mechanism.urdf),
+                "joints": list(bm.joint_names), "motors": list(bm.motors), "torque_limit": bm.torque_limit,
+                "velocity_limit": bm.velocity_limit, "mass": bm.total_mass, "gravity": bm.gravity,
+                "friction": bm.friction, "springs": [{"joint": s.joint, "stiffness": s.stiffness, "rest": s.rest,
+                                                      "damping": s.damping} for s in bm.springs],
+                "phases": phases})
     return 0

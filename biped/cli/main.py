@@ -9,7 +9,10 @@ not the working directory; relative output paths are the working directory's.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import shutil
 import signal
 import sys
 
@@ -27,15 +30,32 @@ exit codes:
 """
 
 
+HELP_WIDTH = 62  # a subcommand's one-line help fits an 80-column terminal after its 16-column name
+
+
+class _TopHelp(argparse.RawDescriptionHelpFormatter):
+    """The top-level help: every subcommand's name and its one-line help on one line."""
+
+    def __init__(self, prog):
+        super().__init__(prog, max_help_position=16, width=max(80, min(shutil.get_terminal_size().columns, 120)))
+
+    def add_arguments(self, actions):
+        self._action_max_length = max(self._action_max_length, 14)  # "    stability" and its help on one line
+        super().add_arguments(actions)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from biped import __version__
 
     ap = argparse.ArgumentParser(
-        prog="biped", epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter,
+        prog="biped", epilog=EXIT_CODES,
+        formatter_class=_TopHelp,
         description="Planar biped robots with four leg mechanisms (kneed, springy_shin, semi_telescopic,\n"
                     "semi_compass): models, gait optimization, simulation, closed-loop tracking, figures.\n"
-                    "Every command takes --params FILE (a robot parameter file; default TARMER); see\n"
-                    "biped COMMAND --help.")
+                    "One convention in every command (docs/cli-conventions.md): --params FILE (a robot\n"
+                    "parameter file; default TARMER), -m/--mechanism NAME (else the --gait file's),\n"
+                    "--gait FILE (the gait read), --out, --json (one JSON object on stdout), --seed N,\n"
+                    "--quiet/--progress on the long ones; see biped COMMAND --help.")
     ap.add_argument("--version", action="version", version=f"biped {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in SUBCOMMANDS:
@@ -68,6 +88,41 @@ def _interrupted() -> int:
     return 130
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Everything written to stdout goes to stderr: Python's prints, and at the file-descriptor
+    level what a C library prints (IPOPT's banner), so that stdout holds only the JSON object."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no file descriptors 1 and 2 (an embedding host): Python's prints only
+        saved = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stderr.flush()
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _print_json(stdout, args, code: int, error: str | None = None) -> int:
+    """With ``--json``: the command's summary (:func:`biped.cli._common.emit`) as one JSON object
+    on ``stdout``, with ``command``, ``exit_code`` and, on an error, its line; returns ``code``."""
+    if args is None or not getattr(args, "json", False):
+        return code
+    from biped.cli._common import json_text
+
+    doc = {"command": args.command, "exit_code": code}
+    if error is not None:
+        doc["error"] = error.removeprefix("biped: ")
+    doc.update(getattr(args, "json_result", None) or {})
+    print(json_text(doc), file=stdout, flush=True)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
     import threading
 
@@ -75,12 +130,18 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
         previous_int = signal.getsignal(signal.SIGINT)
+    args = None
+    stdout = sys.stdout
     try:
         try:
             args = build_parser().parse_args(argv)
-            return args.func(args)
+            if not getattr(args, "json", False):
+                return args.func(args)
+            with _stdout_to_stderr():  # --json: stdout holds the one JSON object
+                code = args.func(args)
+            return _print_json(stdout, args, code)
         except KeyboardInterrupt:
-            return _interrupted()
+            return _print_json(stdout, args, _interrupted(), "interrupted")
         except Exception as exc:  # noqa: BLE001 - mapped to an exit code, or re-raised
             mapped = _exit_code(exc)
             if mapped is None:
@@ -88,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             print(mapped[1], file=sys.stderr)
             for note in getattr(exc, "__notes__", ()):
                 print(f"  {note}", file=sys.stderr)
-            return mapped[0]
+            return _print_json(stdout, args, mapped[0], mapped[1])
     except KeyboardInterrupt:  # during the error report itself
         return _interrupted()
     finally:

@@ -9,18 +9,19 @@ NAME=VIOL:DUAL,...`` set single stages' RK4 substeps and acceptance points (see
 
 from __future__ import annotations
 
-from biped.cli._common import add_common
+from biped.cli._common import FROM_START, add_gait, add_json, add_mechanism, add_params, add_progress, emit
 
 
 def register(subparsers) -> None:
     from biped.control.optimize.nlp import TranscriptionOptions as T
 
     p = subparsers.add_parser("optimize", help="optimize a periodic minimum-COT gait and write its gait file")
-    add_common(p)
+    add_params(p)
+    add_mechanism(p, default=None, help=FROM_START)
     a = p.add_argument
     a("--speed", type=float, default=0.6, help="average speed, m/s (default 0.6)")
     a("--segments", type=int, default=10, help="shooting segments per phase (default 10)")
-    a("--out", default=None,
+    a("--out", default=None, metavar="FILE",
       help="gait file (default runs/<mechanism>_gait.json, in the working directory; never the committed "
            "gaits/<mechanism>.json unless given)")
     a("--force", action="store_true", help="overwrite --out if it exists (default: an existing file is an error)")
@@ -63,9 +64,10 @@ def register(subparsers) -> None:
       help="rad, a free knee of a grounded leg stays this far above straight (default %(default)s)")
     a("--strike-pull-tol", type=float, default=T.strike_pull_tol,
       help="N s, a toe held through a knee or spring stop strike may be pulled down to -this (default %(default)s)")
-    a("--warm-start", default=None, metavar="GAIT",
-      help="start from this gait file: this mechanism, or its rigid-shin relative for a springy one "
-           "(kneed for springy_shin, semi_compass for semi_telescopic); its clock is rescaled to --speed")
+    add_gait(p, old=("--warm-start",),
+             help="start from this gait file (a warm start): this mechanism, or its rigid-shin relative for a "
+                  "springy one (kneed for springy_shin, semi_compass for semi_telescopic); its clock is "
+                  "rescaled to --speed")
     a("--stages", default=None,
       help="comma-separated subset of the solve stages, in order (default: all: feasible,min_cot,refine)")
     a("--stage-substeps", default=None, metavar="NAME=N,...",
@@ -82,11 +84,13 @@ def register(subparsers) -> None:
       help="with --mass-scales: what the plants share besides the phase times: every actuated "
            "joint in single support (default), in double support too (all), or the swing leg's only")
     a("--hold-nominal", action="store_true",
-      help="with --mass-scales and --warm-start: hold the x1 gait at the file's phase durations and "
+      help="with --mass-scales and --gait: hold the x1 gait at the file's phase durations and "
            "torques, solve only the other plants' members (the members of a gait already chosen)")
     a("--optimize-stiffness", default=None, metavar="LO:HI",
       help="springy mechanisms: optimize the spring stiffness too (one k for both legs, N/m, within "
            "LO:HI, e.g. 500:8000); the gait file records it in springs[*].stiffness")
+    add_json(p)
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -145,12 +149,15 @@ def tracking_gains(items: list[str]) -> dict:
 
 def run(args) -> int:
     from biped.api import load_robot
-    from biped.cli._common import set_interrupt_note, writable
+    from biped.cli._common import reporter, resolve_mechanism, set_interrupt_note, writable
     from biped.control.formats.gait import write_gait
     from biped.control.optimize.nlp import TranscriptionOptions
     from biped.control.optimize.pipeline import OptimizationFailed, RefinementFailed, optimize_to_gait
     from biped.control.optimize.solve import select_stages
 
+    resolve_mechanism(args, args.gait, strict=False)  # a springy mechanism may start from its relative's gait
+    if args.hold_nominal and not (args.mass_scales and args.gait):
+        raise ValueError("--hold-nominal needs --mass-scales and --gait (the gait it holds)")
     out = args.out or f"runs/{args.mechanism}_gait.json"
     writable(out, "--out", overwrite=args.force)  # before the solve: a bad or taken --out costs nothing
     writable(args.checkpoint_dir, "--checkpoint-dir", folder=True)
@@ -179,10 +186,10 @@ def run(args) -> int:
     set_interrupt_note(f"nothing written to {out}; each stage's iterate is saved every 10 iterations in "
                        f"{args.checkpoint_dir}: run the same command again to resume")
     try:
-        gait = optimize_to_gait(bm, opts, stages, warm_start=args.warm_start, mass_scales=scales,
+        gait = optimize_to_gait(bm, opts, stages, warm_start=args.gait, mass_scales=scales,
                                 mass_shared=args.mass_shared, hold_nominal=args.hold_nominal, tracking_gains=tracking,
                                 error_tol=args.error_tol, checkpoint_dir=args.checkpoint_dir,
-                                progress=lambda s: print(s, flush=True))
+                                progress=reporter(args, f"optimize {bm.name}", unit="iteration"))
     except OptimizationFailed as exc:
         if not isinstance(exc, RefinementFailed):
             exc.add_note(f"the last iterate is in {args.checkpoint_dir}; run the same command again to resume")
@@ -198,4 +205,8 @@ def run(args) -> int:
                      "(or with another --out) to write the gait without solving again")
         raise
     print(f"  wrote {written}", flush=True)
+    emit(args, {"mechanism": gait.mechanism, "out": str(written), "gait": args.gait, "cot": gait.cot,
+                "velocity": gait.velocity, "stride": gait.stride, "period": gait.period, "error": gait.error,
+                "energy": gait.energy, "iterations": gait.extra.get("iterations"),
+                "wall_time": gait.extra.get("wall_time"), "resimulation_error": gait.extra.get("resimulation_error")})
     return 0

@@ -1,6 +1,6 @@
 """``biped report``: build the report folder with its index page (see :mod:`biped.viz.report`).
 
-    biped report --out DIR [--mechanisms M ...] [--no-snapshots] [--gaits DIR] [--baseline-dir DIR]
+    biped report --out DIR [-m M ...] [--no-snapshots] [--gaits DIR] [--baseline-dir DIR]
                  [--runs PATH ... | --track-steps N] [--bench DIR] [--params FILE] [--allow-missing-gaits]
 
 The gaits default to the committed ones (installed with the package), the baseline's progress
@@ -14,17 +14,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from biped.cli._common import add_params
+from biped.cli._common import add_alias, add_json, add_params, emit
 from biped.robots.generate import MECHANISMS
 
 
 def register(subparsers) -> None:
     """Add ``report`` to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("report",
-                              help="build every figure, animation and Table 1 into one folder with index.html")
+                              help="every figure, animation and Table 1 in one folder (index.html)")
     p.add_argument("--out", required=True, metavar="DIR", help="report folder (index.html and its files)")
-    p.add_argument("--mechanisms", nargs="+", default=list(MECHANISMS), choices=MECHANISMS, metavar="M",
-                   help=f"mechanisms to show (default all: {' '.join(MECHANISMS)})")
+    p.add_argument("--mechanism", "-m", nargs="+", action="extend", default=None, choices=MECHANISMS, metavar="M",
+                   help=f"mechanisms to show, one or more (-m kneed semi_compass, or -m kneed -m semi_compass; "
+                        f"default all: {' '.join(MECHANISMS)})")
+    add_alias(p, "--mechanisms", "--mechanism/-m", "mechanism", nargs="+", choices=MECHANISMS, metavar="M")
     p.add_argument("--no-snapshots", action="store_true", help="no Chromium PNG snapshots (the HTML animations stay)")
     p.add_argument("--gaits", default=None, metavar="DIR",
                    help="folder of the gait files <mechanism>.json (default: the committed gaits)")
@@ -41,6 +43,7 @@ def register(subparsers) -> None:
                    help="folder of the robustness benches' committed grids (default: the repository's bench)")
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of the HTML animations (default 60)")
     add_params(p)
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -50,6 +53,7 @@ def run(args) -> int:
     from biped.viz.report import build_report
 
     writable(args.out, "--out", folder=True)
+    mechanisms = list(dict.fromkeys(args.mechanism or MECHANISMS))
 
     if args.runs is not None and args.track_steps is not None:
         raise ValueError("give --runs DIR or --track-steps N, not both")
@@ -57,16 +61,18 @@ def run(args) -> int:
         if not Path(entry).exists():
             raise MissingInput(f"--runs {entry}: no such file or folder")
     gaits = Path(args.gaits) if args.gaits is not None else gaits_dir()
-    if not any((gaits / f"{m}.json").is_file() for m in args.mechanisms) and not args.allow_missing_gaits:
-        raise MissingInput(f"no gait file of {', '.join(args.mechanisms)} in {gaits} (give --gaits DIR, or "
+    if not any((gaits / f"{m}.json").is_file() for m in mechanisms) and not args.allow_missing_gaits:
+        raise MissingInput(f"no gait file of {', '.join(mechanisms)} in {gaits} (give --gaits DIR, or "
                            "--allow-missing-gaits to build the report without them)")
     for option, value in (("--baseline-dir", args.baseline_dir), ("--bench", args.bench)):
         if value is not None and not Path(value).is_dir():
             raise MissingInput(f"{option} {value}: no such folder")
-    report = build_report(args.out, mechanisms=args.mechanisms, gaits=gaits, baseline_dir=args.baseline_dir,
+    report = build_report(args.out, mechanisms=mechanisms, gaits=gaits, baseline_dir=args.baseline_dir,
                           runs=args.runs if args.runs is not None else "runs", track_steps=args.track_steps,
                           bench=args.bench if args.bench is not None else True,
                           snapshots=not args.no_snapshots, params=args.params, fps=args.fps,
                           progress=lambda s: print(s, flush=True))
-    print(f"open {Path(report.out) / 'index.html'}")
+    index = Path(report.out) / "index.html"
+    print(f"open {index}")
+    emit(args, {"out": str(report.out), "index": str(index), "mechanisms": mechanisms})
     return 0

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from biped.cli._common import add_mechanism, add_params
+from biped.cli._common import add_alias, add_json, add_mechanism, add_params, emit
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -39,11 +39,12 @@ def _size(text: str) -> tuple[int, int]:
 
 def register(subparsers) -> None:
     """Add ``show`` to an ``argparse`` subparsers object (``ap.add_subparsers()``)."""
-    p = subparsers.add_parser("show", help="view a mechanism or a run in meshcat (live, HTML or PNG)")
+    p = subparsers.add_parser("show", help="view a run: side-view PNG, video, filmstrip; meshcat, HTML")
     add_params(p)
     add_mechanism(p, default=None, help="leg mechanism (default kneed; with --run, the run's)")
-    p.add_argument("--run", "--gait", default=None, metavar="FILE", dest="run",
+    p.add_argument("--run", default=None, metavar="FILE",
                    help="run record (biped-sim/1), gait file (biped-gait/1) or tracked walk (biped-track/1)")
+    add_alias(p, "--gait", "--run (it takes any run record or gait file)", "run", metavar="FILE")
     p.add_argument("--html", default=None, metavar="OUT", help="write a self-contained HTML file (animated)")
     p.add_argument("--png", default=None, metavar="OUT", help="write a PNG of one instant (headless Chromium)")
     p.add_argument("--time", type=float, default=None, metavar="T", help="instant of the PNG / live still, s")
@@ -65,6 +66,7 @@ def register(subparsers) -> None:
                    help="frame the whole motion instead of following the hip (side-view PNG and video)")
     p.add_argument("--no-com", action="store_true", help="no CoM path or marker in the side view")
     p.add_argument("--no-footsteps", action="store_true", help="no footstep marks in the side view")
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -134,6 +136,8 @@ def run(args) -> int:
     writable(args.png, "--png")
     motion, bm = _motion_and_model(args)
     t = _instant(motion, args.time)
+    emit(args, {"mechanism": bm.name, "run": args.run, "time": t,
+                "wrote": [v for v in (args.html, args.png, args.video, args.filmstrip) if v is not None]})
     for option in ("video", "filmstrip"):
         value = getattr(args, option)
         if value is not None and len(motion) > 1 and Path(value).suffix.lower() not in (

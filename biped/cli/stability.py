@@ -1,6 +1,6 @@
 """``biped stability``: the Floquet multipliers of a gait, open loop and closed loop, at the touch-down section.
 
-    biped stability -m kneed [--gait FILE] [--plant rigid] [--out FILE] [--loops open,closed,step_to_step]
+    biped stability [-m kneed] [--gait FILE] [--plant rigid] [--out FILE] [--loops open,closed,step_to_step]
 
 Prints the multipliers and the spectral radius of the open-loop replay's return map, of the
 closed loop (plant + whole-body QP) and of the closed loop with the step-to-step controller
@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from biped.robots.generate import MECHANISMS
+from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, emit
 
 LOOPS = ("open", "closed", "step_to_step")
 
@@ -22,9 +22,9 @@ LOOPS = ("open", "closed", "step_to_step")
 def register(subparsers) -> None:
     """Add ``stability`` to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("stability", help="Floquet multipliers of a gait's return map, open and closed loop")
-    p.add_argument("--params", default=None, metavar="FILE", help="robot parameter file (TOML; default TARMER)")
-    p.add_argument("--mechanism", "-m", default="kneed", choices=MECHANISMS, help="leg mechanism (default kneed)")
-    p.add_argument("--gait", default=None, metavar="FILE", help="gait file (default gaits/<mechanism>.json)")
+    add_params(p)
+    add_mechanism(p, default=None, help=FROM_GAIT)
+    add_gait(p, help="gait file (default gaits/<mechanism>.json)")
     p.add_argument("--plant", default="rigid", choices=("rigid",),
                    help="the closed loop's plant: the rigid-contact plant (the only one today)")
     p.add_argument("--out", default="runs/{mechanism}_stability.json", metavar="FILE",
@@ -38,6 +38,8 @@ def register(subparsers) -> None:
                         "repeatable")
     p.add_argument("--reuse", action="store_true",
                    help="keep the open- and closed-loop results of an existing --out file of the same gait")
+    add_json(p)
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -47,11 +49,13 @@ def _fmt(m: list[float]) -> str:
 
 
 def run(args) -> int:
+    from biped.cli._common import reporter, resolve_mechanism
     from biped.control.formats.gait import read_gait
     from biped.control.track.return_map import ClosedLoop
     from biped.experiments.stability import H_Q, H_V, stability_report, write_stability
     from biped.robots.params import load_params
 
+    resolve_mechanism(args, args.gait)
     loops = tuple(x.strip() for x in args.loops.split(",") if x.strip())
     bad = [x for x in loops if x not in LOOPS]
     if bad or not loops:
@@ -67,10 +71,11 @@ def run(args) -> int:
     sec = cl.section
     print(f"{gait.mechanism}: section after the touch-down, at the start of {cl.bm.mechanism.phases[sec.k].name} "
           f"({sec.Bq.shape[1]} positions + {sec.Bv.shape[1]} rates)", flush=True)
+    log = reporter(args, f"stability {gait.mechanism}")
     out_path = Path(args.out.format(mechanism=gait.mechanism))
     previous = json.loads(out_path.read_text()) if args.reuse and out_path.exists() else None
     doc = stability_report(gait, path, loops, h_q=args.h_q or H_Q, h_v=args.h_v or H_V, cl=cl,
-                           progress=lambda s: print("  " + s, flush=True), previous=previous)
+                           progress=lambda s: log("  " + s), previous=previous)
     doc["gain_options"] = list(args.gain)
     out = write_stability(doc, out_path)
     failed = False
@@ -89,4 +94,7 @@ def run(args) -> int:
         print(f"  {name:<13} radius {r['spectral_radius']:.4f}{extra}; multipliers {mults}; "
               f"step {r['step_time']:.4f} s; {r['wall_s']:.0f} s CPU")
     print(f"  wrote {out}")
+    emit(args, {"mechanism": gait.mechanism, "gait": str(path), "out": str(out),
+                **{key: {k: doc[key].get(k) for k in ("spectral_radius", "multipliers", "step_time", "error")}
+                   for key in ("open_loop", "closed_loop", "step_to_step") if doc.get(key) is not None}})
     return 1 if failed else 0

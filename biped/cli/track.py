@@ -14,18 +14,17 @@ from __future__ import annotations
 import math
 import time
 
-from biped.cli._common import add_mechanism, add_params
+from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, emit
 
 
 def register(subparsers) -> None:
     """Add ``track`` to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("track", help="walk a gait file in closed loop with the QP controller (1 kHz)")
     add_params(p)
-    add_mechanism(p)
-    p.add_argument("--gait", default=None, metavar="FILE",
-                   help="gait file (default the mechanism's committed gait, gaits/<mechanism>.json)")
+    add_mechanism(p, default=None, help=FROM_GAIT)
+    add_gait(p, help="gait file (default the mechanism's committed gait, gaits/<mechanism>.json)")
     p.add_argument("--steps", type=int, default=20, help="steps to walk (default 20)")
-    p.add_argument("--out", default="runs/{mechanism}_track.json",
+    p.add_argument("--out", default="runs/{mechanism}_track.json", metavar="FILE",
                    help="run record (default runs/<mechanism>_track.json)")
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S",
                    help="plant link masses x S (controller unaware)")
@@ -40,7 +39,7 @@ def register(subparsers) -> None:
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="std of q measurement noise, m and rad")
     p.add_argument("--noise-rate", type=float, default=None, metavar="SIGMA_V",
                    help="std of v measurement noise, m/s and rad/s (default 10 x SIGMA per s)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the noise's random generator (default 0)")
     p.add_argument("--realtime", action="store_true",
                    help="pace the loop at 1 kHz on the wall clock, count deadline misses")
     p.add_argument("--start-phase", default=None, metavar="PHASE",
@@ -69,6 +68,8 @@ def register(subparsers) -> None:
                         "gain from a biped-stability/1 file (biped stability --out), default "
                         "bench/stability/<mechanism>.json if it is this gait's, else designed now (~1 min); the walk "
                         "starts at the touch-down sample unless --start-phase says otherwise")
+    add_json(p)
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -112,12 +113,13 @@ def _step_to_step_gain(args, gait):
 
 
 def run(args) -> int:
-    from biped.cli._common import set_interrupt_note, writable
+    from biped.cli._common import reporter, resolve_mechanism, set_interrupt_note, writable
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
     from biped.robots.params import load_params
     from biped.robots.paths import committed_gait
 
+    resolve_mechanism(args, args.gait)
     params = load_params(args.params)
     gait = read_gait(args.gait or committed_gait(args.mechanism))
     out = writable(args.out.format(mechanism=gait.mechanism))  # before the walk: a bad --out costs nothing
@@ -147,7 +149,8 @@ def run(args) -> int:
               f"{params.springy_shin.stiffness:g} N/m): the robot walked is the file's", flush=True)
     set_interrupt_note(f"nothing written to {out} (a record is written at the end of a walk)")
     wall = time.perf_counter()
-    rec = run_tracking(gait, opts, dist, params, progress=lambda s: print("  " + s, flush=True))
+    log = reporter(args, f"track {gait.mechanism}", total=args.steps, unit="steps")
+    rec = run_tracking(gait, opts, dist, params, progress=lambda s: log("  " + s))
     wall = time.perf_counter() - wall
     out = write_record(rec, out)
     s = rec["summary"]
@@ -191,4 +194,6 @@ def run(args) -> int:
         print(f"  FLAG no QP solve succeeded: every one of the {s['ticks']} ticks fell back to the PD torque"
               + (f" ({reasons})" if reasons else ""))
     print(f"  wrote {out}")
+    emit(args, {"mechanism": gait.mechanism, "gait": str(args.gait or committed_gait(args.mechanism)), "out": str(out),
+                "wall_time": wall, "summary": s})
     return 1 if s["fell"] or s["steps_completed"] < s["steps_asked"] or no_qp else 0

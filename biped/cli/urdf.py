@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from biped.cli._common import add_common
+from biped.cli._common import add_common, add_json, emit
 
 
 def register(subparsers) -> None:
@@ -12,7 +12,9 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("urdf", help="regenerate the URDF files from a parameter file")
     add_common(p, mechanism=False)
-    p.add_argument("--out", default=str(URDF_DIR), help="output folder (default: the package's robots/urdf)")
+    p.add_argument("--out", default=str(URDF_DIR), metavar="DIR",
+                   help="output folder (default: the package's robots/urdf)")
+    add_json(p)
     p.set_defaults(func=run)
 
 
@@ -23,6 +25,8 @@ def run(args) -> int:
 
     params = load_params(args.params)
     writable(args.out, "--out", folder=True)
-    for path in write_all(params, Path(args.out)):
+    paths = write_all(params, Path(args.out))
+    for path in paths:
         print(path)
+    emit(args, {"wrote": [str(p) for p in paths]})
     return 0
