@@ -39,6 +39,7 @@ from biped.experiments.largest_survived import (
     run_searches,
     write_outputs,
 )
+from biped.experiments.progress import Progress
 from biped.experiments.robustness import GAITS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         with dask_executor(args.scheduler, args.workers, progress=lambda s: print(s, flush=True)) as executor:
             results = run_searches(executor, [GAITS[g] for g in gaits], kinds, out / "largest.csv", steps=args.steps,
                                    bisections=args.bisections, fresh=args.fresh,
-                                   progress=lambda s: print(s, flush=True))
+                                   progress=Progress("largest_survived", unit="searches").watch(lambda s: print(s, flush=True)))
     except KeyboardInterrupt:
         print(f"interrupted; the finished walks are in {out / 'largest.csv'}: the same command walks the rest",
               file=sys.stderr)

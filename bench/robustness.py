@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from biped.experiments.bench_runs import dask_executor
+from biped.experiments.progress import Progress
 from biped.experiments.robustness import BAR, CELLS, GAITS, RANGE, figure_grid, read_results, run_cells, write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         with dask_executor(args.scheduler, args.workers, progress=lambda s: print(s, flush=True)) as executor:
             results = run_cells(executor, [columns[g] for g in gaits], cells, out / "robustness.csv", steps=args.steps,
                                 repeats=args.repeats, noise=args.noise, gains=args.gain, fresh=args.fresh,
-                                progress=lambda s: print(s, flush=True))
+                                progress=Progress("robustness", unit="walks").watch(lambda s: print(s, flush=True)))
     except KeyboardInterrupt:
         print(f"interrupted; the finished walks are in {out / 'robustness.csv'}: the same command walks the rest",
               file=sys.stderr)

@@ -77,7 +77,7 @@ class Progress:
         self.interval, self.now = interval, now
         self.t0 = now()
         self.done: int | None = None
-        self.done0: int | None = None  # the count this run started from (a resume's)
+        self.done0 = 0  # the count this run started from (a resumed study's or bench's: their first line says)
         self.stage: str | None = None
         self.note: str | None = None
         self._last: float | None = None
@@ -99,7 +99,7 @@ class Progress:
 
     def eta(self, elapsed: float) -> float | None:
         """Seconds left at this run's rate, or None (no total, nothing done yet)."""
-        if not self.total or self.done is None or self.done0 is None or self.done <= self.done0:
+        if not self.total or self.done is None or self.done <= self.done0:
             return None
         return max(self.total - self.done, 0) * elapsed / (self.done - self.done0)
 
@@ -113,11 +113,9 @@ class Progress:
             self.total = total
         if note is not None:
             self.note = note
+        if new_stage:  # a stage counts from 0, from its own start
+            self.done0, self.t0 = 0, self.now()
         if done is not None:
-            if self.done0 is None or new_stage:
-                self.done0 = done - 1 if self.total else 0  # the first count seen was done in this run
-                if new_stage:
-                    self.t0 = self.now()
             self.done = done
         if not self.on:
             return

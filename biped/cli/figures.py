@@ -18,7 +18,7 @@ from biped.cli._common import add_alias, add_json, add_params, emit
 def register(subparsers) -> None:
     p = subparsers.add_parser("figures", help="write the paper's figures of a run (PNG, SVG or PDF)")
     add_params(p)
-    p.add_argument("--run", required=True, metavar="FILE",
+    p.add_argument("--run", default=None, metavar="FILE",  # required: checked in run (its old spelling --gait counts)
                    help="run record (biped-sim/1 or biped-track/1) or gait file (biped-gait/1)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--format", choices=("png", "svg", "pdf"), default="png",
@@ -33,6 +33,8 @@ def run(args) -> int:
     from biped.cli._common import writable
     from biped.cli.show import _motion_and_model
 
+    if args.run is None:
+        raise ValueError("--run FILE is required (the run record or gait file to draw)")
     writable(args.out, "--out", folder=True)
     from biped.viz.figures import set_output, write_all
     from biped.viz.tracking_figures import is_track_file

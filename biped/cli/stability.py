@@ -21,7 +21,7 @@ LOOPS = ("open", "closed", "step_to_step")
 
 def register(subparsers) -> None:
     """Add ``stability`` to an ``argparse`` subparsers object."""
-    p = subparsers.add_parser("stability", help="Floquet multipliers of a gait's return map, open and closed loop")
+    p = subparsers.add_parser("stability", help="Floquet multipliers of a gait's return map (open, closed loop)")
     add_params(p)
     add_mechanism(p, default=None, help=FROM_GAIT)
     add_gait(p, help="gait file (default gaits/<mechanism>.json)")
