@@ -256,7 +256,7 @@ def _seed_option(seed: dict, mech: str, study: Path) -> str:
     if not src or src == f"gaits/{mech}.json":
         return ""
     if src.startswith("gaits/"):
-        return f" --seed-gait {src}"
+        return f" --gait {src}"
     point = Path(src).stem  # a point of another study: name the committed study that has it
     for other in sorted((BENCH / "studies").glob("*/study.json")):
         if other.parent == study:
@@ -264,8 +264,8 @@ def _seed_option(seed: dict, mech: str, study: Path) -> str:
         d = json.loads(other.read_text())
         if d.get("mechanism") == mech and any(p.get("point") == point and p.get("status") == "converged"
                                               for p in d.get("points", [])):
-            return f" --seed-gait {other.parent.relative_to(ROOT).as_posix()}/gaits/{point}.json"
-    return f" --seed-gait {src}"
+            return f" --gait {other.parent.relative_to(ROOT).as_posix()}/gaits/{point}.json"
+    return f" --gait {src}"
 
 
 def studies(used: set[Path]) -> list[str]:
@@ -328,7 +328,7 @@ def baselines(used: set[Path]) -> list[str]:
         if o.get("method", "Nelder-Mead") != "Nelder-Mead":
             cmd += f" --method {o['method']}"
         if d.get("seed") not in (None, "demo"):
-            cmd += f" --seed {d['seed']}"
+            cmd += f" --gait {d['seed']}"
         if folder != "bench/baseline":
             cmd += f" --out {folder}"
         gait = path.with_name(f"{mech}_baseline.json")
