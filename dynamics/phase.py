@@ -13,6 +13,8 @@ the generalized forces of the locks (N m or N), in the row order of
 
 from __future__ import annotations
 
+import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +26,8 @@ from scipy.linalg.lapack import dgetri as _dgetri
 from biped.dynamics.constraints import constraint_drift, constraint_jacobian, constraint_residual
 from biped.dynamics.model import BipedModel, StateError
 from biped.robots.mechanisms import ConstraintSet
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class SingularConstraintError(RuntimeError):
@@ -57,6 +61,9 @@ def forward_dynamics(
     constraints, which needs ``anchors`` (see :func:`constraint_residual`). Off by default: the
     dynamics are then exact and drift is left to the integrator's tolerance.
     """
+    if baumgarte is None:
+        qdd, forces = phase_solver(bm, cset).solve(data, q, v, tau)
+        return PhaseAcceleration(qdd, forces)
     model = bm.model
     M = pin.crba(model, data, q)
     h = pin.nonLinearEffects(model, data, q, v)
@@ -74,6 +81,88 @@ def forward_dynamics(
             raise ValueError("baumgarte stabilization needs the constraint anchors")
         gamma = gamma + kd * (J @ v) + kp * constraint_residual(bm, data, q, cset, anchors)
     return _solve_kkt(M, J, rhs, -gamma)
+
+
+class PhaseSolver:
+    """:func:`forward_dynamics` (without Baumgarte terms) of one model and constraint set, compiled once.
+
+    The frame ids, lock and spring indices and the KKT matrix and right-hand side are prepared at
+    construction and reused by every :meth:`solve`, which makes the same Pinocchio calls and the
+    same floating-point operations as the general path (the results are equal bit for bit) with no
+    per-call lookup and few allocations. A solver holds buffers: one per thread (the plant owns its
+    own; :func:`phase_solver` keeps one per thread).
+    """
+
+    def __init__(self, bm: BipedModel, cset: ConstraintSet):
+        self.model = bm.model
+        n, m = bm.nv, cset.rows
+        self.n, self.m = n, m
+        self.frames = tuple(bm.toe_frame[t] for t in cset.contacts)
+        self.spring_idx = np.array([s.index for s in bm.springs], dtype=int)
+        self.spring_k = np.array([-s.stiffness for s in bm.springs])  # N/m, with its sign
+        self.spring_rest = np.array([s.rest for s in bm.springs])  # m
+        self.spring_d = np.array([s.damping for s in bm.springs])  # N s/m
+        self._f = np.zeros(n)  # spring force buffer (N)
+        self._zero = np.zeros(n)
+        self.K = np.zeros((n + m, n + m))
+        for r, j in enumerate(cset.locked):
+            self.K[n + 2 * len(cset.contacts) + r, bm.idx(j)] = 1.0
+            self.K[bm.idx(j), n + 2 * len(cset.contacts) + r] = 1.0
+        self.b = np.zeros(n + m)
+
+    def solve(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(qdd, lambda) at (q, v) under ``tau``: m/s^2 and rad/s^2; N for toe rows, N m or N for
+        locks (new arrays). With constraints, ``data`` holds the kinematics at (q, v) with its frame
+        placements afterwards."""
+        model, n = self.model, self.n
+        M = pin.crba(model, data, q)
+        h = pin.nonLinearEffects(model, data, q, v)
+        f = self._f
+        if len(self.spring_idx):
+            i = self.spring_idx
+            f[i] = self.spring_k * (q[i] - self.spring_rest) - self.spring_d * v[i]
+        b = self.b
+        rhs = b[:n]
+        np.add(tau, f, out=rhs)
+        np.subtract(rhs, h, out=rhs)
+        if self.m == 0:
+            return solve_small(M, rhs), np.zeros(0)
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, self._zero)
+        pin.updateFramePlacements(model, data)
+        K = self.K
+        K[:n, :n] = M
+        r = n
+        for fid in self.frames:
+            Jf = pin.getFrameJacobian(model, data, fid, _LWA)
+            K[r, :n] = Jf[0]
+            K[r + 1, :n] = Jf[2]
+            K[:n, r] = Jf[0]
+            K[:n, r + 1] = Jf[2]
+            a = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
+            b[r] = -a[0]
+            b[r + 1] = -a[2]
+            r += 2
+        sol = solve_small(K, b)
+        if not math.isfinite(sol.sum()):
+            raise SingularConstraintError("KKT solution is not finite")
+        # K [qdd; mu] = [rhs; b] gives M qdd = rhs - J^T mu, so lambda = -mu.
+        return sol[:n], -sol[n:]
+
+
+_solvers = threading.local()
+
+
+def phase_solver(bm: BipedModel, cset: ConstraintSet) -> PhaseSolver:
+    """This thread's :class:`PhaseSolver` of ``bm`` and ``cset`` (built on first use)."""
+    cache = getattr(_solvers, "cache", None)
+    if cache is None or len(cache) > 1024:
+        cache = _solvers.cache = {}
+    key = (id(bm), cset)
+    hit = cache.get(key)
+    if hit is None or hit[0] is not bm:
+        hit = cache[key] = (bm, PhaseSolver(bm, cset))
+    return hit[1]
 
 
 def solve_small(K: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -42,7 +42,7 @@ from biped.dynamics.events import Evaluation, Guard, guard_values
 from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances
 from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
 from biped.dynamics.model import BipedModel, load_model
-from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
+from biped.dynamics.phase import PhaseSolver, SingularConstraintError, check_consistent
 from biped.robots import validate
 from biped.robots.mechanisms import Phase, swap_name
 from biped.robots.params import RobotParams, load_params
@@ -135,7 +135,9 @@ class Plant:
         self._tau_physical = np.zeros(n)  # the held torque, physical names (N m)
         self._tau = np.zeros(n)  # the same in canonical names (before the mode's motor mask)
         self._motor_swap = np.array([bm.motors.index(swap_name(m)) for m in bm.motors], dtype=int)
-        self._ix = bm.idx("base_x")
+        self._ix, self._iz = bm.idx("base_x"), bm.idx("base_z")
+        self._toe_frames = tuple(bm.toe_frame.items())
+        self._solvers: dict = {}  # the mode's compiled dynamics, per constraint set (buffers of this plant)
         self._set_mode()
 
     # ---- state ------------------------------------------------------------------------------
@@ -303,6 +305,10 @@ class Plant:
         self._mask = np.zeros(self._n)
         self._mask[[self.bm.idx(m) for m in self.phase.motors]] = 1.0
         self._motor_mask = self._mask[self.bm.motor_indices]
+        solver = self._solvers.get(self._mode)
+        if solver is None:
+            solver = self._solvers[self._mode] = PhaseSolver(self.bm, self._mode)
+        self._solver = solver
         self._ev_refresh()
 
     def _held_force(self) -> np.ndarray:
@@ -313,38 +319,45 @@ class Plant:
             tau[self._ix] += self.hip_force
         return tau
 
+    def _derivative(self, x: np.ndarray) -> np.ndarray:
+        """xdot at the augmented state x under the held torque (an RK4 stage: no guard evaluation)."""
+        n = self._n
+        v = x[n: 2 * n]
+        qdd, _ = self._solver.solve(self.data, x[:n], v, self._tau_held)
+        return np.concatenate([v, qdd, np.abs(v[self.bm.motor_indices] * self._tau_motors)])
+
     def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, Evaluation]:
         """(xdot, guard evaluation) at the augmented state x under the held torque."""
         bm, n = self.bm, self._n
         q, v = x[:n], x[n: 2 * n]
-        tau = self._held_force()  # the hip force is a generalized force on base_x, not motor work
-        acc = forward_dynamics(bm, self.data, q, v, tau, self._mode)
+        qdd, lam = self._solver.solve(self.data, q, v, self._tau_held)
         if self._mode.rows == 0:  # no constraint: the dynamics did not place the frames
             pin.framesForwardKinematics(bm.model, self.data, q)
         ground = self.opts.ground
         toe_z = {}
-        for toe, fid in bm.toe_frame.items():
+        for toe, fid in self._toe_frames:
             p = self.data.oMf[fid].translation
             toe_z[toe] = float(p[2]) - ground.height(float(p[0]))
         mode = self._mode
-        forces = {toe: acc.forces[2 * i: 2 * i + 2] for i, toe in enumerate(mode.contacts)}
+        forces = {toe: lam[2 * i: 2 * i + 2] for i, toe in enumerate(mode.contacts)}
         nc = 2 * len(mode.contacts)
-        locks = {j: float(acc.forces[nc + i]) for i, j in enumerate(mode.locked)}
+        locks = {j: float(lam[nc + i]) for i, j in enumerate(mode.locked)}
         q_guard = q.copy()
-        q_guard[bm.idx("base_z")] -= ground.height(float(q[self._ix]))
+        q_guard[self._iz] -= ground.height(float(q[self._ix]))
         ev = Evaluation(q_guard, v, forces, toe_z, locks)
-        mi = bm.motor_indices
-        power = np.abs(v[mi] * tau[mi])
-        return np.concatenate([v, acc.qdd, power]), ev
+        return np.concatenate([v, qdd, np.abs(v[bm.motor_indices] * self._tau_motors)]), ev
 
     def _ev_refresh(self) -> None:
+        # the held generalized force (the hip force is one on base_x, not motor work) and its motor entries
+        self._tau_held = self._held_force()
+        self._tau_motors = self._tau_held[self.bm.motor_indices]
         self._f0, self._ev = self._evaluate(self._x)
         self._g0 = guard_values(self._guards, self._ev)
 
     def _rk4(self, x0: np.ndarray, k1: np.ndarray, h: float) -> np.ndarray:
-        k2 = self._evaluate(x0 + 0.5 * h * k1)[0]
-        k3 = self._evaluate(x0 + 0.5 * h * k2)[0]
-        k4 = self._evaluate(x0 + h * k3)[0]
+        k2 = self._derivative(x0 + 0.5 * h * k1)
+        k3 = self._derivative(x0 + 0.5 * h * k2)
+        k4 = self._derivative(x0 + h * k3)
         return x0 + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     def _guard_at(self, x0: np.ndarray, k1: np.ndarray, s: float, i: int) -> float:
@@ -398,6 +411,9 @@ class Plant:
         x1 = self._rk4(x0, k1, h)
         f1, ev1 = self._evaluate(x1)
         g1 = guard_values(self._guards, ev1)
+        if g1.min() >= 0.0:  # no guard below zero: nothing crossed (the test below needs g1 < 0)
+            self._accept(x1, h, f1, ev1, g1)
+            return False
         crossed = np.flatnonzero((g1 < -self.opts.tol.entry_tol) | ((g1 < 0.0) & (g1 < g0)))
         if len(crossed) == 0:
             self._accept(x1, h, f1, ev1, g1)
