@@ -13,14 +13,14 @@ manifold in the metric M.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
 
-from biped.dynamics.constraints import jacobian_at
 from biped.dynamics.contact import FrictionCone
 from biped.dynamics.model import BipedModel
-from biped.dynamics.phase import SingularConstraintError, row_names
+from biped.dynamics.phase import SingularConstraintError, phase_solver, row_names
 from biped.robots.mechanisms import ConstraintSet
 
 
@@ -61,23 +61,21 @@ class ImpactResult:
 
 def impact_map(bm: BipedModel, data: pin.Data, q: np.ndarray, v_minus: np.ndarray, cset: ConstraintSet) -> ImpactResult:
     """Plastic impact onto the constraint set ``cset`` at configuration q."""
-    M = pin.crba(bm.model, data, q)
-    J = jacobian_at(bm, data, q, cset)
-    n, m = bm.nv, cset.rows
-    K = np.zeros((n + m, n + m))
-    K[:n, :n] = M
-    K[:n, n:] = J.T
-    K[n:, :n] = J
-    rhs = np.concatenate([M @ v_minus, np.zeros(m)])
-    try:
-        sol = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError as exc:
+    n = bm.nv
+    try:  # one LAPACK solve on the set's prepared KKT matrix (phase.PhaseSolver.impact)
+        M, sol = phase_solver(bm, cset).impact(data, q, v_minus)
+    except SingularConstraintError as exc:
         raise SingularConstraintError(f"singular impact system for {row_names(cset)}: {exc}") from exc
     v_plus = sol[:n]
     impulse = -sol[n:]
     ke0 = 0.5 * float(v_minus @ M @ v_minus)
     ke1 = 0.5 * float(v_plus @ M @ v_plus)
-    return ImpactResult(v_plus, impulse, tuple(row_names(cset)), ke0, ke1)
+    return ImpactResult(v_plus, impulse, _row_names(cset), ke0, ke1)
+
+
+@lru_cache(maxsize=256)
+def _row_names(cset: ConstraintSet) -> tuple[str, ...]:
+    return tuple(row_names(cset))
 
 
 @dataclass(frozen=True)

@@ -104,50 +104,73 @@ class PhaseSolver:
         self.spring_d = np.array([s.damping for s in bm.springs])  # N s/m
         self._f = np.zeros(n)  # spring force buffer (N)
         self._zero = np.zeros(n)
-        self.K = np.zeros((n + m, n + m))
+        K = self.K = np.zeros((n + m, n + m))
+        nc = 2 * len(cset.contacts)
         for r, j in enumerate(cset.locked):
-            self.K[n + 2 * len(cset.contacts) + r, bm.idx(j)] = 1.0
-            self.K[bm.idx(j), n + 2 * len(cset.contacts) + r] = 1.0
-        self.b = np.zeros(n + m)
+            K[n + nc + r, bm.idx(j)] = 1.0
+            K[bm.idx(j), n + nc + r] = 1.0
+        b = self.b = np.zeros(n + m)
+        self._b_impact = np.zeros(n + m)  # [M v-; 0] of an impact
+        # views written by each call (slicing costs ~0.2 us each): M, the right-hand side, and per
+        # toe its frame, its J rows (x and z), their transposed columns and its -Jdot v rows
+        self._KM, self._rhs = K[:n, :n], b[:n]
+        self._toes = tuple((fid, K[n + 2 * c: n + 2 * c + 2, :n], K[:n, n + 2 * c: n + 2 * c + 2].T,
+                            b[n + 2 * c: n + 2 * c + 2]) for c, fid in enumerate(self.frames))
 
     def solve(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(qdd, lambda) at (q, v) under ``tau``: m/s^2 and rad/s^2; N for toe rows, N m or N for
         locks (new arrays). With constraints, ``data`` holds the kinematics at (q, v) with its frame
         placements afterwards."""
-        model, n = self.model, self.n
+        sol = self.solution(data, q, v, tau)
+        return sol[: self.n], -sol[self.n:]
+
+    def solution(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The KKT solution [qdd; -lambda] (a new array; see :meth:`solve`)."""
+        model = self.model
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
-        f = self._f
+        rhs = self._rhs
         if len(self.spring_idx):
-            i = self.spring_idx
+            f, i = self._f, self.spring_idx
             f[i] = self.spring_k * (q[i] - self.spring_rest) - self.spring_d * v[i]
-        b = self.b
-        rhs = b[:n]
-        np.add(tau, f, out=rhs)
-        np.subtract(rhs, h, out=rhs)
+            np.add(tau, f, out=rhs)
+            np.subtract(rhs, h, out=rhs)
+        else:  # tau + 0 - h: the zero spring force changes no bit of a nonzero difference
+            np.subtract(tau, h, out=rhs)
         if self.m == 0:
-            return solve_small(M, rhs), np.zeros(0)
+            return solve_small(M, rhs)
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.updateFramePlacements(model, data)
-        K = self.K
-        K[:n, :n] = M
-        r = n
-        for fid in self.frames:
-            Jf = pin.getFrameJacobian(model, data, fid, _LWA)
-            K[r, :n] = Jf[0]
-            K[r + 1, :n] = Jf[2]
-            K[:n, r] = Jf[0]
-            K[:n, r + 1] = Jf[2]
-            a = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
-            b[r] = -a[0]
-            b[r + 1] = -a[2]
-            r += 2
-        sol = solve_small(K, b)
-        if not math.isfinite(sol.sum()):
+        self._KM[...] = M
+        for fid, rows, cols, gamma in self._toes:
+            J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows
+            rows[...] = J
+            cols[...] = J
+            np.negative(pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[0:3:2], out=gamma)
+        sol = solve_small(self.K, self.b)
+        # finite iff every entry is (|x| < 1e154: accelerations and forces); x.dot(x) costs less than isfinite
+        if not math.isfinite(sol.dot(sol)):
             raise SingularConstraintError("KKT solution is not finite")
         # K [qdd; mu] = [rhs; b] gives M qdd = rhs - J^T mu, so lambda = -mu.
-        return sol[:n], -sol[n:]
+        return sol
+
+    def impact(self, data: pin.Data, q: np.ndarray, v_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, [v+; -Lambda]) of the plastic impact onto the set at q (the KKT system of
+        :func:`biped.dynamics.impact.impact_map`, on this solver's matrix). Raises
+        SingularConstraintError."""
+        model = self.model
+        M = pin.crba(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        self._KM[...] = M
+        for fid, rows, cols, _gamma in self._toes:
+            J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]
+            rows[...] = J
+            cols[...] = J
+        b = self._b_impact
+        np.matmul(M, v_minus, out=b[: self.n])
+        return M, solve_small(self.K, b)
 
 
 _solvers = threading.local()

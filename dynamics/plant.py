@@ -323,7 +323,7 @@ class Plant:
         """xdot at the augmented state x under the held torque (an RK4 stage: no guard evaluation)."""
         n = self._n
         v = x[n: 2 * n]
-        qdd, _ = self._solver.solve(self.data, x[:n], v, self._tau_held)
+        qdd = self._solver.solution(self.data, x[:n], v, self._tau_held)[:n]
         return np.concatenate([v, qdd, np.abs(v[self.bm.motor_indices] * self._tau_motors)])
 
     def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, Evaluation]:
@@ -411,7 +411,7 @@ class Plant:
         x1 = self._rk4(x0, k1, h)
         f1, ev1 = self._evaluate(x1)
         g1 = guard_values(self._guards, ev1)
-        if g1.min() >= 0.0:  # no guard below zero: nothing crossed (the test below needs g1 < 0)
+        if np.minimum.reduce(g1) >= 0.0:  # no guard below zero: nothing crossed (the test below needs g1 < 0)
             self._accept(x1, h, f1, ev1, g1)
             return False
         crossed = np.flatnonzero((g1 < -self.opts.tol.entry_tol) | ((g1 < 0.0) & (g1 < g0)))
