@@ -3,6 +3,9 @@
 1. A nominal closed-loop walk (``biped track`` without disturbances) records, per control tick,
    the time of ``WholeBodyController.compute`` (state in -> torque out, Python included) and of
    ``qp.solve`` alone, and keeps every tick's QP (H, g, A, b, C, l, u and the solution).
+   Each solved tick's parts are timed too (``WholeBodyController.part_stamps``): the state update
+   (sensors, phase tracker, mode), the kinematics (Pinocchio), the QP build and update, the QP
+   solve and the output (checks, torque), printed as a p50 / p99 table.
 2. The same controller is then replayed on the recorded measurements without the plant in
    between (the compute alone, warm caches): the lower bound of the in-loop figure. The plant
    (RK4 at 0.1 ms, Python) run between two ticks evicts the controller's data from the core's
@@ -38,7 +41,7 @@ import scipy.sparse as sp
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import TrackOptions, run_tracking
 from biped.control.track.reference import GaitReference
-from biped.control.track.wbc import WholeBodyController
+from biped.control.track.wbc import PART_NAMES, WholeBodyController, part_times_us
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Plant
 from biped.experiments.timing import reference_workload
@@ -52,6 +55,7 @@ def closed_loop(mechanism: str, steps: int):
     ref = GaitReference(bm, read_gait(committed_gait(mechanism)))
     ctrl = WholeBodyController(bm, ref)
     ctrl.recorded = []
+    ctrl.part_stamps = []
     plant = Plant(bm, *ref.initial_state())
     tick, solve, meas = [], [], []
     while plant.step < steps and plant.failed is None and plant.t < 2.0 * steps * ref.gait.period:
@@ -67,12 +71,21 @@ def closed_loop(mechanism: str, steps: int):
 
 def replay(bm, ref, meas):
     ctrl = WholeBodyController(bm, ref)
+    ctrl.part_stamps = []
     out = []
     for m in meas:
         t0 = time.perf_counter()
         ctrl.compute(m.t, m.q, m.v, m.contacts, m.latched)
         out.append((time.perf_counter() - t0) * 1e6)
-    return np.array(out)
+    return np.array(out), ctrl.part_stamps
+
+
+def parts_table(label: str, stamps: list) -> None:
+    """p50 / p99 per part of the solved ticks (PART_NAMES), and their sum."""
+    a = part_times_us(stamps)
+    print(f"  per part, {label} ({len(a)} solved ticks):")
+    for name, col in zip(PART_NAMES + ("sum",), list(a.T) + [a.sum(axis=1)]):
+        print(f"    {name:<42} p50 {np.percentile(col, 50):8.1f}  p99 {np.percentile(col, 99):8.1f}  (us)")
 
 
 def _split(C, l, u):
@@ -152,8 +165,10 @@ def main() -> None:
 
     row("tick in the loop (state in -> torque out)", tick)
     row("  of which qp.solve", solve)
-    rep = replay(bm, ref, meas)
+    parts_table("in the loop", ctrl.part_stamps)
+    rep, rep_stamps = replay(bm, ref, meas)
     row("tick replayed without the plant", rep)
+    parts_table("replayed without the plant", rep_stamps)
     rec = run_tracking(ref.gait, TrackOptions(steps=args.steps, controller_process=True))
     row("tick in its own process (biped track --controller-process)", np.asarray(rec["ticks"]["tick_us"]))
     row("  its round trip through shared memory", np.asarray(rec["ticks"]["tick_roundtrip_us"]))

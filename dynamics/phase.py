@@ -139,8 +139,8 @@ class PhaseSolver:
             np.subtract(tau, h, out=rhs)
         if self.m == 0:
             return solve_small(M, rhs)
-        pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
+        pin.computeJointJacobians(model, data)  # from the placements just computed: the same J, one pass less
         pin.updateFramePlacements(model, data)
         self._KM[...] = M
         for fid, rows, cols, gamma in self._toes:

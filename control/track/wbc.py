@@ -67,6 +67,16 @@ SLOW_SOLVE = "solve over the time cap"
 STATUSES = tuple(proxsuite.proxqp.QPSolverOutput.__members__) + (NON_FINITE_MEASUREMENT, BAD_SOLUTION, SLOW_SOLVE)
 
 
+#: the parts of a tick that :attr:`WholeBodyController.part_stamps` times, between its stamps
+PART_NAMES = ("state update (sensors, phase, mode)", "kinematics (Pinocchio)", "QP build and update", "QP solve",
+              "output (checks, torque)")
+
+
+def part_times_us(stamps: list) -> np.ndarray:
+    """us per part (columns in the order of PART_NAMES) of each stamped tick (rows)."""
+    return np.diff(np.asarray(stamps, dtype=float), axis=1) * 1e6
+
+
 @dataclass
 class TickInfo:
     """What one tick did (canonical names for the QP variables)."""
@@ -149,6 +159,8 @@ class WholeBodyController:
         self._stance_ref = [st.tolist() for st in reference.stance_toe]  # (x, z) per phase, m
         self.info: TickInfo | None = None
         self.recorded: list | None = None  # set to [] to keep every tick's QP (bench/bench_track.py)
+        # set to [] to keep every solved tick's part times (s, perf_counter stamps): see PART_NAMES
+        self.part_stamps: list | None = None
         self.phases = bm.mechanism.phases
         self.control_dt = float(control_dt)  # s, the tick: the torque is held that long
         self.data2 = bm.create_data()  # for the post-event dynamics
@@ -290,14 +302,19 @@ class WholeBodyController:
             return self._fallback(t_in, mode, k, step, NON_FINITE_MEASUREMENT, ref[:nv], ref[nv: 2 * nv],
                                   ref[3 * nv: 4 * nv], q, v, odd)
         model, data = self.bm.model, self.data
+        stamps = self.part_stamps
+        if stamps is not None:
+            t_state = time.perf_counter()
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
         s_mass = self._mass.s if self._mass is not None else 1.0
         if self._mass_sample:
             M_nom, h_nom = M, h  # Pinocchio's data.M, data.nle: unscaled, read by the estimator at this tick's end
-        pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zero)
+        pin.computeJointJacobians(model, data)  # from the placements just computed: the same J, one pass less
         pin.updateFramePlacements(model, data)
+        if stamps is not None:
+            t_kin = time.perf_counter()
         # Python floats from here on for the scalar work: numpy scalars cost ~0.1 us per operation
         ql, vl = q.tolist(), v.tolist()
         toe_x, _, toe_z = self._toe_pos[self.stance_fid].tolist()
@@ -399,6 +416,8 @@ class WholeBodyController:
         self.last_tau = out
         self.info = TickInfo(k, step, True, "PROXQP_SOLVED", (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6,
                              int(res_info.iter), q_ref, x[f0:].copy(), margins, self.mass_scale)
+        if stamps is not None:
+            stamps.append((t_in, t_state, t_kin, t_solve, t_done, time.perf_counter()))
         return out
 
     def _dynamics_rows(self, mode: ModeQP, q: np.ndarray, v: np.ndarray, M: np.ndarray, h: np.ndarray,
