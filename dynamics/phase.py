@@ -124,8 +124,10 @@ class PhaseSolver:
         sol = self.solution(data, q, v, tau)
         return sol[: self.n], -sol[self.n:]
 
-    def solution(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """The KKT solution [qdd; -lambda] (a new array; see :meth:`solve`)."""
+    def solution(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray, frames: bool = True) -> np.ndarray:
+        """The KKT solution [qdd; -lambda] (a new array; see :meth:`solve`). ``frames=False`` leaves
+        ``data``'s frame placements as they were (the toes' Jacobians place their own frames: the
+        same solution, for a caller that reads no frame)."""
         model = self.model
         M = pin.crba(model, data, q)
         h = pin.nonLinearEffects(model, data, q, v)
@@ -141,7 +143,8 @@ class PhaseSolver:
             return solve_small(M, rhs)
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data)  # from the placements just computed: the same J, one pass less
-        pin.updateFramePlacements(model, data)
+        if frames:
+            pin.updateFramePlacements(model, data)
         self._KM[...] = M
         for fid, rows, cols, gamma in self._toes:
             J = pin.getFrameJacobian(model, data, fid, _LWA)[0:3:2]  # x and z rows

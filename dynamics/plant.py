@@ -323,7 +323,7 @@ class Plant:
         """xdot at the augmented state x under the held torque (an RK4 stage: no guard evaluation)."""
         n = self._n
         v = x[n: 2 * n]
-        qdd = self._solver.solution(self.data, x[:n], v, self._tau_held)[:n]
+        qdd = self._solver.solution(self.data, x[:n], v, self._tau_held, frames=False)[:n]
         return np.concatenate([v, qdd, np.abs(v[self.bm.motor_indices] * self._tau_motors)])
 
     def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, Evaluation]:
