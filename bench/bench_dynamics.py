@@ -7,6 +7,8 @@ For every mechanism and phase, at a generic state, prints the median time (us) o
 - ``aba``: Pinocchio's unconstrained forward dynamics, for scale;
 - ``forward_dynamics``: our constrained KKT dynamics with ground forces (biped.dynamics.phase);
 - ``impact_map``: our plastic impact map onto the phase's constraint set;
+- ``before``: the two as they were before the compiled solver (``dynamics.phase.PhaseSolver``;
+  experiments/timing.py keeps that implementation to time it in the same run);
 
 and the wall time of the hybrid simulation of one step: the demonstration step and the
 open-loop replay of the committed gait (run from the repository root).
@@ -35,13 +37,18 @@ def main() -> None:
     args = ap.parse_args()
     print(f"python {platform.python_version()}, pinocchio {pin.__version__}, numpy {np.__version__}, "
           f"machine {platform.machine()}; median of {args.repeat} x 200 calls")
-    header = f"{'mechanism':<16} {'phase':<24} {'rows':>4} {'raw pin':>9} {'aba':>7} {'fwd dyn':>9} {'impact':>8}  (us/call)"
+    from biped.experiments.timing import reference_workload
+
+    print(f"reference workload (crba + nle + jacobians + kinematics, kneed): {reference_workload():.2f} us")
+    header = (f"{'mechanism':<16} {'phase':<24} {'rows':>4} {'raw pin':>9} {'aba':>7} {'fwd dyn':>9} {'impact':>8} "
+              f"{'fwd before':>11} {'imp before':>11}  (us/call)")
     print(header)
     print("-" * len(header))
     for mech in MECHANISMS:
         for r in dynamics_call_times(mech, args.repeat):
             print(f"{mech:<16} {r['phase']:<24} {r['rows']:>4} {r['raw']:>9.1f} {r['aba']:>7.1f} "
-                  f"{r['forward_dynamics']:>9.1f} {r['impact_map']:>8.1f}")
+                  f"{r['forward_dynamics']:>9.1f} {r['impact_map']:>8.1f} {r['forward_dynamics_before']:>11.1f} "
+                  f"{r['impact_map_before']:>11.1f}")
     print()
     from biped.control.formats.gait import read_gait
     from biped.control.open_loop.gait import GaitReplay

@@ -7,7 +7,8 @@ compare ratios measured in one run, the VM's speed varies by up to 2x between da
    on the rigid plant and on the MuJoCo plant (targets >= 2x and >= 10x);
 2. the constrained forward dynamics and the impact map per call against the raw Pinocchio calls
    they wrap (crba, nonLinearEffects, computeJointJacobians, forwardKinematics), kneed's two phases
-   (target: within 2x of the raw calls);
+   (target: within 2x of the raw calls), and the two as they were before the compiled solver, timed
+   in the same run (:func:`biped.experiments.timing.forward_dynamics_before`);
 3. the controller tick, state in -> torque out, p50 and p99 of that closed loop (targets 60 / 150 us);
 4. with ``--solves``: the ``scripts/make_gaits.sh`` kneed and semi_compass lines from a cold start
    (targets 20 s and 15 s) and whether they reproduce the committed files (COT to 1e-9);
@@ -83,8 +84,11 @@ def main() -> None:
             tick = s
     for r in dynamics_call_times("kneed"):
         phase, raw, fd, im = r["phase"], r["raw"], r["forward_dynamics"], r["impact_map"]
+        fd0, im0 = r["forward_dynamics_before"], r["impact_map_before"]
         row(f"kneed {phase}: forward dynamics / impact map per call",
-            f"{fd:.1f} / {im:.1f} us against {raw:.1f} us raw ({fd / raw:.1f}x / {im / raw:.1f}x)", "within 2x of raw")
+            f"{fd:.1f} / {im:.1f} us against {raw:.1f} us raw ({fd / raw:.1f}x / {im / raw:.1f}x); before the "
+            f"compiled solver, in this run: {fd0:.1f} / {im0:.1f} us ({fd0 / raw:.1f}x / {im0 / raw:.1f}x)",
+            "within 2x of raw")
     row("controller tick p50 / p99 (rigid walk above)", f"{tick['tick_us_p50']:.1f} / {tick['tick_us_p99']:.1f} us",
         "<= 60 / 150 us")
     if args.solves:

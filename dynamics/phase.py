@@ -124,7 +124,8 @@ class PhaseSolver:
         sol = self.solution(data, q, v, tau)
         return sol[: self.n], -sol[self.n:]
 
-    def solution(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray, frames: bool = True) -> np.ndarray:
+    def solution(self, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                 frames: bool = True) -> np.ndarray:
         """The KKT solution [qdd; -lambda] (a new array; see :meth:`solve`). ``frames=False`` leaves
         ``data``'s frame placements as they were (the toes' Jacobians place their own frames: the
         same solution, for a caller that reads no frame)."""

@@ -45,14 +45,59 @@ def median_us(fn: Callable[[], object], repeat: int = 7, number: int = 200) -> f
     return 1e6 * float(np.median(times)) / number
 
 
+def forward_dynamics_before(bm, data, q, v, tau, cset):
+    """(qdd, lambda) by the implementation before the compiled solver (phase.PhaseSolver), kept to
+    time the two in one run: a new KKT matrix per call, the set's rows looked up by name."""
+    import pinocchio as pin
+
+    from biped.dynamics.constraints import constraint_drift, constraint_jacobian
+    from biped.dynamics.phase import solve_small
+
+    model = bm.model
+    M = pin.crba(model, data, q)
+    h = pin.nonLinearEffects(model, data, q, v)
+    rhs = tau + bm.spring_force(q, v) - h
+    pin.computeJointJacobians(model, data, q)
+    pin.forwardKinematics(model, data, q, v, np.zeros(bm.nv))
+    pin.updateFramePlacements(model, data)
+    J = constraint_jacobian(bm, data, cset)
+    gamma = constraint_drift(bm, data, cset)
+    n, m = M.shape[0], J.shape[0]
+    K = np.zeros((n + m, n + m))
+    K[:n, :n], K[:n, n:], K[n:, :n] = M, J.T, J
+    sol = solve_small(K, np.concatenate([rhs, -gamma]))
+    if not np.all(np.isfinite(sol)):
+        raise ValueError("KKT solution is not finite")
+    return sol[:n], -sol[n:]
+
+
+def impact_map_before(bm, data, q, v_minus, cset):
+    """(v+, Lambda, kinetic energies) by the implementation before PhaseSolver.impact (numpy's solve
+    on a new KKT matrix), kept to time the two in one run."""
+    import pinocchio as pin
+
+    from biped.dynamics.constraints import jacobian_at
+
+    M = pin.crba(bm.model, data, q)
+    J = jacobian_at(bm, data, q, cset)
+    n, m = bm.nv, cset.rows
+    K = np.zeros((n + m, n + m))
+    K[:n, :n], K[:n, n:], K[n:, :n] = M, J.T, J
+    sol = np.linalg.solve(K, np.concatenate([M @ v_minus, np.zeros(m)]))
+    v_plus = sol[:n]
+    return v_plus, -sol[n:], 0.5 * float(v_minus @ M @ v_minus), 0.5 * float(v_plus @ M @ v_plus)
+
+
 def dynamics_call_times(mechanism: str, repeat: int = 7, seed: int = 0) -> list[dict]:
     """Per phase of ``mechanism``, at a generic state (hip 0.42 m up, legs bent 0.1-0.4 rad, random
     rates and torques of the given seed): the median us per call of the raw Pinocchio calls one
     constrained forward-dynamics call needs (crba, nonLinearEffects, computeJointJacobians,
     forwardKinematics(q, v, 0), updateFramePlacements), of ``aba`` (Pinocchio's unconstrained forward
     dynamics, for scale), of :func:`biped.dynamics.phase.forward_dynamics` and of
-    :func:`biped.dynamics.impact.impact_map` onto the phase's constraint set:
-    [{phase, rows, raw, aba, forward_dynamics, impact_map}]."""
+    :func:`biped.dynamics.impact.impact_map` onto the phase's constraint set, and of the two as they
+    were before the compiled solver (:func:`forward_dynamics_before`, :func:`impact_map_before`;
+    the same numbers bit for bit): [{phase, rows, raw, aba, forward_dynamics, impact_map,
+    forward_dynamics_before, impact_map_before}]."""
     import pinocchio as pin
 
     from biped.dynamics.impact import impact_map
@@ -86,8 +131,11 @@ def dynamics_call_times(mechanism: str, repeat: int = 7, seed: int = 0) -> list[
         cs = ph.constraints
         out.append({"phase": ph.name, "rows": cs.rows, "raw": t_raw, "aba": t_aba,
                     "forward_dynamics": median_us(lambda cs=cs: forward_dynamics(bm, data, q, v, tau, cs), repeat),
-                    "impact_map": median_us(lambda cs=cs: impact_map(bm, data, q, v, cs), repeat)})
+                    "impact_map": median_us(lambda cs=cs: impact_map(bm, data, q, v, cs), repeat),
+                    "forward_dynamics_before": median_us(
+                        lambda cs=cs: forward_dynamics_before(bm, data, q, v, tau, cs), repeat),
+                    "impact_map_before": median_us(lambda cs=cs: impact_map_before(bm, data, q, v, cs), repeat)})
     return out
 
 
-__all__ = ["dynamics_call_times", "median_us", "reference_workload"]
+__all__ = ["dynamics_call_times", "forward_dynamics_before", "impact_map_before", "median_us", "reference_workload"]
