@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from states import (
+    MECHANISMS,
     TD_JOINTS,
     impact_events,
     lock_state,
@@ -480,3 +481,23 @@ def test_the_committed_push_ready_gait_is_push_ready_at_every_single_support_sam
     for q in ph.q:
         r = push_response(bm, data, q, cset, "toe_left")
         assert r.friction_ratio() < bm.friction and r.free_vz < 0.0
+
+
+@pytest.mark.parametrize("mech", MECHANISMS)
+def test_impact_map_equals_the_implementation_before_the_compiled_solver(mech):
+    """The impact map on the set's prepared KKT matrix (PhaseSolver.impact) gives the numbers of the
+    implementation before it (numpy's solve on a new matrix; experiments/timing.py keeps it) bit for bit."""
+    from biped.experiments.timing import impact_map_before
+
+    bm = model(mech)
+    data = bm.create_data()
+    rng = np.random.default_rng(7)
+    mech_ = bm.mechanism
+    for k in range(len(mech_.phases)):
+        for cset in (mech_.phases[k].constraints, mech_.impact_constraints(k)):
+            q = rng.uniform(-0.5, 0.5, bm.nv)
+            vm = rng.standard_normal(bm.nv)
+            res = impact_map(bm, data, q, vm, cset)
+            v_plus, impulse, ke0, ke1 = impact_map_before(bm, data, q, vm, cset)
+            assert np.array_equal(res.v_plus, v_plus) and np.array_equal(res.impulse, impulse)
+            assert (res.kinetic_before, res.kinetic_after) == (ke0, ke1)

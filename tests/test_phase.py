@@ -296,3 +296,38 @@ def test_state_off_the_constraints_is_a_state_error(item):
         vj[bm.idx(j)] = 0.01
         with pytest.raises(StateError, match=j):
             check_consistent(bm, data, q, vj, cset)
+
+
+@pytest.mark.parametrize("item", PHASES, ids=phase_id)
+def test_compiled_solver_equals_the_general_path(item):
+    """The compiled solver (phase.PhaseSolver, behind forward_dynamics without Baumgarte terms) gives
+    the general path's numbers bit for bit: that path with zero gains adds only zeros."""
+    m, k = item
+    bm, cset, q, v = phase_state(m, k)
+    data = bm.create_data()
+    rng = np.random.default_rng(k)
+    for _ in range(5):
+        qq, vv = q + 0.05 * rng.standard_normal(bm.nv), v + rng.standard_normal(bm.nv)
+        tau = generic_torque(bm, bm.mechanism.phases[k]) * rng.uniform(0.5, 1.5)
+        fast = forward_dynamics(bm, data, qq, vv, tau, cset)
+        general = forward_dynamics(bm, data, qq, vv, tau, cset, baumgarte=(0.0, 0.0),
+                                   anchors=anchors_of(bm, data, qq, cset))
+        assert np.array_equal(fast.qdd, general.qdd) and np.array_equal(fast.forces, general.forces)
+
+
+def test_phase_solver_is_one_per_thread():
+    """A solver holds buffers: each thread gets its own, a thread reuses its own."""
+    import threading
+
+    from biped.dynamics.phase import phase_solver
+
+    bm = model("kneed")
+    cset = bm.mechanism.phases[0].constraints
+    mine = phase_solver(bm, cset)
+    assert phase_solver(bm, cset) is mine
+    other = []
+    th = threading.Thread(target=lambda: other.append(phase_solver(bm, cset)))
+    th.start()
+    th.join()
+    assert other[0] is not mine
+
