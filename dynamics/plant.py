@@ -136,7 +136,9 @@ class Plant:
         self._tau = np.zeros(n)  # the same in canonical names (before the mode's motor mask)
         self._motor_swap = np.array([bm.motors.index(swap_name(m)) for m in bm.motors], dtype=int)
         self._ix, self._iz = bm.idx("base_x"), bm.idx("base_z")
-        self._toe_frames = tuple(bm.toe_frame.items())
+        # live views of the toes' world positions (m): Pinocchio returns data.oMf[fid].translation by
+        # reference, so these follow each frame update (looking them up costs ~1 us each)
+        self._toe_pos = tuple((toe, self.data.oMf[fid].translation) for toe, fid in bm.toe_frame.items())
         self._solvers: dict = {}  # the mode's compiled dynamics, per constraint set (buffers of this plant)
         self._set_mode()
 
@@ -335,9 +337,8 @@ class Plant:
             pin.framesForwardKinematics(bm.model, self.data, q)
         ground = self.opts.ground
         toe_z = {}
-        for toe, fid in self._toe_frames:
-            p = self.data.oMf[fid].translation
-            toe_z[toe] = float(p[2]) - ground.height(float(p[0]))
+        for toe, p in self._toe_pos:
+            toe_z[toe] = p.item(2) - ground.height(p.item(0))
         mode = self._mode
         forces = {toe: lam[2 * i: 2 * i + 2] for i, toe in enumerate(mode.contacts)}
         nc = 2 * len(mode.contacts)
