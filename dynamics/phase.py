@@ -9,6 +9,11 @@ solved as one KKT system. ``tau`` is the full-length generalized torque (N m on 
 zero elsewhere); ``lambda`` stacks the ground forces on each contact toe (N, world x and z) and
 the generalized forces of the locks (N m or N), in the row order of
 :mod:`biped.dynamics.constraints`.
+
+Without Baumgarte terms the dynamics run on a :class:`PhaseSolver`, the set's indices and KKT
+matrix prepared once (one per thread, :func:`phase_solver`; the plant owns its own): the same
+Pinocchio calls and floating-point operations as the general path, bit for bit, at a fraction of
+its Python cost. The impact maps (:mod:`biped.dynamics.impact`) solve on the same matrix.
 """
 
 from __future__ import annotations

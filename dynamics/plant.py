@@ -7,7 +7,8 @@ project's own pieces do the physics:
 
 - :func:`biped.dynamics.phase.forward_dynamics` (the KKT dynamics with ground forces) is the
   right-hand side, with the current mode's constraint set (the phase's contacts and locks plus
-  the springy shins held at their stop);
+  the springy shins held at their stop), through the plant's own compiled solver per mode
+  (:class:`biped.dynamics.phase.PhaseSolver`: the same numbers; the RK4 stages evaluate no guards);
 - :func:`biped.dynamics.events.phase_guards` are the guards (end event, failure flags, stop
   strikes and releases). A guard whose sign changes over a substep is located by re-integrating
   that substep with a shorter RK4 step (Illinois root finding on the step length), so events
