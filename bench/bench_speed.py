@@ -51,17 +51,6 @@ def closed_loop(steps: int, plant: str) -> tuple[float, float, dict]:
     return s["duration"] / wall, wall, s
 
 
-def cold_line(args: list[str], committed: str) -> tuple[float, float, float]:
-    """(wall s, the line's COT, the committed file's COT) of one ``biped optimize`` line, cold."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "gait.json"
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "biped.cli.main", "optimize", *args, "--out", str(out),
-                        "--checkpoint-dir", str(Path(tmp) / "ck")], check=True, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        return wall, json.loads(out.read_text())["cot"], read_gait(ROOT / committed).cot
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=10, help="steps of the closed-loop walks (default 10)")
@@ -91,22 +80,33 @@ def main() -> None:
             "within 2x of raw")
     row("controller tick p50 / p99 (rigid walk above)", f"{tick['tick_us_p50']:.1f} / {tick['tick_us_p99']:.1f} us",
         "<= 60 / 150 us")
-    if args.solves:
-        for label, line, committed, target in (
-                ("kneed", ["--mechanism", "kneed", "--clearance", "0", "--impulse-floor", "1e-4"], "gaits/kneed.json",
-                 "<= 20 s, reproduces the file"),
-                ("semi_compass", ["--mechanism", "semi_compass"], "gaits/semi_compass.json",
-                 "<= 15 s, reproduces the file")):
-            wall, cot, cot_file = cold_line(line, committed)
-            same = "reproduces" if abs(cot - cot_file) <= 1e-9 else "does not reproduce"
-            row(f"make_gaits.sh {label} line, cold", f"{wall:.1f} s; COT {cot:.4f} vs the file's {cot_file:.4f}: {same}",
-                target)
+    if args.solves:  # the script's own lines, rerun and compared as bench/regenerate_gaits.py does
+        from biped.experiments.regenerate import option, regenerate_line, script_lines
+
+        lines = {option(a, "--out"): a for a in script_lines(ROOT / "scripts" / "make_gaits.sh")}
+        for label, committed, target in (("kneed", "gaits/kneed.json", "<= 20 s, reproduces the file"),
+                                         ("semi_compass", "gaits/semi_compass.json", "<= 15 s, reproduces the file")):
+            with tempfile.TemporaryDirectory() as tmp:
+                r = regenerate_line(lines[committed], ROOT, tmp)
+            if r["status"] == "failed":
+                row(f"make_gaits.sh {label} line, cold", f"failed: {r['error']}", target)
+                continue
+            row(f"make_gaits.sh {label} line, cold", f"{r['wall_s']:.1f} s; COT {r['cot_line']:.4f} vs the file's "
+                f"{r['cot_file']:.4f}: {'reproduces' if r['reproduces'] else 'does not reproduce'}", target)
     if args.study:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "biped.cli.main", "study", "-m", "springy_shin", "--stiffness",
                             "1500:2500:3", "--speed", "0.6:0.6:1", "--out", tmp, "--no-plots"], capture_output=True)
-            row("biped study springy_shin, 3 points", f"{time.perf_counter() - t0:.0f} s", "<= 60 s")
+            wall = time.perf_counter() - t0
+            points = {p["point"]: p for p in json.loads((Path(tmp) / "study.json").read_text())["points"]} \
+                if (Path(tmp) / "study.json").is_file() else {}
+        own = points.get("k2000_c0.6", {})
+        seed_cot = read_gait(committed_gait("springy_shin")).cot
+        row("biped study springy_shin, the seed's own point (2000 N/m, 0.6 m/s)",
+            f"{own.get('wall_time') or float('nan'):.1f} s, COT {own.get('cot') or float('nan'):.5f} "
+            f"(seed {seed_cot:.5f}), {own.get('iterations')} iterations", "<= 5 s, the seed's optimum")
+        row("biped study springy_shin, 3 points", f"{wall:.0f} s", "<= 60 s")
     for name in ("robustness", "largest_survived"):
         row(f"bench/{name}.py", f"not run by this bench (tens of minutes): `time python bench/{name}.py`",
             "1/5 of its wall time before the speed-up")
