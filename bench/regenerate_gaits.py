@@ -29,7 +29,7 @@ from biped.experiments.timing import reference_workload
 
 ROOT = Path(__file__).resolve().parent.parent
 FIELDS = ["out", "status", "cot_file", "cot_line", "cot_rel", "stride_file", "stride_line", "max_sample_diff",
-          "iterations", "wall_s", "error", "line"]
+          "iterations", "wall_s", "ref_us", "error", "line"]
 
 
 def _g(x: object, digits: int = 4) -> str:
@@ -46,17 +46,18 @@ def _done(row: dict | None, args: list[str]) -> bool:
     return row is not None and row.get("line") == "biped optimize " + shlex.join(args)
 
 
-def table(rows: list[dict], ref_us: float | None) -> str:
-    lines = [f"Reproduces: the COT within {COT_RTOL:g} relative and every sample within {SAMPLE_TOL:g}.", ""]
-    if ref_us is not None:
-        lines += [f"Reference workload of this run: {ref_us:.2f} us (wall times compare within one run).", ""]
+def table(rows: list[dict]) -> str:
+    lines = [f"Reproduces: the COT within {COT_RTOL:g} relative and every sample within {SAMPLE_TOL:g}. "
+             "Each wall time is beside the reference workload of the run that measured it (the VM's speed "
+             "varies; compare ratios).", ""]
     lines += ["| committed file | status | COT file | COT line | stride file (m) | stride line (m) | "
-              "max sample diff | iterations | wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+              "max sample diff | iterations | wall (s) | reference workload (us) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         status = r["status"] + (f" ({r['error']})" if r.get("error") else "")
         lines.append(f"| {r['out']} | {status} | {_g(r.get('cot_file'))} | {_g(r.get('cot_line'))} | "
                      f"{_g(r.get('stride_file'))} | {_g(r.get('stride_line'))} | {_g(r.get('max_sample_diff'), 2)} | "
-                     f"{r.get('iterations') or ''} | {_g(r.get('wall_s'), 3)} |")
+                     f"{r.get('iterations') or ''} | {_g(r.get('wall_s'), 3)} | {_g(r.get('ref_us'), 3)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             futures = {executor.submit(regenerate_line, a, ROOT, args.work, args.timeout): o
                        for o, a in todo.items() if not _done(results.get(o), a)}
             for k, f in enumerate(as_completed(futures), 1):
-                row = f.result()
+                row = f.result() | {"ref_us": ref}
                 results.add(row)
                 print(f"[{k}/{len(futures)}, {time.perf_counter() - t0:.0f} s] {row['out']}: {row['status']} "
                       f"(COT {_g(row.get('cot_line'))} vs {_g(row.get('cot_file'))}, {_g(row.get('wall_s'), 3)} s)",
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     # the table: every line's row this file holds, of this script's lines as they are now
     shown = [r for o, a in every.items() if _done(r := results.get(o), a)]
     rows = [results.get(o) for o in todo]
-    text = table([r for r in shown if r is not None], ref)
+    text = table([r for r in shown if r is not None])
     write_text_atomic(out / "regenerate.md", text)
     print(text)
     return 0 if all(r and r["status"] == "reproduces" for r in rows) else 1
