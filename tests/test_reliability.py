@@ -473,6 +473,34 @@ def test_a_qp_over_its_time_cap_fails_the_tick_and_three_end_the_walk(tmp_path, 
     assert rec["summary"]["ticks"] == 3
 
 
+def test_a_solve_slow_only_on_the_wall_clock_is_not_failed(tmp_path, capsys, monkeypatch):
+    """A machine that deschedules the simulation makes solves slow on the wall clock but not in
+    the thread's CPU time: the walk is not failed for it (the same walk with the CPU time slow is)."""
+    import biped.control.track.wbc as wbc
+
+    class Clock:  # time.perf_counter jumps a second between any two calls
+        def __init__(self):
+            self.t = 0.0
+
+        def __call__(self):
+            self.t += 1.0
+            return self.t
+
+    class FakeTime:
+        def __init__(self, perf, cpu):
+            self.perf_counter, self.thread_time = perf, cpu
+
+    import time as real
+
+    monkeypatch.setattr(wbc, "time", FakeTime(Clock(), real.thread_time))
+    out = tmp_path / "t.json"
+    assert main(["track", "--steps", "1", "--out", str(out)]) == 0
+    assert "controller:too_slow" not in capsys.readouterr().out
+    monkeypatch.setattr(wbc, "time", FakeTime(Clock(), Clock()))
+    assert main(["track", "--steps", "1", "--out", str(tmp_path / "t2.json")]) == 1
+    assert "controller:too_slow" in capsys.readouterr().out
+
+
 _HEAVY = r"""
 import sys
 import biped.robots.params as P

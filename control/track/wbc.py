@@ -57,10 +57,12 @@ _INF = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 NON_FINITE_MEASUREMENT = "non-finite measurement"
 BAD_SOLUTION = "non-finite or over-limit solution"
-#: a solve that took longer than SOLVE_TIME_CAP (s, wall) is a failure of its tick (the fallback
+#: a solve that took longer than SOLVE_TIME_CAP (s) is a failure of its tick (the fallback
 #: torque), whatever it returned: a 1 kHz controller's answer that late is no answer. ProxQP's
 #: iterations are capped too (``WBCGains.max_iter``, ``max_iter_in``). A nominal solve takes
-#: 20-100 us: the cap never touches a walk that works
+#: 20-100 us: the cap never touches a walk that works. "Took": on the wall clock and in the
+#: solving thread's CPU time both, so a simulation that a loaded machine deschedules for half a
+#: second is not failed for it (a kneed walk at load average 17 was: 3 such ticks in a row)
 SOLVE_TIME_CAP = 0.5
 SLOW_SOLVE = "solve over the time cap"
 #: every status a tick can report: ProxQP's outputs, then the controller's own fallback reasons
@@ -381,9 +383,13 @@ class WholeBodyController:
             qp.update(g=gvec, A=A, b=b, C=mode.C, l=mode.l, u=mode.u, update_preconditioner=False)
         else:
             qp.update(g=gvec, A=A, b=b, l=mode.l, u=mode.u, update_preconditioner=False)
+        c_solve = time.thread_time()
         t_solve = time.perf_counter()
         qp.solve()
         t_done = time.perf_counter()
+        # over the cap: by the wall clock and by this thread's CPU time (a simulation descheduled
+        # by a loaded machine is not a slow controller; see SOLVE_TIME_CAP)
+        slow = t_done - t_solve > SOLVE_TIME_CAP and time.thread_time() - c_solve > SOLVE_TIME_CAP
         if not mode.warm:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             mode.warm = True
@@ -398,8 +404,8 @@ class WholeBodyController:
         peak = max(max(tl), -min(tl)) if tl else 0.0  # N m, largest |tau_m|
         # x.dot(x) is finite iff every entry is (|x| < 1e154 here: torques, forces and accelerations)
         if (status != _SOLVED or not math.isfinite(x.dot(x)) or peak > self._lim_tol
-                or t_done - t_solve > SOLVE_TIME_CAP):
-            reason = (SLOW_SOLVE if t_done - t_solve > SOLVE_TIME_CAP else status.name if status != _SOLVED
+                or slow):
+            reason = (SLOW_SOLVE if slow else status.name if status != _SOLVED
                       else BAD_SOLUTION)
             return self._fallback(t_in, mode, k, step, reason, q_ref, v_ref, ref[3 * nv: 4 * nv], q, v, odd,
                                   (t_solve - t_in) * 1e6, (t_done - t_solve) * 1e6, int(res_info.iter))
