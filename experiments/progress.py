@@ -18,7 +18,8 @@ fixed here, and the CLI tests run them): ``N grid points, K already ...`` and ``
 ``... stage k/n 'name' ...`` and ``  iter N ...`` (the staged gait NLP, ``biped optimize``),
 ``... refining with N substeps`` (its integrator refinement), ``step K done ...`` (a tracked
 step), ``step K t=...`` (an event of the replay's step K, ``biped simulate``), ``run R: ...`` and
-``  run R  eval E ...`` (the paper's method, ``biped baseline``), ``open loop: ...``, ``closed
+``  run R  eval E ...`` (the paper's method, ``biped baseline``), ``  running: ...; K/N finished``
+(a study's heartbeat while no point finishes), ``open loop: ...``, ``closed
 loop: ...``, ``step-to-step: ...`` (the maps of ``biped stability``: the stage only).
 """
 
@@ -42,6 +43,7 @@ _SIM_EVENT = re.compile(r"^\s*step (\d+) t=")
 _LOOP = re.compile(r"^\s*(open loop|closed loop|step-to-step): ")
 _RUN = re.compile(r"^run (\d+):")
 _EVAL = re.compile(r"^\s*run (\d+)\s+eval\s+(\d+)")
+_RUNNING = re.compile(r"^\s*running: .*?; (\d+)/(\d+) finished")
 
 
 def enabled(on: bool | None = None, stream=None) -> bool:
@@ -162,5 +164,7 @@ class Progress:
             self.update(stage=m[1])
         elif m := _RUN.match(s):
             self.update(int(m[1]), note="")
+        elif m := _RUNNING.match(s):  # a study's heartbeat while its points run: the line, due or not
+            self.update(int(m[1]), int(m[2]))
         elif m := _EVAL.match(s):
             self.update(note=f"run {m[1]} eval {m[2]}")

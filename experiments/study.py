@@ -40,6 +40,7 @@ from typing import Any, Callable
 import numpy as np
 
 from biped.control.formats.jsonio import write_json, write_text_atomic
+from biped.experiments.progress import clock
 from biped.robots.variants import variant
 
 DEFAULT_SPEED = 0.6  # m/s, the seed speed of a study without a seed gait
@@ -439,8 +440,14 @@ def run_study(spec: StudySpec, out_dir: str | Path, executor: Executor, task: Ca
             todo.remove(p)
 
     submit_ready()
+    t_start = time.monotonic()
     while running:
-        done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        done, _ = wait(list(running), timeout=HEARTBEAT, return_when=FIRST_COMPLETED)
+        if not done:  # a point takes minutes: say what is running meanwhile
+            if progress:
+                ids = ", ".join(sorted(p.id for p, _src in running.values()))
+                progress(f"  running: {ids}; {len(rows)}/{total} finished, {clock(time.monotonic() - t_start)} elapsed")
+            continue
         for fut in done:
             p, src = running.pop(fut)
             try:
@@ -457,6 +464,10 @@ def run_study(spec: StudySpec, out_dir: str | Path, executor: Executor, task: Ca
                 progress(_progress_line(row, len(rows), total))
         submit_ready()
     return rows
+
+
+#: seconds between the study's "running: ..." lines while no point finishes
+HEARTBEAT = 30.0
 
 
 def _progress_line(row: dict, done: int, total: int) -> str:

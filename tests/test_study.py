@@ -4,6 +4,7 @@ resume, failed points kept; a local Dask cluster running the real task."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -348,3 +349,27 @@ def test_a_study_seeded_with_a_co_optimized_gait_keeps_its_stiffness_axis():
     assert seed_options(seed) == {"friction_margin": 0.1}
     with pytest.raises(ValueError, match="--nlp-option: expected NAME=VALUE"):
         _nlp_options(["stiffness_bounds=500"])
+
+
+def test_a_study_says_what_is_running_while_no_point_finishes(tmp_path, monkeypatch):
+    """A heartbeat line while the points run (every HEARTBEAT s), and the progress meter reads it."""
+    import time
+
+    import biped.experiments.study as study
+    from biped.experiments.progress import Progress
+
+    monkeypatch.setattr(study, "HEARTBEAT", 0.05)
+    inner = fake_task()
+
+    def slow(*args):
+        time.sleep(0.3)
+        return inner(*args)
+
+    g = Grid((2000.0,), (0.6,))
+    lines = []
+    meter = Progress("study", unit="points", on=True, interval=0.0, stream=io.StringIO())
+    with ThreadPoolExecutor(1) as ex:
+        run_study(_spec(g), tmp_path, ex, task=slow, progress=meter.watch(lines.append))
+    beats = [s for s in lines if s.strip().startswith("running: k2000_c0.6; 0/1 finished")]
+    assert len(beats) >= 2, lines
+    assert any("0/1 points" in s for s in meter.printed)
