@@ -15,7 +15,7 @@ nothing and the same command again walks only the rest (robustness.run.json reco
 noise and gains the CSV's walks were made with; another setting is refused, ``--fresh`` starts
 over; a CSV without that record is walked afresh).
 
-Run:  python bench/robustness.py [--workers N | --scheduler ADDRESS] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
+Run:  python bench/robustness.py [--plant rigid|mujoco] [--workers N | --scheduler ADDRESS] [--steps 20] [--gaits NAME,...] [--cells bar|range|NAME,...]
                                  [--repeats N --noise SIGMA] [--extra NAME=FILE,...] [--gain NAME=VALUE ...] [--fresh]
       python bench/robustness.py --render bench/robustness/robustness.csv   (the tables again, no walks)
 Writes bench/robustness/robustness.{csv,md,png} (or --out DIR; e.g. bench/robustness/range for --cells range):
@@ -65,7 +65,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="std of the q measurement noise, m and rad (v: 10 x that per s; default 0)")
     ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller gain or weight for every walk, as biped track --gain (repeatable)")
-    ap.add_argument("--out", default=str(ROOT / "bench" / "robustness"))
+    ap.add_argument("--plant", choices=("rigid", "mujoco"), default="rigid",
+                    help="the plant the walks run on (default rigid; mujoco: MuJoCo on robots/mjcf, its default "
+                    "contact options; default --out bench/robustness_mujoco)")
+    ap.add_argument("--out", default=None, help="output directory (default bench/robustness, or "
+                    "bench/robustness_mujoco with --plant mujoco)")
     ap.add_argument("--fresh", action="store_true", help="walk every cell again (default: skip the walks "
                     "robustness.csv in --out already holds)")
     ap.add_argument("--render", metavar="CSV", help="only write the table of an existing robustness.csv (beside it)")
@@ -100,13 +104,14 @@ def main(argv: list[str] | None = None) -> int:
         parse_gains(args.gain)  # a bad gain is an error here, not in every walk
     except ValueError as exc:
         ap.error(str(exc))
-    out = Path(args.out)
+    out = Path(args.out) if args.out else ROOT / "bench" / ("robustness_mujoco" if args.plant == "mujoco"
+                                                            else "robustness")
     t0 = time.perf_counter()
     try:
         with dask_executor(args.scheduler, args.workers, progress=lambda s: print(s, flush=True)) as executor:
             results = run_cells(executor, [columns[g] for g in gaits], cells, out / "robustness.csv", steps=args.steps,
                                 repeats=args.repeats, noise=args.noise, gains=args.gain, fresh=args.fresh,
-                                progress=lambda s: print(s, flush=True))
+                                progress=lambda s: print(s, flush=True), plant=args.plant)
     except KeyboardInterrupt:
         print(f"interrupted; the finished walks are in {out / 'robustness.csv'}: the same command walks the rest",
               file=sys.stderr)

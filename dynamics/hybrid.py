@@ -192,6 +192,9 @@ class HybridCore:
         self.bm, self.data, self.tol, self.unilateral = bm, data, tol, unilateral
         self.k, self.step = k, 0
         self.held: tuple[str, ...] = tuple(held)
+        # joints the phase locks whose lock let go (a stop that would pull, a latch past its capacity;
+        # biped.dynamics.lock_release): free until they strike their stop again
+        self.released: tuple[str, ...] = ()
         self.airborne: tuple[str, ...] = ()
         # the last toe let go inside a phase, when (s), how often then
         self._lifted: tuple[str, float, int] | None = None
@@ -213,7 +216,8 @@ class HybridCore:
         """The mode's constraint set (``mode``) and the phase with it (``mode_phase``) after a change."""
         ph = self.phase
         contacts = tuple(c for c in ph.contacts if c not in self.airborne)
-        self.mode = ConstraintSet(contacts, ph.locked + self.held)
+        locked = tuple(j for j in ph.locked if j not in self.released) if self.released else ph.locked
+        self.mode = ConstraintSet(contacts, locked + self.held)
         self.mode_phase = ph if self.mode == ph.constraints else dataclasses.replace(ph, constraints=self.mode)
 
     def guards(self, fall_height: float) -> list[Guard]:
@@ -293,6 +297,7 @@ class HybridCore:
         the stop that ends it is held there until it is released (``Tolerances.rest_tol``)."""
         bm = self.bm
         airborne = airborne + hopped
+        released = self.released
         while True:
             self.k += 1
             if self.k == len(bm.mechanism.phases):
@@ -301,6 +306,7 @@ class HybridCore:
                 self.step += 1
                 airborne = tuple(swap_name(c) for c in airborne)
                 hopped = tuple(swap_name(c) for c in hopped)
+                released = tuple(swap_name(j) for j in released)
             phase = self.phase
             self.airborne = tuple(c for c in airborne if c in phase.contacts)
             end = phase.end
@@ -312,6 +318,9 @@ class HybridCore:
             if toe in self.airborne:
                 self.record(t, "hop", toe, self.phase.name)
         self.held = resting_at_stop(bm, self.phase, q, v, tol=self.tol.rest_tol)
+        # a released joint the new phase locks stays free until it is back on its stop
+        self.released = tuple(j for j in released if j in self.phase.locked
+                              and q[bm.idx(j)] - bm.lower_limit[bm.idx(j)] > self.tol.rest_tol)
         self.set_mode()
         return q, v
 
@@ -331,7 +340,10 @@ class HybridCore:
             except (ImpactError, SingularConstraintError) as exc:
                 self.fail(t, f"impact:stop:{joint}", str(exc))
                 return q, v
-            self.held = self.held + (joint,)
+            if joint in self.released:  # back on its stop: the phase's lock holds it again
+                self.released = tuple(j for j in self.released if j != joint)
+            else:
+                self.held = self.held + (joint,)
             self.record(t, "stop_strike", joint, self.phase.name, res, v, res.v_plus)
             v = res.v_plus
             q, v = self.hop(t, hopped, q, v)

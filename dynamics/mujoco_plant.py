@@ -22,10 +22,12 @@ plant only watches the motion through sensors and follows the schedule with them
 Locks (``[locks]`` of the schedule, :class:`biped.robots.mechanisms.Lock`): a *stop* is MuJoCo's
 joint limit (unilateral, always there). A *latch* is a joint equality constraint (``latch_<joint>``
 in the MJCF), engaged (``data.eq_active``) when its joint reaches the stop in a phase that locks
-it and released when the phase no longer locks it. A latch whose torque, averaged over
+it and released when the phase no longer locks it. A latch whose pull (its torque below 0, the
+sign convention of :meth:`biped.robots.mechanisms.Lock.force_bounds`), averaged over
 ``latch_window`` s, exceeds its capacity lets go: a ``latch_overload`` **event**, not a flag (the
 plant walks on; the folding knee usually ends in a ``fall``); it re-engages at the stop once the
-joint has left it by ``10 x stop_tol``.
+joint has left it by ``10 x stop_tol``. A push is the stop's (the joint limit under the latch):
+any push is held.
 
 Flags (:class:`biped.dynamics.hybrid.Flag`, the motion stops): ``fall`` (hip below
 ``fall_height`` above the ground under it), ``nonfinite`` (a non-finite state or a MuJoCo
@@ -134,7 +136,7 @@ class MujocoPlant:
         self._stops = tuple(j for j in bm.joint_names if j.startswith(("knee_", "shin_")))
         self._lo = {j: float(m.jnt_range[bm.idx(j)][0]) for j in self._stops}
         self._eq = {m.equality(i).name[len("latch_"):]: i for i in range(m.neq)}
-        self._capacity = {j: mech.lock(j).capacity for j in self._eq}
+        self._lower = {j: mech.lock(j).force_bounds()[0] for j in self._eq}  # N m / N: -capacity
         self._latch_hist: dict[str, list[tuple[float, float]]] = {j: [] for j in self._eq}
         self._latch_blocked: set[str] = set()  # let go by an overload: re-engage only after leaving the stop
         # N m / N: the most negative and most positive torque each latch held (its lock torque on the joint)
@@ -464,8 +466,8 @@ class MujocoPlant:
             lo, hi = self.latch_torque_range[j]
             self.latch_torque_range[j] = (min(lo, tq), max(hi, tq))
             mean = sum(x for _, x in hist) / len(hist)
-            cap = self._capacity[j]
-            if cap is not None and abs(mean) > cap and t - hist[0][0] >= w - 1e-9:
+            lo = self._lower[j]
+            if mean < lo and t - hist[0][0] >= w - 1e-9:
                 self.data.eq_active[self._eq[j]] = 0
                 self._dirty = True
                 hist.clear()

@@ -41,6 +41,7 @@ from biped.dynamics.contact import FrictionCone
 from biped.dynamics.events import Evaluation, Guard, guard_values
 from biped.dynamics.hybrid import Event, Flag, HybridCore, Measurement, Tolerances
 from biped.dynamics.impact import ImpactError, impact_map, release_pulled_toes
+from biped.dynamics.lock_release import lock_guards, release_lock
 from biped.dynamics.model import BipedModel, load_model
 from biped.dynamics.phase import SingularConstraintError, check_consistent, forward_dynamics
 from biped.robots import validate
@@ -48,7 +49,7 @@ from biped.robots.mechanisms import Phase, swap_name
 from biped.robots.params import RobotParams, load_params
 from biped.robots.variants import variant
 
-_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "land": 1, "end": 2}
+_PRIORITY = {"flag": 0, "stop": 1, "release": 1, "lock": 1, "land": 1, "end": 2}
 # the records of the hybrid core, under the names the plant's users know
 PlantEvent = Event
 PlantFlag = Flag
@@ -299,7 +300,8 @@ class Plant:
         self._canonical_torque()  # the legs may just have been relabelled
         self.core.set_mode()
         self._mode = self.core.mode
-        self._guards: list[Guard] = self.core.guards(self.opts.fall_height)
+        # the schedule's locks let go at their declared bounds (biped.dynamics.lock_release)
+        self._guards: list[Guard] = self.core.guards(self.opts.fall_height) + lock_guards(self.core)
         self._mask = np.zeros(self._n)
         self._mask[[self.bm.idx(m) for m in self.phase.motors]] = 1.0
         self._motor_mask = self._mask[self.bm.motor_indices]
@@ -436,6 +438,8 @@ class Plant:
             state = core.end_phase(self.t, q, v, self._held_force())
         elif hit.kind == "land":
             state = core.land(self.t, hit.name.split(":", 1)[1], q, v)
+        elif hit.kind == "lock":
+            state = release_lock(core, self.t, hit.name.split(":", 1)[1], q, v)
         else:
             state = core.switch_stop(self.t, hit.kind, hit.name.split(":", 1)[1], q, v, self._held_force())
         if self.failed is None:

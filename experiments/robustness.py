@@ -83,7 +83,8 @@ CELLS.update(RANGE)
 
 # the columns of robustness.csv: a walk's row (:func:`run_walk`)
 WALK_FIELDS = ["gait", "cell", "seed", "noise", "steps", "fell", "failure", "cot", "power_ratio",
-               "max_friction_ratio", "hops", "max_held_pull", "wall_s"]
+               "max_friction_ratio", "hops", "max_held_pull", "wall_s", "plant", "speed", "max_toe_slip",
+               "torque_saturation"]
 
 
 def gait_file(path: str | Path) -> Path:
@@ -98,19 +99,20 @@ def gait_file(path: str | Path) -> Path:
 
 
 def run_cell(gait_path: str, cell: str, steps: int, seed: int = 0, noise: float = 0.0,
-             gains: tuple = ()) -> dict:
-    """One walk of a named cell; the summary figures the table needs."""
+             gains: tuple = (), plant: str = "rigid") -> dict:
+    """One walk of a named cell on ``plant`` ("rigid" or "mujoco"); the summary figures the table needs."""
     dist, start = CELLS[cell]
-    return run_walk(gait_path, cell, dist, start, steps, seed, noise, gains)
+    return run_walk(gait_path, cell, dist, start, steps, seed, noise, gains, plant=plant)
 
 
 def run_walk(gait_path: str, cell: str, dist: dict, start: str | None, steps: int, seed: int = 0,
-             noise: float = 0.0, gains: tuple = ()) -> dict:
+             noise: float = 0.0, gains: tuple = (), plant: str = "rigid", contact=None) -> dict:
     """One walk of ``gait_path`` under the disturbances ``dist`` (fields of
     :class:`~biped.control.track.loop.Disturbances`), from phase ``start`` where the schedule has a
     take-off (see the module docstring), measurement noise of std ``noise`` (seed ``seed``), the
-    gait file's tracking gains under ``gains`` (``NAME=VALUE`` strings); ``cell`` names it in the
-    returned row (:data:`WALK_FIELDS`)."""
+    gait file's tracking gains under ``gains`` (``NAME=VALUE`` strings), on ``plant`` ("rigid" or
+    "mujoco", with ``contact``: :class:`biped.robots.mjcf.ContactOptions`, None = its defaults);
+    ``cell`` names it in the returned row (:data:`WALK_FIELDS`)."""
     from biped.control.formats.gait import read_gait, tracking_gains
     from biped.control.track.gains import parse_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
@@ -120,19 +122,22 @@ def run_walk(gait_path: str, cell: str, dist: dict, start: str | None, steps: in
     phases = load_model(gait.mechanism).mechanism.phases
     start = start if any(p.end.kind == "take_off" for p in phases) else None
     t0 = time.perf_counter()
-    row = {"gait": gait_path, "cell": cell, "seed": seed, "noise": noise}
+    row = {"gait": gait_path, "cell": cell, "seed": seed, "noise": noise, "plant": plant}
     try:
-        opts = TrackOptions(steps=steps, start_phase=start, gains=parse_gains(list(gains), tracking_gains(gait)))
+        extra = {"contact": contact} if contact is not None else {}
+        opts = TrackOptions(steps=steps, start_phase=start, gains=parse_gains(list(gains), tracking_gains(gait)),
+                            plant=plant, **extra)
         rec = run_tracking(gait, opts, Disturbances(**dist, noise=noise, seed=seed))
     except Exception as exc:  # a bench cell must not lose the others' work: recorded, shown as "error"
         return {**row, "steps": 0, "fell": True, "failure": f"error: {exc}", "cot": None, "power_ratio": None,
                 "max_friction_ratio": None, "hops": None, "max_held_pull": None,
-                "wall_s": time.perf_counter() - t0}
+                "wall_s": time.perf_counter() - t0, "speed": None, "max_toe_slip": None, "torque_saturation": None}
     s = rec["summary"]
     return {**row, "steps": s["steps_completed"], "fell": s["fell"],
             "failure": s["failure"]["name"] if s["failure"] else "", "cot": s["cot"],
             "power_ratio": s["power_ratio"], "max_friction_ratio": s["max_friction_ratio"],
-            "hops": s["hops"], "max_held_pull": s["max_held_pull"], "wall_s": time.perf_counter() - t0}
+            "hops": s["hops"], "max_held_pull": s["max_held_pull"], "wall_s": time.perf_counter() - t0,
+            "speed": s["speed"], "max_toe_slip": s["max_toe_slip"], "torque_saturation": s["torque_saturation"]}
 
 
 def walked(r: dict, steps: int) -> bool:
@@ -143,6 +148,8 @@ def walked(r: dict, steps: int) -> bool:
 def label(runs: list[dict], steps: int) -> str:
     """One walk: ``**20** (COT c)`` or ``<steps> <failure>``. Repeats: ``k/N`` walked (bold when all
     did), the median COT of those that walked, and the failures of the others."""
+    if not runs:
+        return ""
     if len(runs) == 1:
         r = runs[0]
         if walked(r, steps):
@@ -163,9 +170,14 @@ def table(results: dict, gaits: list[tuple[str, str]], cells: list[str], repeats
     lines = ["| | " + " | ".join(f"{name} (`{path}`)" for name, path in gaits) + " |",
              "|---|" + "---|" * len(gaits)]
     for c in cells:
-        row = [label([results[(path, c, seed)] for seed in range(repeats)], steps) for _, path in gaits]
+        row = [label(_runs(results, path, c, repeats), steps) or "not run" for _, path in gaits]
         lines.append(f"| {c} | " + " | ".join(row) + " |")
     return "\n".join(lines)
+
+
+def _runs(results: dict, path: str, cell: str, repeats: int) -> list[dict]:
+    """The walks of one cell that the results hold (a partial run's cells may have fewer, or none)."""
+    return [results[k] for k in ((path, cell, seed) for seed in range(repeats)) if results.get(k) is not None]
 
 
 def _median(values: list) -> float | None:
@@ -191,7 +203,7 @@ def summary_table(results: dict, gaits: list[tuple[str, str]], cells: list[str],
     head += ["cells walked every time", "walks walked"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, path in gaits:
-        runs = {c: [results[(path, c, seed)] for seed in range(repeats)] for c in cells}
+        runs = {c: _runs(results, path, c, repeats) for c in cells}
         row = [f"{name} (`{path}`)", _fmt(gait_cot.get(path), ".4g")]
         if nominal_cols:
             nominal = [r for r in runs["nominal"] if walked(r, steps)]
@@ -199,7 +211,7 @@ def summary_table(results: dict, gaits: list[tuple[str, str]], cells: list[str],
             row += [f"{len(nominal)}/{repeats}", _fmt(_median([r["cot"] for r in nominal]), ".3g"),
                     _fmt(_median([r["power_ratio"] for r in nominal]), ".3f"),
                     _fmt(max(ratios) if ratios else None, ".3f")]
-        met = sum(all(walked(r, steps) for r in rs) for rs in runs.values())
+        met = sum(bool(rs) and all(walked(r, steps) for r in rs) for rs in runs.values())
         n_ok = sum(walked(r, steps) for rs in runs.values() for r in rs)
         row += [f"{met}/{len(cells)}", f"{n_ok}/{len(cells) * repeats}"]
         lines.append("| " + " | ".join(row) + " |")
@@ -282,9 +294,10 @@ def walk_key(row: dict) -> tuple[str, str, int]:
 
 def run_cells(executor: Executor, gaits: Sequence[str], cells: Sequence[str], out_csv: str | Path, *, steps: int = 20,
               repeats: int = 1, noise: float = 0.0, gains: Sequence[str] = (), fresh: bool = False,
-              progress: Callable[[str], None] | None = print, walk: Callable[..., dict] = run_cell) -> dict:
+              progress: Callable[[str], None] | None = print, walk: Callable[..., dict] = run_cell,
+              plant: str = "rigid") -> dict:
     """Walk every (cell, gait file, seed) on ``executor`` (``walk(path, cell, steps, seed, noise,
-    gains)``, :func:`run_cell`), each row written to ``out_csv`` as it returns, cells first, then
+    gains)``, :func:`run_cell`, with ``plant=`` when it is not "rigid"), each row written to ``out_csv`` as it returns, cells first, then
     gaits, then seeds (:class:`~biped.experiments.bench_runs.ResultsFile`: the walks it already
     holds, of a run with the same steps, noise and gains, are not walked again; ``fresh`` starts
     over). Returns the results by (gait file, cell, seed), this run's walks only."""
@@ -292,13 +305,14 @@ def run_cells(executor: Executor, gaits: Sequence[str], cells: Sequence[str], ou
         if c not in CELLS:
             raise ValueError(f"unknown cell {c!r}; known: {', '.join(CELLS)}")
     jobs = [(path, c, seed) for c in cells for path in gaits for seed in range(repeats)]
-    store = ResultsFile(out_csv, WALK_FIELDS, walk_key, parse_walk,
-                        config={"steps": steps, "noise": noise, "gains": list(gains)}, fresh=fresh,
+    config = {"steps": steps, "noise": noise, "gains": list(gains)} | ({"plant": plant} if plant != "rigid" else {})
+    store = ResultsFile(out_csv, WALK_FIELDS, walk_key, parse_walk, config=config, fresh=fresh,
                         order=lambda keys: jobs)
     todo = [j for j in jobs if j not in store]
     if progress:
         progress(f"{len(jobs)} walks, {len(jobs) - len(todo)} already in {out_csv}")
-    futures = {executor.submit(walk, path, c, steps, seed, noise, tuple(gains)): (path, c, seed)
+    kw = {"plant": plant} if plant != "rigid" else {}
+    futures = {executor.submit(walk, path, c, steps, seed, noise, tuple(gains), **kw): (path, c, seed)
                for path, c, seed in todo}
     for n, fut in enumerate(as_completed(futures), len(jobs) - len(todo) + 1):
         r = fut.result()

@@ -25,11 +25,21 @@ Locks (a top-level ``[locks]`` table, by joint family so both legs share it): wh
 phase locks. A **stop** (``{ kind = "stop" }``, the default for a family the table does not name)
 is unilateral: the knee's straight stop or a shin's hard stop, it can only push the joint away
 from it. A **latch** (``{ kind = "latch", capacity = 10.0 }``, N m on a knee, N on a shin) holds
-the joint both ways up to its capacity: it engages when the joint reaches its stop in a phase that
+the joint both ways, a pull up to its capacity: it engages when the joint reaches its stop in a phase that
 locks it and releases when the schedule's phase no longer locks it (or when its torque would
-exceed the capacity). The rigid plant and the gait NLP hold every locked joint both ways without
-limit (a latch of infinite capacity) whatever the declaration; the MuJoCo plant
-(:mod:`biped.dynamics.mujoco_plant`) models the declaration.
+exceed the capacity).
+
+Sign convention (:meth:`Lock.force_bounds`): a lock's force is the multiplier of its constraint
+row, the generalized force (N m, N) it applies to its joint, + in the joint's + direction. Every
+lockable joint has its stop at its lower limit, 0 (knee 0 = straight, + = flexion; shin 0 = full
+length, + = compression), and lives above it, so a stop pushes with a force >= 0 (into flexion,
+into compression) and a force < 0 is a *pull* (holding a knee from flexing, a lower shin from
+sliding up), which only a latch gives: a latch, engaged at its stop, holds a pull up to its
+capacity, force >= -capacity, and any push (the stop under it takes that). The gait NLP
+(:mod:`biped.control.optimize.rows.locks`), the gait checker
+(:func:`biped.control.formats.gait_check.lock_violations`), the rigid plant
+(:mod:`biped.dynamics.lock_release`) and the MuJoCo plant (:mod:`biped.dynamics.mujoco_plant`)
+all use these bounds.
 """
 
 from __future__ import annotations
@@ -77,11 +87,25 @@ class ConstraintSet:
 
 @dataclass(frozen=True)
 class Lock:
-    """What holds a locked joint of one family: a unilateral ``stop`` or a ``latch`` that holds both
-    ways up to ``capacity`` (N m on a knee, N on a shin; None for a stop)."""
+    """What holds a locked joint of one family: a unilateral ``stop`` or a ``latch`` that also holds a
+    pull up to ``capacity`` (N m on a knee, N on a shin; None for a stop)."""
 
     kind: str  # one of LOCK_KINDS
     capacity: float | None = None
+
+
+    def force_bounds(self) -> tuple[float, float]:
+        """(lowest, highest) force the lock can apply to its joint (N m, N; see the module's sign
+        convention): a stop [0, inf), a latch [-capacity, inf) (its stop takes the pushes)."""
+        if self.kind == "stop":
+            return 0.0, math.inf
+        assert self.capacity is not None
+        return -self.capacity, math.inf
+
+    def violation(self, force: float) -> float:
+        """How far ``force`` (N m, N) lies outside :meth:`force_bounds` (0 inside)."""
+        lo, hi = self.force_bounds()
+        return max(lo - force, force - hi, 0.0)
 
 
 STOP = Lock("stop")

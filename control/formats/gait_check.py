@@ -7,6 +7,10 @@
 - :func:`path_violations`: normal forces >= 0, friction cone, toes not in contact above the
   ground, torque and rate limits and joint ranges, evaluated on every sample (not only on the
   optimizer's nodes, between which constraints can leak).
+- :func:`lock_violations`: the locked joints' forces against their declared locks
+  (:meth:`biped.robots.mechanisms.Lock.force_bounds`: a stop only pushes, force >= 0; a latch
+  holds within its capacity), on every sample: the worst sample of each (phase, joint) outside
+  its bounds by more than ``tol``, naming the joint, the phase and the force.
 
 Both run the dynamics of the file's springs: a file whose stiffness differs from the model's (a
 co-optimized k, ``springs[*].stiffness``) is checked on the model with the file's stiffness
@@ -24,6 +28,7 @@ from biped.control.formats.gait import Gait, model_for_gait
 from biped.dynamics.impact import impact_map
 from biped.dynamics.model import BipedModel
 from biped.dynamics.phase import forward_dynamics
+from biped.robots.mechanisms import swap_name
 
 
 @dataclass(frozen=True)
@@ -125,3 +130,59 @@ def path_violations(bm: BipedModel, gait: Gait) -> dict[str, float]:
             out["rate"] = max(out["rate"], float(np.max(np.abs(v[mot]))) - bm.velocity_limit)
             out["joint_range"] = max(out["joint_range"], float(np.max((lo - q)[legs])), float(np.max((q - hi)[legs])))
     return {k: max(0.0, v) for k, v in out.items()}
+
+
+@dataclass(frozen=True)
+class LockViolation:
+    """The worst sample of one locked joint in one phase whose lock force leaves its lock's bounds."""
+
+    phase: str
+    joint: str  # canonical name (stance leg = left)
+    kind: str  # "stop" or "latch"
+    force: float  # N m / N, the lock's force on the joint there (+ = the joint's + direction)
+    bound: float  # N m / N, the bound it crosses (0 for a stop; -capacity or capacity for a latch)
+    t: float  # s, the sample's time
+    sample: int
+
+    @property
+    def excess(self) -> float:
+        return abs(self.force - self.bound)
+
+    def message(self) -> str:
+        what = ("a stop pulls" if self.kind == "stop" else
+                f"a latch of capacity {abs(self.bound):g} holds {'a pull' if self.force < 0 else 'a push'} of")
+        return (f"{self.phase}: {self.joint} ({swap_name(self.joint)} on the odd steps): {what} "
+                f"{self.force:+.4g} (bound {self.bound:+g}) at t = {self.t:.4f} s, sample {self.sample}")
+
+
+def lock_forces(bm: BipedModel, gait: Gait) -> dict[tuple[str, str], np.ndarray]:
+    """(phase, locked joint) -> the lock's force (N m, N) at every sample of that phase."""
+    bm = model_for_gait(bm, gait)
+    data = bm.create_data()
+    out = {}
+    for p, ph in enumerate(gait.phases):
+        cset = bm.mechanism.phases[p].constraints
+        if not cset.locked:
+            continue
+        nc = 2 * len(cset.contacts)
+        f = np.array([forward_dynamics(bm, data, ph.q[k], ph.v[k], ph.tau[k], cset).forces[nc:]
+                      for k in range(len(ph.t))])
+        for i, j in enumerate(cset.locked):
+            out[(ph.name, j)] = f[:, i]
+    return out
+
+
+def lock_violations(bm: BipedModel, gait: Gait, tol: float = 1e-6) -> list[LockViolation]:
+    """The (phase, joint) pairs whose lock force leaves its declared lock's bounds by more than
+    ``tol`` (N m, N) on some sample, each at its worst sample; [] when every lock holds."""
+    out = []
+    t_of = {ph.name: ph.t for ph in gait.phases}
+    for (phase, joint), f in lock_forces(bm, gait).items():
+        lock = bm.mechanism.lock(joint)
+        lo, hi = lock.force_bounds()
+        below, above = lo - f, f - hi
+        k = int(np.argmax(np.maximum(below, above)))
+        if max(below[k], above[k]) > tol:
+            bound = lo if below[k] >= above[k] else hi
+            out.append(LockViolation(phase, joint, lock.kind, float(f[k]), float(bound), float(t_of[phase][k]), k))
+    return out

@@ -98,6 +98,9 @@ class TranscriptionOptions:
     # for a shin within 51 deg of the vertical; bench/push_admissibility.py, the README at 5a8fcbd, "Tracking
     # controller")
     push_ready: float | None = None
+    # the locked joints' forces within their declared locks at every node (rows.locks.LockRows: a
+    # stop only pushes, a latch holds up to its capacity); False: the NLP without them
+    lock_limits: bool = True
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.
