@@ -297,7 +297,8 @@ def run_cells(executor: Executor, gaits: Sequence[str], cells: Sequence[str], ou
               progress: Callable[[str], None] | None = print, walk: Callable[..., dict] = run_cell,
               plant: str = "rigid") -> dict:
     """Walk every (cell, gait file, seed) on ``executor`` (``walk(path, cell, steps, seed, noise,
-    gains)``, :func:`run_cell`, with ``plant=`` when it is not "rigid"), each row written to ``out_csv`` as it returns, cells first, then
+    gains)``, :func:`run_cell`, with ``plant=`` when it is not "rigid"), each row written to
+    ``out_csv`` as it returns, cells first, then
     gaits, then seeds (:class:`~biped.experiments.bench_runs.ResultsFile`: the walks it already
     holds, of a run with the same steps, noise and gains, are not walked again; ``fresh`` starts
     over). Returns the results by (gait file, cell, seed), this run's walks only."""

@@ -55,7 +55,9 @@
   </contact>
   <equality>
     <joint name="latch_knee_left" joint1="knee_left" polycoef="0.0 0.0 0.0 0.0 0.0" active="false" solref="0.002 1.0" solimp="0.9 0.95 0.001 0.5 2.0" />
+    <joint name="latch_shin_left" joint1="shin_left" polycoef="0.0 0.0 0.0 0.0 0.0" active="false" solref="0.002 1.0" solimp="0.9 0.95 0.001 0.5 2.0" />
     <joint name="latch_knee_right" joint1="knee_right" polycoef="0.0 0.0 0.0 0.0 0.0" active="false" solref="0.002 1.0" solimp="0.9 0.95 0.001 0.5 2.0" />
+    <joint name="latch_shin_right" joint1="shin_right" polycoef="0.0 0.0 0.0 0.0 0.0" active="false" solref="0.002 1.0" solimp="0.9 0.95 0.001 0.5 2.0" />
   </equality>
   <actuator>
     <motor name="hip_left" joint="hip_left" gear="1" ctrlrange="-10.0 10.0" />
