@@ -122,3 +122,29 @@ def test_the_dask_executor_checks_its_settings_first_and_starts_no_cluster_until
     with dask_executor("tcp://127.0.0.1:1", progress=lines.append):  # nothing submitted: never connects
         pass
     assert lines == []
+
+
+def test_a_mujoco_run_passes_its_plant_to_every_walk_records_it_and_refuses_a_rigid_rerun(tmp_path):
+    """--plant mujoco: each walk is asked for plant="mujoco", robustness.run.json records the plant
+    (a rigid rerun into the same file is refused, not mixed), and a table of a partial run says
+    "not run" for the cells it lacks."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    plants = []
+
+    def walk(path, cell, steps, seed, noise, gains, plant="rigid"):
+        plants.append(plant)
+        return _walk(path, cell, seed, steps, 0.1, 1.0, 0.5) | {"noise": noise, "hops": 0, "max_held_pull": 0.0,
+                                                               "wall_s": 1.0, "plant": plant}
+
+    out = tmp_path / "robustness.csv"
+    with ThreadPoolExecutor(1) as pool:
+        results = robustness.run_cells(pool, ["a.json"], ["nominal"], out, steps=20, progress=None, walk=walk,
+                                       plant="mujoco")
+        assert plants == ["mujoco"]
+        with pytest.raises(ValueError, match="another plant"):
+            robustness.run_cells(pool, ["a.json"], ["nominal"], out, steps=20, progress=None, walk=walk)
+    text = robustness.table(results, [("a", "a.json")], ["nominal", "mass x0.9"], 1, 20)
+    assert "| nominal | **20** (COT 0.1) |" in text and "| mass x0.9 | not run |" in text
+    row = robustness.summary_table(results, [("a", "a.json")], ["nominal", "mass x0.9"], 1, 20).split("\n")[2]
+    assert row.split("|")[-3].strip() == "1/2"  # the cell not run is not a walked one
