@@ -63,6 +63,23 @@ TABLES = [
      "python bench/robustness.py --repeats 3 --noise 1e-5 --gaits \"kneed robust\" --gain phase_variable=time "
      "--out bench/robustness/kneed_robust_time",
      "One gait, the noisy grid, the reference looked up by time instead of by the hip's progress."),
+    ("robustness_mujoco/robustness.md", "Robustness on MuJoCo: every gait under the bar, one walk per cell",
+     "bench/robustness.py", "python bench/robustness.py --plant mujoco --workers 1",
+     "The same cells walked on the MuJoCo plant (`biped track --plant mujoco`, its default contact: "
+     "solref 2 ms, 0.5 ms RK4 steps), the controller and the gait files unchanged. "
+     "\"not run\": a cell the committed run has not walked yet (the run is resumable: the same command walks the rest)."),
+    ("robustness_mujoco/side_by_side.md", "The rigid plant and MuJoCo side by side",
+     "bench/robustness_side_by_side.py",
+     "python bench/robustness.py --cells nominal --out bench/robustness_mujoco/rigid; "
+     "python bench/robustness_side_by_side.py",
+     "The nominal walks on both plants (steps, speed, tracked COT, largest friction ratio of a loaded toe, "
+     "MuJoCo's largest toe slip, the fraction of ticks with a motor at its limit; \"–\": not recorded by "
+     "that CSV), then every cell of the two robustness tables above as rigid / MuJoCo."),
+    ("mujoco_sweep/mujoco_sweep.md", "MuJoCo's contact stiffness and timestep: where each default gait stops walking",
+     "bench/mujoco_sweep.py", "python bench/mujoco_sweep.py --workers 1",
+     "Each default gait walked 20 steps on MuJoCo at each toe-ground solref time constant (columns) "
+     "and timestep (rows); n/a: a time constant below 2 x the timestep, which MuJoCo would stiffen "
+     "silently (the stops' own 2 ms are raised to 2 x the timestep at 2 ms steps)."),
     ("stability/stability.md", "Orbital stability: the return map's spectral radius",
      "bench/stability_table.py",
      "for m in kneed springy_shin semi_telescopic semi_compass; do biped stability -m $m --out bench/stability/$m.json; "
@@ -212,7 +229,8 @@ def tables(used: set[Path]) -> list[str]:
         csv_path = path.with_suffix(".csv")
         src = [path] + ([csv_path] if csv_path.is_file() else [])
         used.update(p for p in (png, csv_path) if p.is_file())
-        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/")) else ())
+        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/", "mujoco_sweep/",
+                                                                   "robustness_mujoco/")) else ())
         lines += section(title, script, command, what, src)
         body = path.read_text().strip().splitlines()
         lines += body + [""]
