@@ -148,3 +148,38 @@ def test_a_mujoco_run_passes_its_plant_to_every_walk_records_it_and_refuses_a_ri
     assert "| nominal | **20** (COT 0.1) |" in text and "| mass x0.9 | not run |" in text
     row = robustness.summary_table(results, [("a", "a.json")], ["nominal", "mass x0.9"], 1, 20).split("\n")[2]
     assert row.split("|")[-3].strip() == "1/2"  # the cell not run is not a walked one
+
+
+def test_the_side_by_side_table_puts_each_plants_walk_in_its_columns(tmp_path):
+    """experiments/plant_comparison.py on two small CSVs: the nominal row has the rigid walk's figures
+    and MuJoCo's (toe slip in mm, saturation in %), a cell reads rigid / MuJoCo, a walk missing from
+    one CSV reads "not run", a figure a CSV did not record reads "–"."""
+    import csv
+
+    from biped.experiments import plant_comparison
+
+    path = robustness.GAITS["kneed"]
+
+    def write(name, rows):
+        f = tmp_path / name
+        with open(f, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=robustness.WALK_FIELDS, extrasaction="ignore")
+            w.writeheader()
+            for r in rows:
+                w.writerow(r)
+        return f
+
+    base = {"seed": 0, "noise": 0.0, "power_ratio": 1.0, "hops": 0, "max_held_pull": 0.0, "wall_s": 1.0}
+    rigid = write("rigid.csv", [base | {"gait": path, "cell": "nominal", "steps": 20, "fell": False, "failure": "",
+                                        "cot": 0.09, "max_friction_ratio": 0.7},
+                                base | {"gait": path, "cell": "mass x0.9", "steps": 0, "fell": True,
+                                        "failure": "slip:toe_right", "cot": ""}])
+    mujoco = write("mujoco.csv", [base | {"gait": path, "cell": "nominal", "steps": 20, "fell": False, "failure": "",
+                                          "cot": 0.1, "max_friction_ratio": 0.8, "speed": 0.6,
+                                          "max_toe_slip": 0.00207, "torque_saturation": 0.037, "plant": "mujoco"}])
+    text = plant_comparison.compare(rigid, mujoco, tmp_path / "side.md", ["nominal", "mass x0.9"])
+    row = next(ln for ln in text.splitlines() if ln.startswith("| kneed (`"))
+    assert row.split(" | ")[1:] == ["**20**", "–", "0.09", "0.700", "–", "**20**", "0.6", "0.1", "0.800", "2.07",
+                                    "3.7 |"]
+    assert "| mass x0.9 | 0 slip:toe_right / not run |" in text
+    assert (tmp_path / "side.md").read_text() == text + "\n"
