@@ -103,4 +103,4 @@ def test_committed_schedules_declare_their_locks():
     assert load_model("springy_shin").mechanism.lock("shin_left") == STOP
     for mech in ("semi_telescopic", "semi_compass"):
         assert load_model(mech).mechanism.lock("knee_left").kind == "latch"
-    assert load_model("semi_telescopic").mechanism.lock("shin_right") == STOP
+    assert load_model("semi_telescopic").mechanism.lock("shin_right") == Lock("latch", 5.0)  # see its schedule
