@@ -108,8 +108,38 @@ def test_semi_compass_walks_three_steps_on_mujoco():
     assert lo < 0.0  # the latch pulled the stance knee straight at some instant: a stop could not have
 
 
-def test_an_overloaded_latch_lets_go(monkeypatch):
-    """A latch of too small a capacity lets go (a latch_overload event, not a flag)."""
+def _straight_swing(monkeypatch, knee_capacity: float):
+    """semi_telescopic_step.json from its straight swing (its stance knee pulled at -3.4 to -4.8 N m),
+    25 ms open loop on its own torques, the knee latch of ``knee_capacity`` N m."""
+    import biped.robots.mechanisms as mm
+
+    g = read_gait(REPO / "gaits" / "robust" / "semi_telescopic_step.json")
+    bm = load_model("semi_telescopic")
+    own = mm.Mechanism.lock
+    monkeypatch.setattr(mm.Mechanism, "lock", lambda self, j: mm.Lock("latch", knee_capacity)
+                        if j.startswith("knee_") else own(self, j))
+    ph = g.phases[1]
+    plant = MujocoPlant(bm, ph.q[0].copy(), ph.v[0].copy(), start_phase=1, t0=float(ph.t[0]))
+    tau = np.zeros(bm.nv)
+    for k in range(25):
+        tau[bm.motor_indices] = ph.tau[min(k, len(ph.tau) - 1)][bm.motor_indices]
+        plant.advance(tau, 1e-3)
+    return plant
+
+
+def test_an_overloaded_latch_lets_go_of_a_pull(monkeypatch):
+    """A latch lets go (a latch_overload event, not a flag) when its pull exceeds its capacity: the
+    straight swing's stance knee needs about -4.7 N m, which a 10 N m latch holds and a 1 N m one does not."""
+    held = _straight_swing(monkeypatch, 10.0)
+    assert not [e for e in held.events if e.kind == "latch_overload"]
+    assert held.latch_torque_range["knee_left"][0] < -3.0  # it pulled
+    weak = _straight_swing(monkeypatch, 1.0)
+    assert any(e.kind == "latch_overload" and e.target == "knee_left" for e in weak.events)
+
+
+def test_a_latch_holds_any_push(monkeypatch):
+    """The push is the joint limit's under the latch: semi_compass's stance knee pushed at up to
+    ~0.9 N m through its first 60 ms stays latched with a capacity of 0.05 N m."""
     import biped.robots.mechanisms as mm
 
     bm, g, q0, v0 = _start("semi_compass")
@@ -120,9 +150,9 @@ def test_an_overloaded_latch_lets_go(monkeypatch):
     for k in range(60):
         tau[bm.motor_indices] = g.phases[0].tau[min(k, len(g.phases[0].tau) - 1)][bm.motor_indices]
         plant.advance(tau, 1e-3)
-        if any(e.kind == "latch_overload" for e in plant.events) or plant.failed:
-            break
-    assert any(e.kind == "latch_overload" and e.target == "knee_left" for e in plant.events)
+    assert plant.latch_torque_range["knee_left"][1] > 10 * lock.capacity
+    assert plant.latch_torque_range["knee_left"][0] > -lock.capacity  # no pull over the capacity here
+    assert not [e for e in plant.events if e.kind == "latch_overload"]
 
 
 @pytest.mark.slow
