@@ -56,7 +56,7 @@ def optimize_to_gait(bm, opts, stages, *, warm_start: str | Path | None = None,
     Raises :class:`OptimizationFailed` (the staged solve), :class:`RefinementFailed`, ValueError
     (inconsistent options, a warm start of another mechanism).
     """
-    from biped.control.formats.gait_check import path_violations, resimulation_error
+    from biped.control.formats.gait_check import lock_violations, path_violations, resimulation_error
     from biped.control.formats.provenance import software_versions
     from biped.control.optimize.export import export_gait
     from biped.control.optimize.solve import optimize_gait, refine_until
@@ -147,4 +147,7 @@ def optimize_to_gait(bm, opts, stages, *, warm_start: str | Path | None = None,
     say(f"  wall time {wall:.1f} s; shooting defect vs accurate integration {defect:.1e}; "
         f"20 ms re-simulation error {resim.position:.1e} m/rad, {resim.velocity:.1e} m/s, rad/s")
     say("  path constraints on the samples: " + ", ".join(f"{k} {v:.1e}" for k, v in viol.items()))
+    locks = lock_violations(bm, gait, tol=1e-3)  # N m / N: beyond what the node rows leave between nodes
+    say("  locks on the samples: " + ("within their declaration" if not locks else
+                                      "; ".join(v.message() for v in locks)))
     return gait
