@@ -60,8 +60,8 @@ class ContactOptions:
       x the regularization; at 1 a springy stance toe (a light effective mass: the 0.1 kg lower shin)
       creeps to and fro by ~0.9 mm over a stance with |f_x| / f_z ~ 0.2, a rigid one by ~0.1 mm;
       larger values make friction harder (impratio 10: 0.1-0.25 mm on the springy gaits, the walks'
-      COT unchanged). Kept at 1 here, the setting of the first MuJoCo figures; part of the contact
-      sweep still to do.
+      COT unchanged). Kept at 1 here, the setting of the first MuJoCo figures (the contact sweep,
+      ``bench/mujoco_sweep.py``, varies the solref time constant and the timestep, not this).
     - ``timestep`` (s, 0.5 ms): two MuJoCo steps per 1 ms control tick.
     - ``integrator``: "RK4" (default) or "implicitfast". RK4: the robot has no velocity-dependent
       passive force (the springs are undamped), so the implicit integrators' one advantage
