@@ -162,7 +162,9 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     still in the air when the swing toe touches down. That touch-down jerks the airborne rear
     shin off its stop (1.8e-4 m/s) and its acceleration brings it back: it strikes ~70 us later,
     pushing into the stop (before, it was struck at once, moving out of it, ``impact:joint_stop``),
-    and the walk goes on into the next step, where it slips."""
+    and the walk goes on into the next step. There the swing shin's stop would have to pull: it lets
+    go (``lock_release``, the shin's declared lock is a stop) and strikes again, and the light
+    plant's touch-down fails (before the plant held the locks both ways, it slipped there)."""
     from biped.control.track.loop import Disturbances
 
     root = Path(__file__).resolve().parents[1] / "gaits"
@@ -171,7 +173,10 @@ def test_the_robust_springy_shin_gait_walks_on_a_10_percent_lighter_plant():
     assert s["steps_completed"] == 2 and not s["fell"], s["failure"]
     run = run_tracking(read_gait(root / "springy_shin.json"), TrackOptions(steps=2), light)
     s, ev = run["summary"], run["events"]
-    assert s["fell"] and s["hops"] >= 1 and s["steps_completed"] == 1 and s["failure"]["name"].startswith("slip:")
+    assert s["fell"] and s["hops"] >= 1 and s["steps_completed"] == 1 and s["failure"]["name"] == "impact:touch_down"
+    released = [k for k, e in enumerate(ev) if e["kind"] == "lock_release"]
+    assert released and ev[released[0]]["step"] == 1 and ev[released[0]]["target"].startswith("shin_")
+    assert any(e["kind"] == "stop_strike" and e["target"] == ev[released[0]]["target"] for e in ev[released[0]:])
     hop = next(k for k, e in enumerate(ev) if e["kind"] == "hop")
     td, stop = ev[hop + 1], ev[hop + 2]
     assert td["kind"] == "touch_down" and stop["kind"] == "joint_stop" and 1e-5 < stop["t"] - td["t"] < 1e-3
