@@ -67,8 +67,7 @@ TABLES = [
      "bench/robustness.py", "python bench/robustness.py --plant mujoco --workers 1",
      "The same cells walked on the MuJoCo plant (`biped track --plant mujoco`, its default contact: "
      "solref 2 ms, 0.5 ms RK4 steps), the controller and the gait files unchanged. "
-     "The committed run has walked the nominal and the two mass rows (36 walks); the pushes and the ground "
-     "steps (72 walks) are still to walk: the run is resumable, the same command walks the rest."),
+     "The run is resumable on Dask: an interrupted one walks only the rest when run again."),
     ("robustness_mujoco/side_by_side.md", "The rigid plant and MuJoCo side by side",
      "bench/robustness_side_by_side.py",
      "python bench/robustness.py --cells nominal --out bench/robustness_mujoco/rigid; "
