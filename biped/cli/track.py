@@ -37,6 +37,13 @@ def register(subparsers) -> None:
     p.add_argument("--ground-step-x", type=float, default=math.inf, metavar="X",
                    help="the ground changes height beyond x = X, m")
     p.add_argument("--ground-step-height", type=float, default=0.0, metavar="H", help="... by H, m (+ up)")
+    p.add_argument("--terrain", type=int, default=None, metavar="SEED",
+                   help="uneven ground: random ground steps of this seed, about one per stride, each step and level "
+                        "within +-H (--terrain-height) after one flat stride (the rigid plant)")
+    p.add_argument("--terrain-height", type=float, default=0.01, metavar="H", help="m, with --terrain (default 0.01)")
+    p.add_argument("--slope", type=float, default=0.0, metavar="DEG",
+                   help="walk up (+) or down (-) a slope of DEG degrees (the plant's gravity turned; the controller "
+                        "unaware)")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="std of q measurement noise, m and rad")
     p.add_argument("--noise-rate", type=float, default=None, metavar="SIGMA_V",
                    help="std of v measurement noise, m/s and rad/s (default 10 x SIGMA per s)")
@@ -69,6 +76,12 @@ def register(subparsers) -> None:
                         "gain from a biped-stability/1 file (biped stability --out), default "
                         "bench/stability/<mechanism>.json if it is this gait's, else designed now (~1 min); the walk "
                         "starts at the touch-down sample unless --start-phase says otherwise")
+    p.add_argument("--speed", default=None, metavar="V[,V@T...]",
+                   help="speed on command: a speed (m/s), then changes speed@time (s), e.g. 0.4,0.8@5,0.5@10 walks "
+                        "0.4 m/s, 0.8 m/s from t = 5 s, 0.5 m/s from t = 10 s, through the gait library "
+                        "(gaits/library/<mechanism>/ and the committed gait), switched at touch-downs")
+    p.add_argument("--library", default=None, metavar="DIR",
+                   help="with --speed: the gait library's folder (default gaits/library/<mechanism>/)")
     p.set_defaults(func=run)
 
 
@@ -111,6 +124,17 @@ def _step_to_step_gain(args, gait):
     return gain
 
 
+def _print_speeds(sc: dict) -> None:
+    """The speed command's steps: commanded, tracked gait's and achieved speed (m/s)."""
+    lib = ", ".join(f"{v:.2f}" for v in sc["library_speeds"])
+    print(f"  speed command {sc['command']} m/s over the library's {lib} m/s; {len(sc['switches'])} gait "
+          "switches; per step (t s: commanded / gait / achieved m/s):")
+    rows = [f"{s['t']:.2f}: {s['commanded']:.2f}/{s['gait_speed']:.2f}/{_fmt(s['achieved'], '.3f')}"
+            for s in sc["steps"]]
+    for i in range(0, len(rows), 4):
+        print("    " + "   ".join(rows[i:i + 4]))
+
+
 def run(args) -> int:
     from biped.cli._common import set_interrupt_note, writable
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
@@ -129,14 +153,26 @@ def run(args) -> int:
     dist = Disturbances(mass_scale=args.mass_scale, push_time=args.push_time, push_impulse=args.push_impulse,
                         push_duration=args.push_duration,
                         ground_step_x=args.ground_step_x, ground_step_height=args.ground_step_height,
-                        noise=args.noise, noise_rate=args.noise_rate, seed=args.seed)
+                        noise=args.noise, noise_rate=args.noise_rate, seed=args.seed,
+                        **({"terrain_seed": args.terrain, "terrain_height": args.terrain_height, "slope": args.slope}
+                           if args.terrain is not None or args.slope else {}))
     file_gains = tracking_gains(gait)
+    speed = None
+    if args.speed is not None or args.library is not None:
+        from biped.control.track.speed_schedule import parse_speed_command
+
+        if args.speed is None:
+            raise ValueError("--library needs --speed")
+        if args.gait or args.step_to_step:
+            raise ValueError("--speed walks the gait library: not with --gait or --step-to-step")
+        speed = parse_speed_command(args.speed)
     s2s = _step_to_step_gain(args, gait) if args.step_to_step else None
     opts = TrackOptions(step_to_step=s2s, steps=args.steps, plant_dt=args.plant_dt, realtime=args.realtime,
                         controller_process=args.controller_process or args.controller_cpu is not None,
                         controller_cpu=args.controller_cpu, start_phase=args.start_phase,
                         release_pulling_toe=not args.strict_impacts, hop_tol=args.hop_tol,
-                        gains=parse_gains(args.gain, file_gains), plant=args.plant)
+                        gains=parse_gains(args.gain, file_gains), plant=args.plant,
+                        **({"speed_command": speed, "speed_library": args.library} if speed else {}))
     print(f"tracking {gait.mechanism} for {args.steps} steps at 1 kHz on the {args.plant} plant ...", flush=True)
     if file_gains:
         print("  gains the gait file asks for: " + ", ".join(f"{k}={v}" for k, v in file_gains.items())
@@ -183,6 +219,8 @@ def run(args) -> int:
         print(f"  step-to-step: {s['step_to_step_updates']} updates, "
               f"largest offset {s['step_to_step_max_offset']:.4f} rad, "
               f"update {u['update_us_p50'] or 0:.0f} us (p50, after the tick's torque)")
+    if "speed_command" in rec:
+        _print_speeds(rec["speed_command"])
     if args.realtime:
         print(f"  real time: {s['deadline_misses']} deadline misses; {s['plant_overruns']} plant overruns")
     no_qp = bool(s["ticks"]) and s["qp_failures"] >= s["ticks"]

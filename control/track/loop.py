@@ -29,7 +29,9 @@ from biped.control.formats.gait import Gait, model_for_gait, tracking_gains
 from biped.control.formats.track_record import SCHEMA, event_record, write_record  # noqa: F401 (write_record: re-exported)
 from biped.control.track.controller_process import ControllerProcess
 from biped.control.track.mass_schedule import tracking_references
+from biped.control.track.speed_schedule import SpeedCommand, SpeedSchedule, library_gaits
 from biped.control.track.step_to_step import StepToStep, StepToStepGain
+from biped.control.track.terrain import MAX_SLOPE_DEG, random_terrain, sloped_model
 from biped.control.track.wbc import SLOW_SOLVE, SOLVE_TIME_CAP, WBCGains, WholeBodyController, parse_gains
 from biped.dynamics.energy import cost_of_transport
 from biped.dynamics.hybrid import Tolerances
@@ -55,6 +57,11 @@ class Disturbances:
     noise: float = 0.0  # std of the q measurement noise (m, rad)
     noise_rate: float | None = None  # std of the v noise (m/s, rad/s); default 10 x noise / (1 s)
     seed: int = 0
+    # uneven ground (biped.control.track.terrain): random ground steps of this seed (None: none),
+    # each and every level within +-terrain_height m, about one per stride; a slope (degrees, + uphill)
+    terrain_seed: int | None = None
+    terrain_height: float = 0.01
+    slope: float = 0.0
 
     def __post_init__(self) -> None:
         """Every field checked when the disturbances are made (:mod:`biped.robots.validate`)."""
@@ -76,6 +83,16 @@ class Disturbances:
             validate.nonnegative("noise_rate", self.noise_rate, "m/s, rad/s")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise validate.SettingError(f"seed: must be an integer, got {self.seed!r}")
+        if self.terrain_seed is not None and (isinstance(self.terrain_seed, bool)
+                                              or not isinstance(self.terrain_seed, int)):
+            raise validate.SettingError(f"terrain_seed: must be an integer or None, got {self.terrain_seed!r}")
+        validate.in_range("terrain_height", self.terrain_height, 0.0, 0.1, "m")
+        validate.in_range("slope", self.slope, -MAX_SLOPE_DEG, MAX_SLOPE_DEG, "degrees")
+
+    @property
+    def uneven(self) -> bool:
+        """Random ground steps or a slope (the fields a default walk's record leaves out)."""
+        return self.terrain_seed is not None or self.slope != 0.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +123,11 @@ class TrackOptions:
     # file's, biped.experiments.stability.read_gain), None: off. With it and no start_phase the
     # walk starts at the gait's touch-down sample (every toe held), the section it acts at.
     step_to_step: StepToStepGain | None = None
+    # speed on command (biped.control.track.speed_schedule): the commanded speed over time, walked
+    # through the mechanism's gait library (speed_library: its folder, None: gaits/library/<mechanism>);
+    # the walk starts on the library gait of the first speed, None: off (the gait given is walked)
+    speed_command: SpeedCommand | None = None
+    speed_library: str | None = None
 
     def __post_init__(self) -> None:
         """Every field checked when the options are made (:mod:`biped.robots.validate`)."""
@@ -142,6 +164,17 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
     opts = options or TrackOptions()
     dist = disturbances or Disturbances()
+    speeds = None
+    if opts.speed_command is not None:  # the library gait of the first commanded speed is walked first
+        if opts.step_to_step is not None or opts.controller_process:
+            raise ValueError("a speed command runs in the loop's process without the step-to-step controller "
+                             "(not with --step-to-step or --controller-process)")
+        library = library_gaits(gait.mechanism, opts.speed_library)
+        speeds = SpeedSchedule(load_model(gait.mechanism, _params_for_gait(library[0], params or load_params())),
+                               library, opts.speed_command)
+        gait = speeds.gait
+        if opts.max_time is None:
+            opts = replace(opts, max_time=1.5 * opts.steps * speeds.max_period + 0.5)
     if dist.push_duration > 0 and round(dist.push_duration / opts.control_dt) < 1:
         raise ValueError(f"push_duration: must be 0 (an impulse) or at least one tick ({opts.control_dt} s), "
                          f"got {dist.push_duration} s")
@@ -158,6 +191,10 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     bm = load_model(gait.mechanism, params)
     # a multi-mass file's members, with the estimate
     ref, schedule = tracking_references(bm, gait, opts.gains.mass_rate)
+    if speeds is not None:
+        if schedule is not None:
+            raise ValueError("a speed command walks single-mass library gaits (no mass schedule)")
+        ref = speeds.reference
     s2s = None
     if opts.step_to_step is not None:
         gain = opts.step_to_step
@@ -180,7 +217,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0,
                                    schedule=schedule)
     try:
-        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0, s2s)
+        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0, s2s, speeds)
     except BaseException:  # an interrupt or an error: the child is killed, its shared block freed
         if opts.controller_process:
             ctrl.abort()
@@ -196,17 +233,37 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
                                "update_us_max": float(np.max(us)) if us else None}
         rec["summary"]["step_to_step_updates"] = len(s2s.updates)
         rec["summary"]["step_to_step_max_offset"] = max([max(abs(p) for p in u["p"]) for u in s2s.updates] + [0.0])
+    if dist.uneven:
+        g = walked[1].opts.ground
+        rec["terrain"] = {"slope_deg": dist.slope, **(g.to_dict() if hasattr(g, "to_dict") else {})}
+    if speeds is not None:
+        rec["options"]["speed_command"] = opts.speed_command.to_text()
+        rec["speed_command"] = speeds.record()
+        rec["summary"]["speed_per_step"] = [[s["commanded"], s["gait_speed"], s["achieved"]] for s in speeds.steps]
     return rec
 
 
+def _ground(gait: Gait, dist: Disturbances, x0: float) -> Ground:
+    """The plant's ground: the single step, and the random steps of ``dist.terrain_seed`` (one
+    stride of flat ground ahead of the start hip, then about one change per stride)."""
+    if dist.terrain_seed is None:
+        return Ground(dist.ground_step_x, dist.ground_step_height)
+    terrain = random_terrain(dist.terrain_seed, x0, float(gait.stride), height=dist.terrain_height)
+    return replace(terrain, step_x=dist.ground_step_x, step_height=dist.ground_step_height)
+
+
 def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: np.ndarray,
-          v0: np.ndarray, s2s: StepToStep | None = None) -> tuple:
+          v0: np.ndarray, s2s: StepToStep | None = None, speeds: SpeedSchedule | None = None) -> tuple:
     """The loop of :func:`run_tracking` (``ctrl``: a controller in this process or in its own),
     from the first sample (q0, v0) of phase k0 at time t0 (s)."""
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
     partial = 1 if k0 else 0  # a start after the first phase walks a partial first step, not counted
-    ground = Ground(dist.ground_step_x, dist.ground_step_height)
+    ground = _ground(gait, dist, float(q0[pbm.idx("base_x")]))
+    if dist.slope:
+        pbm = sloped_model(pbm, dist.slope)
     if opts.plant == "mujoco":
+        if dist.uneven:
+            raise ValueError("random ground steps and slopes are the rigid plant's (not --plant mujoco)")
         from biped.dynamics.mujoco_plant import MujocoOptions, MujocoPlant  # imports mujoco only when asked
 
         durations = tuple(float(ph.t[-1] - ph.t[0]) for ph in gait.phases)
@@ -265,6 +322,8 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
             s2s.after_tick(meas.t, meas.q, meas.v, ctrl)
             if len(s2s.updates) > n_up:
                 s2s_us.append((time.perf_counter() - t_s) * 1e6)
+        if speeds is not None:  # the torque is out: at a section, the gait of the commanded speed
+            speeds.after_tick(meas.t, meas.q, ctrl)
         if opts.realtime and t_out > release + dt:
             misses += 1
         info = ctrl.info
@@ -391,7 +450,8 @@ def _record(gait, bm, ref, ctrl, opts, dist, k0, t0, q0, pbm, plant, ticks, toes
                     "controller_process": opts.controller_process, "controller_cpu": opts.controller_cpu,
                     "start_phase": opts.start_phase,
                     "gains": asdict(opts.gains), "gait_tracking_gains": tracking_gains(gait)},
-        "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()},
+        "disturbances": {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in asdict(dist).items()
+                         if dist.uneven or k not in ("terrain_seed", "terrain_height", "slope")},
         "summary": summary,
         "events": [event_record(e) for e in plant.events],
         "phase_switches": [{"t": t, "step": s, "left": name, "cause": c} for t, s, name, c in ctrl.transitions],

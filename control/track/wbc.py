@@ -170,6 +170,12 @@ class WholeBodyController:
         """The plant's mass scale the controller's model uses (1 without ``mass_rate``)."""
         return self._mass.s if self._mass is not None else 1.0
 
+    def use_reference(self, reference: GaitReference) -> None:
+        """Track ``reference`` from now on: another gait of this schedule (a library gait by speed,
+        :mod:`biped.control.track.speed_schedule`), set off the tick at a phase's start."""
+        self.ref = self.tracker.ref = reference
+        self._stance_ref = [st.tolist() for st in reference.stance_toe]
+
     @property
     def transitions(self) -> list[tuple[float, int, str, str]]:
         """The phase switches so far: (t in s, step, phase left, cause)."""
