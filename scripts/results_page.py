@@ -75,6 +75,18 @@ TABLES = [
      "bench/step_to_step.py", "python bench/step_to_step.py",
      "The issue-28 disturbances on the default gaits, 20 steps from the touch-down sample, the QP alone (off) "
      "and with the step-to-step controller (on): the steps walked, else the steps and the failure."),
+    ("speed_command/speed_command.md", "Speed on command: 0.4 -> 0.8 -> 0.5 m/s through the gait library",
+     "bench/speed_command.py", "sh scripts/make_library.sh; python bench/speed_command.py",
+     "Each mechanism walks `biped track -m M --speed 0.4,0.8@5,0.5@10 --steps 40` through its gait library "
+     "(`gaits/library/<mechanism>/` and the committed 0.6 m/s gait, switched one neighbour per touch-down; "
+     "[track](guide/track.md#speed-on-command)): the steps walked, the gait switches and, per commanded speed, "
+     "the mean achieved speed over the steps that tracked its gait; below, the library's gaits."),
+    ("terrain/terrain.md", "Uneven ground: random ground steps (seeds 0-9) and slopes",
+     "bench/terrain.py", "python bench/terrain.py",
+     "Each default gait, 20 steps from the touch-down sample, over the random ground steps of seeds 0-9 "
+     "(about one per stride, each step and level within +-1 cm, after one flat stride) and slopes of +-2 degrees "
+     "([track](guide/track.md#uneven-ground)), the QP alone (off) and with the step-to-step controller (on): "
+     "the steps walked, else the steps and the failure; the last column counts the seeds walked all the way."),
     ("largest_survived/largest.md", "The largest disturbance each gait walks",
      "bench/largest_survived.py", "python bench/largest_survived.py",
      "Per gait and kind of disturbance, noise-free walks of 20 steps at the bar value b, 2b, 4b, ... "
@@ -212,7 +224,7 @@ def tables(used: set[Path]) -> list[str]:
         csv_path = path.with_suffix(".csv")
         src = [path] + ([csv_path] if csv_path.is_file() else [])
         used.update(p for p in (png, csv_path) if p.is_file())
-        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/")) else ())
+        used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/", "speed_command/", "terrain/")) else ())
         lines += section(title, script, command, what, src)
         body = path.read_text().strip().splitlines()
         lines += body + [""]
