@@ -177,3 +177,35 @@ def test_a_walk_over_random_ground_steps_records_its_ground():
     prof = rec["terrain"]["profile"]
     assert prof and all(abs(z) <= 0.002 for _, z in prof) and rec["disturbances"]["terrain_seed"] == 3
     assert rec["summary"]["steps_completed"] >= 1
+
+
+# ---- the terrain bench ---------------------------------------------------------------------
+def test_the_terrain_bench_walks_each_cell_once_and_resumes(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from biped.experiments.terrain import cell_disturbance, cell_names, run_terrain, terrain_table
+
+    calls = []
+
+    def walk(mech, cell, mode, steps, height, gains):
+        calls.append((mech, cell, mode))
+        ok = cell_disturbance(cell, height).get("terrain_seed", 0) % 2 == 0
+        return {"gait": mech, "cell": cell, "mode": mode, "steps": steps if ok else 3, "asked": steps,
+                "fell": not ok, "failure": "" if ok else "scuff:toe_left"}
+
+    cells = cell_names(range(4), (2.0,))
+    assert cells == ["seed 0", "seed 1", "seed 2", "seed 3", "slope +2 deg"]
+    assert cell_disturbance("slope -2 deg") == {"slope": -2.0}
+    with pytest.raises(ValueError, match="unknown terrain cell 'seed x'"):
+        cell_disturbance("seed x")
+    csv_path = tmp_path / "terrain.csv"
+    with ThreadPoolExecutor(2) as ex:
+        rows = run_terrain(ex, csv_path, ["semi_compass"], cells, steps=20, walk=walk, progress=None)
+        assert len(rows) == len(calls) == 2 * len(cells)
+        again = run_terrain(ex, csv_path, ["semi_compass"], cells, steps=20, walk=walk, progress=None)
+    assert len(calls) == 2 * len(cells) and [r["cell"] for r in again] == [r["cell"] for r in rows]
+    text = terrain_table(again)
+    line = next(ln for ln in text.splitlines() if ln.startswith("| semi_compass | off"))
+    assert line.endswith("| 2/4 |") and "3 scuff:toe_left" in line
+    with pytest.raises(ValueError, match="steps"):  # a run with other settings is refused, not mixed
+        run_terrain(ThreadPoolExecutor(1), csv_path, ["semi_compass"], cells, steps=10, walk=walk, progress=None)
