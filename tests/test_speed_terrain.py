@@ -96,9 +96,11 @@ def test_the_schedule_moves_one_library_neighbour_per_section_and_measures_each_
             sched.after_tick(float(t), q, ctrl)
         tracked.append(sched.gait.velocity)
         x += 0.25 * sched.gait.velocity  # the robot walks the gait it tracks
-    assert tracked[:4] == [0.4] * 4 and tracked[4:8] == [0.5, 0.6, 0.7, 0.8]
-    assert all(abs(b - a) <= 0.1 + 1e-9 for a, b in zip(tracked, tracked[1:]))
-    assert tracked[-1] == 0.5 and len(ctrl.used) == len(sched.switches) == 4 + 3
+    assert tracked[:4] == [0.4] * 4 and tracked[4] == 0.5  # the first switch at the first section after t = 1 s
+    assert all(abs(b - a) <= 0.1 + 1e-9 for a, b in zip(tracked, tracked[1:]))  # one neighbour at a time
+    runs = [len(list(g)) for _, g in __import__("itertools").groupby(tracked)]
+    assert min(runs[1:-1]) >= sched.hold == 2  # each gait walked `hold` steps before the next switch
+    assert 0.8 in tracked and tracked[-1] == 0.5 and len(ctrl.used) == len(sched.switches) == 4 + 3
     for s in sched.steps:  # per step: the command at its start, the gait tracked, the hip's advance / duration
         assert s["achieved"] == pytest.approx(s["gait_speed"])
         assert s["commanded"] == sched.command.at(s["t"])

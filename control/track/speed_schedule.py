@@ -11,7 +11,7 @@ periodic minimum-COT gaits of ``gaits/library/<mechanism>/*.json`` (0.4 to 0.8 m
 **The switch.** At each touch-down section (the first tick of the phase the touch-down starts,
 :func:`biped.control.track.return_map.section_phase`) the schedule looks up the commanded speed
 and moves the tracked gait *one library neighbour* towards the library gait nearest to it (a step
-at most 0.1 m/s at a time). The whole-body controller then tracks the new gait from that phase's
+at most 0.1 m/s at a time), each gait walked :data:`HOLD_STEPS` steps at least before the next switch. The whole-body controller then tracks the new gait from that phase's
 start (:meth:`WholeBodyController.use_reference`), the work done off the tick after the torque is
 out. Why not a blend of neighbouring gaits by speed: every library gait is a dynamically
 consistent periodic orbit (its torques, forces and passive motion agree), a linear blend of two
@@ -41,6 +41,10 @@ from biped.control.track.return_map import section_phase
 from biped.dynamics.model import BipedModel
 from biped.robots.paths import committed_gait, gaits_dir
 
+#: steps each library gait is walked at least before the next switch: a robot that has walked a
+#: step on a gait arrives at the next switch near that gait's orbit (one step after a switch it
+#: still carries the previous gait's transient)
+HOLD_STEPS = 2
 #: m/s: a library gait's speed this close to another's is the same speed (one gait per speed)
 SPEED_TOL = 1e-6
 
@@ -130,8 +134,11 @@ class SpeedSchedule:
     """The library's references and the switch at touch-downs. Give :attr:`reference` to the
     controller, call :meth:`after_tick` after each tick's torque is out."""
 
-    def __init__(self, bm: BipedModel, gaits: list[Gait], command: SpeedCommand):
-        self.bm, self.command = bm, command
+    def __init__(self, bm: BipedModel, gaits: list[Gait], command: SpeedCommand, hold: int = HOLD_STEPS):
+        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
+            raise SpeedCommandError(f"hold: a whole number of steps >= 1, got {hold!r}")
+        self.bm, self.command, self.hold = bm, command, hold
+        self._since = hold  # sections since the last switch (the first may switch at once)
         self.speeds = [float(g.velocity) for g in gaits]
         lo, hi = self.speeds[0], self.speeds[-1]
         for t, v in command.changes:
@@ -180,7 +187,9 @@ class SpeedSchedule:
                                "achieved": (x - x0) / (t - t0) if t > t0 else None})
         cmd = self.command.at(t)
         target = self.nearest(cmd)
-        if target != self.i:
+        self._since += 1
+        if target != self.i and self._since >= self.hold:
+            self._since = 0
             i = self.i + (1 if target > self.i else -1)
             self.switches.append({"t": t, "from": self.speeds[self.i], "to": self.speeds[i]})
             self.i = i
