@@ -8,7 +8,7 @@ its speed command's per-step record and the failure, without the per-tick data) 
 over the steps that tracked that speed's gait. A mechanism whose ``<M>.json`` exists is not walked
 again (``--fresh`` walks it again).
 
-Run:  python bench/speed_command.py [--mechanisms kneed,...] [--speed 0.4,0.8@5,0.5@10] [--steps 40] [--workers 1] [--fresh]
+Run:  python bench/speed_command.py [--mechanisms kneed,...] [--speed 0.4,0.8@5,0.5@10] [--steps 40] [--hold 2] [--fresh]
 Writes bench/speed_command/<mechanism>.json and speed_command.md (or --out DIR).
 """
 
@@ -32,11 +32,11 @@ ROOT = Path(__file__).resolve().parent.parent
 MECHANISMS = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
 
 
-def speed_walk(mech: str, spec: str, steps: int) -> dict:
+def speed_walk(mech: str, spec: str, steps: int, hold: int = 2) -> dict:
     """One walk: the record without its ticks."""
     t = time.process_time()
     rec = run_tracking(read_gait(committed_gait(mech)),
-                       TrackOptions(steps=steps, speed_command=parse_speed_command(spec)))
+                       TrackOptions(steps=steps, speed_command=parse_speed_command(spec), speed_hold=hold))
     out = {k: rec[k] for k in ("schema", "mechanism", "options", "disturbances", "summary", "speed_command")}
     out["phase_switches"] = len(rec["phase_switches"])
     out["cpu_s"] = time.process_time() - t
@@ -87,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mechanisms", default=",".join(MECHANISMS))
     ap.add_argument("--speed", default="0.4,0.8@5,0.5@10")
     ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--hold", type=int, default=2, help="steps each library gait is walked at least (default 2)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=str(ROOT / "bench" / "speed_command"))
     ap.add_argument("--fresh", action="store_true")
@@ -99,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             if (out / f"{m}.json").is_file() and not a.fresh}
     todo = [m for m in mechs if m not in runs]
     with dask_executor(None, a.workers) as ex:
-        futures = {ex.submit(speed_walk, m, a.speed, a.steps): m for m in todo}
+        futures = {ex.submit(speed_walk, m, a.speed, a.steps, a.hold): m for m in todo}
         for fut in as_completed(futures):
             m = futures[fut]
             runs[m] = fut.result()

@@ -11,9 +11,10 @@ periodic minimum-COT gaits of ``gaits/library/<mechanism>/*.json`` (0.4 to 0.8 m
 **The switch.** At each touch-down section (the first tick of the phase the touch-down starts,
 :func:`biped.control.track.return_map.section_phase`) the schedule looks up the commanded speed
 and moves the tracked gait *one library neighbour* towards the library gait nearest to it (a step
-at most 0.1 m/s at a time), each gait walked :data:`HOLD_STEPS` steps at least before the next switch. The whole-body controller then tracks the new gait from that phase's
-start (:meth:`WholeBodyController.use_reference`), the work done off the tick after the torque is
-out. Why not a blend of neighbouring gaits by speed: every library gait is a dynamically
+at most 0.1 m/s at a time), each gait walked ``hold`` (:data:`HOLD_STEPS`) steps at least before
+the next switch. The whole-body controller then tracks the new gait from that phase's start
+(:meth:`WholeBodyController.use_reference`), the work done off the tick after the torque is out.
+Why not a blend of neighbouring gaits by speed: every library gait is a dynamically
 consistent periodic orbit (its torques, forces and passive motion agree), a linear blend of two
 of them on normalized phase time is not (its feed-forward torques do not produce its motion, its
 toe forces need not lie in the cone), and the QP would have to absorb that defect at every step
