@@ -8,7 +8,7 @@ its speed command's per-step record and the failure, without the per-tick data) 
 over the steps that tracked that speed's gait. A mechanism whose ``<M>.json`` exists is not walked
 again (``--fresh`` walks it again).
 
-Run:  python bench/speed_command.py [--mechanisms kneed,...] [--speed 0.4,0.8@5,0.5@10] [--steps 40] [--hold 2] [--fresh]
+Run:  python bench/speed_command.py [--mechanisms kneed,...] [--speed 0.4,0.8@5,0.5@10] [--steps 40] [--hold 1] [--rungs 2] [--fresh]
 Writes bench/speed_command/<mechanism>.json and speed_command.md (or --out DIR).
 """
 
@@ -32,11 +32,12 @@ ROOT = Path(__file__).resolve().parent.parent
 MECHANISMS = ("kneed", "springy_shin", "semi_telescopic", "semi_compass")
 
 
-def speed_walk(mech: str, spec: str, steps: int, hold: int = 2) -> dict:
+def speed_walk(mech: str, spec: str, steps: int, hold: int = 1, rungs: int = 2) -> dict:
     """One walk: the record without its ticks."""
     t = time.process_time()
     rec = run_tracking(read_gait(committed_gait(mech)),
-                       TrackOptions(steps=steps, speed_command=parse_speed_command(spec), speed_hold=hold))
+                       TrackOptions(steps=steps, speed_command=parse_speed_command(spec), speed_hold=hold,
+                                    speed_rungs=rungs))
     out = {k: rec[k] for k in ("schema", "mechanism", "options", "disturbances", "summary", "speed_command")}
     out["phase_switches"] = len(rec["phase_switches"])
     out["cpu_s"] = time.process_time() - t
@@ -59,7 +60,7 @@ def table(runs: dict[str, dict]) -> str:
         cells = []
         for v in speeds:
             got = [st["achieved"] for st in sc["steps"]
-                   if st["achieved"] is not None and abs(st["commanded"] - v) < 1e-9 and abs(st["gait_speed"] - v) < 0.051]
+                   if st["achieved"] is not None and abs(st["commanded"] - v) < 1e-9 and abs(st["gait_speed"] - v) < 1e-6]
             cells.append(f"{sum(got) / len(got):.3f} ({len(got)} steps)" if got else "")
         f = s["failure"]
         lines.append(f"| {m} | {s['steps_completed']}/{s['steps_asked']} | "
@@ -87,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mechanisms", default=",".join(MECHANISMS))
     ap.add_argument("--speed", default="0.4,0.8@5,0.5@10")
     ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--hold", type=int, default=2, help="steps each library gait is walked at least (default 2)")
+    ap.add_argument("--hold", type=int, default=1, help="steps each rung is walked at least (default 1)")
+    ap.add_argument("--rungs", type=int, default=2, help="rungs from a library gait to the next (default 2)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=str(ROOT / "bench" / "speed_command"))
     ap.add_argument("--fresh", action="store_true")
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             if (out / f"{m}.json").is_file() and not a.fresh}
     todo = [m for m in mechs if m not in runs]
     with dask_executor(None, a.workers) as ex:
-        futures = {ex.submit(speed_walk, m, a.speed, a.steps, a.hold): m for m in todo}
+        futures = {ex.submit(speed_walk, m, a.speed, a.steps, a.hold, a.rungs): m for m in todo}
         for fut in as_completed(futures):
             m = futures[fut]
             runs[m] = fut.result()

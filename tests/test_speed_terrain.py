@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, replace
 from types import SimpleNamespace
@@ -13,7 +14,15 @@ import pytest
 from biped.cli.main import main
 from biped.control.formats.gait import read_gait
 from biped.control.track.loop import Disturbances, TrackOptions, run_tracking
-from biped.control.track.speed_schedule import SpeedCommandError, SpeedSchedule, library_gaits, parse_speed_command
+from biped.control.track.reference import GaitReference
+from biped.control.track.speed_schedule import (
+    SpeedCommandError,
+    SpeedSchedule,
+    blend,
+    library_dir,
+    library_gaits,
+    parse_speed_command,
+)
 from biped.control.track.terrain import Terrain, random_terrain, sloped_model
 from biped.dynamics.model import load_model
 from biped.dynamics.plant import Ground
@@ -81,29 +90,47 @@ class _Ctrl:
         self.used.append(ref)
 
 
-def test_the_schedule_moves_one_library_neighbour_per_section_and_measures_each_step():
+@pytest.mark.parametrize("hold, rungs", [(1, 2), (2, 1), (1, 1)])
+def test_the_schedule_climbs_the_ladder_one_rung_per_hold_and_measures_each_step(hold, rungs):
     base = read_gait(committed_gait("semi_compass"))
     gaits = [replace(base, velocity=v) for v in (0.4, 0.5, 0.6, 0.7, 0.8)]
     bm = load_model("semi_compass")
-    sched = SpeedSchedule(bm, gaits, parse_speed_command("0.4,0.8@1,0.5@3"))
+    sched = SpeedSchedule(bm, gaits, parse_speed_command("0.4,0.8@1,0.5@4"), hold=hold, rungs=rungs)
     assert sched.gait.velocity == 0.4 and sched.k_sec == 0  # semi_compass: the touch-down starts the next step
+    assert len(sched.refs) == 5 + 4 * (rungs - 1)
     ctrl, q, ix = _Ctrl(), np.zeros(bm.nv), bm.idx("base_x")
     x, tracked = 0.0, []
-    for step, t in enumerate(np.arange(0.0, 5.0, 0.25)):
+    for step, t in enumerate(np.arange(0.0, 7.0, 0.25)):
         ctrl.tracker.step, ctrl.tracker.k = step, 0
         for _ in range(2):  # a second tick in the same phase is not a new section
             q[ix] = x
             sched.after_tick(float(t), q, ctrl)
-        tracked.append(sched.gait.velocity)
-        x += 0.25 * sched.gait.velocity  # the robot walks the gait it tracks
-    assert tracked[:4] == [0.4] * 4 and tracked[4] == 0.5  # the first switch at the first section after t = 1 s
-    assert all(abs(b - a) <= 0.1 + 1e-9 for a, b in zip(tracked, tracked[1:]))  # one neighbour at a time
-    runs = [len(list(g)) for _, g in __import__("itertools").groupby(tracked)]
-    assert min(runs[1:-1]) >= sched.hold == 2  # each gait walked `hold` steps before the next switch
-    assert 0.8 in tracked and tracked[-1] == 0.5 and len(ctrl.used) == len(sched.switches) == 4 + 3
-    for s in sched.steps:  # per step: the command at its start, the gait tracked, the hip's advance / duration
+        tracked.append(sched.speed)
+        x += 0.25 * sched.speed  # the robot walks the rung it tracks
+    assert tracked[:4] == [0.4] * 4 and tracked[4] > 0.4  # the first switch at the first section after t = 1 s
+    assert all(abs(b - a) <= 0.1 / rungs + 1e-9 for a, b in zip(tracked, tracked[1:]))  # one rung at a time
+    runs = [len(list(g)) for _, g in itertools.groupby(tracked)]
+    assert min(runs[1:-1]) >= hold  # each rung walked `hold` steps before the next switch
+    assert max(tracked) == pytest.approx(0.8) and tracked[-1] == pytest.approx(0.5)
+    assert len(ctrl.used) == len(sched.switches) == (4 + 3) * rungs
+    for s in sched.steps:  # per step: the command at its start, the rung tracked, the hip's advance / duration
         assert s["achieved"] == pytest.approx(s["gait_speed"])
         assert s["commanded"] == sched.command.at(s["t"])
+
+
+def test_a_blend_rung_lies_between_its_two_gaits_on_normalized_phase_time():
+    bm = load_model("semi_compass")
+    a = GaitReference(bm, read_gait(library_dir("semi_compass") / "semi_compass_0.50.json"))
+    b = GaitReference(bm, read_gait(committed_gait("semi_compass")))
+    one = blend(a, b, 1.0)
+    for k in range(len(b.t)):
+        assert np.array_equal(one.table[k], b.table[k]) and one.duration[k] == pytest.approx(b.duration[k])
+    half = blend(a, b, 0.5)
+    for k in range(len(b.t)):
+        assert half.duration[k] == pytest.approx(0.5 * (a.duration[k] + b.duration[k]))
+        lo, hi = np.minimum(a.row(k, 0.0), b.row(k, 0.0)), np.maximum(a.row(k, 0.0), b.row(k, 0.0))
+        assert np.all(half.row(k, 0.0) >= lo - 1e-12) and np.all(half.row(k, 0.0) <= hi + 1e-12)
+        assert half.table[k][-1] == pytest.approx(0.5 * (a.table[k][-1] + b.table[k][-1]))  # the ends meet
 
 
 # ---- the ground ----------------------------------------------------------------------------
@@ -164,7 +191,7 @@ def test_a_speed_change_walks_and_the_record_shows_commanded_and_achieved_speed(
     rec = run_tracking(gait, TrackOptions(steps=6, speed_command=parse_speed_command("0.6,0.7@0.8")))
     s, sc = rec["summary"], rec["speed_command"]
     assert s["steps_completed"] == 6 and not s["fell"]
-    assert [w["to"] for w in sc["switches"]] == [pytest.approx(0.7, abs=1e-6)]
+    assert [w["to"] for w in sc["switches"]] == [pytest.approx(0.65), pytest.approx(0.7)]
     steps = sc["steps"]
     assert [st["commanded"] for st in steps] == [sc_at for sc_at in (0.6 if st["t"] < 0.8 else 0.7 for st in steps)]
     assert s["speed_per_step"] == [[st["commanded"], st["gait_speed"], st["achieved"]] for st in steps]

@@ -128,7 +128,8 @@ class TrackOptions:
     # the walk starts on the library gait of the first speed, None: off (the gait given is walked)
     speed_command: SpeedCommand | None = None
     speed_library: str | None = None
-    speed_hold: int = 2  # steps each library gait is walked at least before the next switch
+    speed_hold: int = 1  # steps each rung of the speed ladder is walked at least before the next switch
+    speed_rungs: int = 2  # rungs from a library gait to its neighbour (rungs - 1 blends between them)
 
     def __post_init__(self) -> None:
         """Every field checked when the options are made (:mod:`biped.robots.validate`)."""
@@ -172,7 +173,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
                              "(not with --step-to-step or --controller-process)")
         library = library_gaits(gait.mechanism, opts.speed_library)
         speeds = SpeedSchedule(load_model(gait.mechanism, _params_for_gait(library[0], params or load_params())),
-                               library, opts.speed_command, opts.speed_hold)
+                               library, opts.speed_command, opts.speed_hold, opts.speed_rungs)
         gait = speeds.gait
         if opts.max_time is None:
             opts = replace(opts, max_time=1.5 * opts.steps * speeds.max_period + 0.5)
@@ -240,6 +241,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
     if speeds is not None:
         rec["options"]["speed_command"] = opts.speed_command.to_text()
         rec["options"]["speed_hold"] = opts.speed_hold
+        rec["options"]["speed_rungs"] = opts.speed_rungs
         rec["speed_command"] = speeds.record()
         rec["summary"]["speed_per_step"] = [[s["commanded"], s["gait_speed"], s["achieved"]] for s in speeds.steps]
     return rec

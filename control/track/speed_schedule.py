@@ -10,18 +10,19 @@ periodic minimum-COT gaits of ``gaits/library/<mechanism>/*.json`` (0.4 to 0.8 m
 
 **The switch.** At each touch-down section (the first tick of the phase the touch-down starts,
 :func:`biped.control.track.return_map.section_phase`) the schedule looks up the commanded speed
-and moves the tracked gait *one library neighbour* towards the library gait nearest to it (a step
-at most 0.1 m/s at a time), each gait walked ``hold`` (:data:`HOLD_STEPS`) steps at least before
-the next switch. The whole-body controller then tracks the new gait from that phase's start
+and moves the tracked reference *one rung* of a ladder towards the library gait nearest to it:
+the ladder is the library's gaits and, between neighbours, ``rungs - 1`` blends of the two
+(:func:`blend`; default one, the 1/2-1/2 blend: 0.05 m/s rungs), each rung walked ``hold`` steps
+at least. The whole-body controller then tracks the new rung from that phase's start
 (:meth:`WholeBodyController.use_reference`), the work done off the tick after the torque is out.
-Why not a blend of neighbouring gaits by speed: every library gait is a dynamically
-consistent periodic orbit (its torques, forces and passive motion agree), a linear blend of two
-of them on normalized phase time is not (its feed-forward torques do not produce its motion, its
-toe forces need not lie in the cone), and the QP would have to absorb that defect at every step
-of a steady walk. Switching between neighbours only at a section instead perturbs one step: the
-robot arrives at the new gait's section with the old gait's state, a difference as small as the
-two neighbours' section states (0.1 m/s apart), which the QP's feedback absorbs over the next
-step. A commanded speed between library speeds walks at the nearest one (the record shows both).
+Why library gaits for steady walking and blends only on the way: every library gait is a
+dynamically consistent periodic orbit (its torques, forces and passive motion agree), a blend of
+two of them is not (its feed-forward torques do not produce its motion exactly, its toe forces
+need not lie in the cone), so a steady walk on a blend would have the QP absorb that defect at
+every step; passed through for a step, a blend halves the jump of the reference at each switch
+(the robot arrives at the new rung's section with the previous rung's state), which the QP's
+feedback absorbs. A commanded speed between library speeds walks at the nearest library gait (the
+record shows both).
 
 The record (``biped-track/1``, key ``speed_command``) holds per step (section to section) the
 commanded speed, the speed of the gait tracked and the achieved speed (the hip's advance over the
@@ -42,10 +43,11 @@ from biped.control.track.return_map import section_phase
 from biped.dynamics.model import BipedModel
 from biped.robots.paths import committed_gait, gaits_dir
 
-#: steps each library gait is walked at least before the next switch: a robot that has walked a
-#: step on a gait arrives at the next switch near that gait's orbit (one step after a switch it
-#: still carries the previous gait's transient)
-HOLD_STEPS = 2
+#: steps each rung of the ladder is walked at least before the next switch
+HOLD_STEPS = 1
+#: rungs of the switch between two neighbouring library gaits: rungs - 1 blends between them are
+#: walked ``hold`` steps each on the way (1: none, the gaits alone)
+RUNGS = 2
 #: m/s: a library gait's speed this close to another's is the same speed (one gait per speed)
 SPEED_TOL = 1e-6
 
@@ -135,9 +137,11 @@ class SpeedSchedule:
     """The library's references and the switch at touch-downs. Give :attr:`reference` to the
     controller, call :meth:`after_tick` after each tick's torque is out."""
 
-    def __init__(self, bm: BipedModel, gaits: list[Gait], command: SpeedCommand, hold: int = HOLD_STEPS):
-        if isinstance(hold, bool) or not isinstance(hold, int) or hold < 1:
-            raise SpeedCommandError(f"hold: a whole number of steps >= 1, got {hold!r}")
+    def __init__(self, bm: BipedModel, gaits: list[Gait], command: SpeedCommand, hold: int = HOLD_STEPS,
+                 rungs: int = RUNGS):
+        for name, n in (("hold", hold), ("rungs", rungs)):
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                raise SpeedCommandError(f"{name}: a whole number >= 1, got {n!r}")
         self.bm, self.command, self.hold = bm, command, hold
         self._since = hold  # sections since the last switch (the first may switch at once)
         self.speeds = [float(g.velocity) for g in gaits]
@@ -147,7 +151,18 @@ class SpeedSchedule:
                 raise SpeedCommandError(f"--speed: {v:g} m/s (t = {t:g} s) is outside the {bm.name} gait library's "
                                         f"{lo:.2f} to {hi:.2f} m/s")
         self.gaits = gaits
-        self.refs = [GaitReference(bm, g) for g in gaits]
+        lib = [GaitReference(bm, g) for g in gaits]
+        # the ladder: each library gait, and between neighbours rungs - 1 blends passed through
+        self.refs, self.ladder_speeds, self.library_rung = [], [], []
+        for j, ref in enumerate(lib):
+            if j:
+                for r in range(1, rungs):
+                    w = r / rungs
+                    self.refs.append(blend(lib[j - 1], ref, w))
+                    self.ladder_speeds.append((1 - w) * self.speeds[j - 1] + w * self.speeds[j])
+            self.library_rung.append(len(self.refs))
+            self.refs.append(ref)
+            self.ladder_speeds.append(self.speeds[j])
         self.k_sec = section_phase(bm)
         self.i = self.nearest(command.at(0.0))
         self.ix = bm.idx("base_x")
@@ -157,12 +172,18 @@ class SpeedSchedule:
         self.switches: list[dict] = []
 
     def nearest(self, v: float) -> int:
-        return int(np.argmin([abs(s - v) for s in self.speeds]))
+        """The ladder's rung of the library gait nearest to v (m/s)."""
+        return self.library_rung[int(np.argmin([abs(s - v) for s in self.speeds]))]
+
+    @property
+    def speed(self) -> float:
+        """m/s, the speed of the rung tracked now."""
+        return self.ladder_speeds[self.i]
 
     @property
     def gait(self) -> Gait:
-        """The gait tracked now (at the start: the one of the first commanded speed)."""
-        return self.gaits[self.i]
+        """The library gait nearest to the rung tracked now (at the start: the first commanded speed's)."""
+        return self.gaits[int(np.argmin([abs(s - self.speed) for s in self.speeds]))]
 
     @property
     def reference(self) -> GaitReference:
@@ -192,12 +213,29 @@ class SpeedSchedule:
         if target != self.i and self._since >= self.hold:
             self._since = 0
             i = self.i + (1 if target > self.i else -1)
-            self.switches.append({"t": t, "from": self.speeds[self.i], "to": self.speeds[i]})
+            self.switches.append({"t": t, "from": self.speed, "to": self.ladder_speeds[i]})
             self.i = i
             ctrl.use_reference(self.refs[i])
-        self._mark = (t, x, cmd, self.speeds[self.i])
+        self._mark = (t, x, cmd, self.speed)
 
     def record(self) -> dict:
         """The record's ``speed_command``: the command, the library's speeds, the switches, per step."""
-        return {"command": self.command.to_text(), "library_speeds": self.speeds,
+        return {"command": self.command.to_text(), "library_speeds": self.speeds, "hold": self.hold,
+                "ladder_speeds": self.ladder_speeds,
                 "switches": self.switches, "steps": self.steps}
+
+
+def blend(a: GaitReference, b: GaitReference, w: float) -> GaitReference:
+    """The reference (1 - w) a + w b on normalized phase time (a transition rung between two
+    library gaits, passed through for ``hold`` steps, never walked as a steady gait): per phase the
+    duration blended, every column of a at tau T_a and of b at tau T_b, tau on b's samples."""
+    t, tables = [], []
+    for k in range(len(b.t)):
+        ta, tb = a.t[k], b.t[k]
+        da, db = a.duration[k], b.duration[k]
+        tau = tb / db if db > 0 else np.zeros(len(tb))
+        rows_a = np.column_stack([np.interp(tau * da, ta, col) for col in a.table[k].T]) if da > 0 \
+            else np.repeat(a.table[k][:1], len(tb), axis=0)
+        tables.append((1.0 - w) * rows_a + w * b.table[k])
+        t.append(tau * ((1.0 - w) * da + w * db))
+    return GaitReference.from_tables(b.bm, (a if w < 0.5 else b).gait, t, tables, b.rows, b.extrapolate)
