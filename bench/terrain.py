@@ -13,6 +13,7 @@ as it returns: the same command again walks only the rest (``--fresh`` starts ov
 
 Run:  python bench/terrain.py [--workers N | --scheduler ADDRESS] [--mechanisms kneed,...] [--seeds 0:10]
                               [--slopes 2,-2] [--modes off,on] [--steps 20] [--gain NAME=VALUE ...] [--fresh]
+      python bench/terrain.py --render   (the table of the walks terrain.csv holds, none walked)
 Writes bench/terrain/terrain.{csv,json,md} (or --out DIR).
 """
 
@@ -44,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="a controller gain for every walk, as biped track --gain (repeatable)")
     ap.add_argument("--out", default=str(ROOT / "bench" / "terrain"))
     ap.add_argument("--fresh", action="store_true", help="walk every cell again")
+    ap.add_argument("--render", action="store_true",
+                    help="walk nothing: the table of the walks terrain.csv in --out holds (e.g. of an interrupted run)")
     a = ap.parse_args(argv)
     try:
         lo, hi = (int(x) for x in a.seeds.split(":"))
@@ -53,6 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     cells = cell_names(range(lo, hi), slopes)
+    if a.render:
+        import csv
+
+        with open(out / "terrain.csv", newline="") as f:
+            rows = [r | {"steps": int(r["steps"]), "asked": int(r["asked"])} for r in csv.DictReader(f)]
+        text = terrain_table(rows)
+        write_text_atomic(out / "terrain.md", text)
+        print(text)
+        return 0
     with dask_executor(a.scheduler, a.workers) as ex:
         rows = run_terrain(ex, out / "terrain.csv", a.mechanisms.split(","), cells, a.modes.split(","),
                            steps=a.steps, height=a.height, gains=a.gain, fresh=a.fresh)
