@@ -62,7 +62,7 @@ def test_bad_speed_input_on_the_command_line_is_one_line_and_exit_2(capsys, tmp_
 
 # ---- the library ---------------------------------------------------------------------------
 #: mechanisms whose library scripts/make_library.sh has not finished yet (their lines are there)
-INCOMPLETE = {"kneed": "0.4 and 0.8 m/s", "semi_telescopic": "0.4 m/s"}
+INCOMPLETE = {"kneed": "0.8 m/s", "semi_telescopic": "0.4 m/s"}
 
 
 @pytest.mark.parametrize("mech", [pytest.param(m, marks=pytest.mark.xfail(
