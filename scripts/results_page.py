@@ -144,12 +144,12 @@ MARGINS = ("friction_margin", "impulse_margin", "swing_clearance", "straight_cle
 
 
 def make_gaits_lines() -> dict[str, str]:
-    """gait file -> the last scripts/make_gaits.sh command that writes it (continuation lines joined)."""
-    path = ROOT / "scripts" / "make_gaits.sh"
-    if not path.is_file():
-        return {}
+    """gait file -> the last scripts/make_gaits.sh (or make_library.sh, its $L the gaits/library
+    folder) command that writes it (continuation lines joined)."""
+    paths = [ROOT / "scripts" / name for name in ("make_gaits.sh", "make_library.sh")]
+    text = "\n".join(p.read_text().replace("$L/", "gaits/library/") for p in paths if p.is_file())
     cmds, cur = [], ""
-    for line in path.read_text().splitlines():
+    for line in text.splitlines():
         if line.lstrip().startswith("#") and not cur:
             continue
         cur += line.strip().removesuffix("\\").strip() + " " if line.rstrip().endswith("\\") else line.strip()
@@ -188,10 +188,10 @@ def gaits() -> list[str]:
                      d["velocity"], d["stride"], d["period"], k, margins, gains, scales])
     lines += md_table(["file", "mechanism", "COT", "error", "speed m/s", "stride m", "period s", "k N/m",
                        "NLP margins (options)", "tracking_gains", "mass scales"], rows) + [""]
-    lines += ["Commands (`scripts/make_gaits.sh`):", ""]
+    lines += ["Commands (`scripts/make_gaits.sh`; `scripts/make_library.sh` for `gaits/library/`):", ""]
     for p in files:
         c = cmds.get(p.relative_to(ROOT).as_posix())
-        lines.append(f"- `{p.relative_to(ROOT).as_posix()}`: " + (f"`{c}`" if c else "no line in scripts/make_gaits.sh"))
+        lines.append(f"- `{p.relative_to(ROOT).as_posix()}`: " + (f"`{c}`" if c else "no line in scripts/make_gaits.sh or make_library.sh"))
     return lines + [""]
 
 
