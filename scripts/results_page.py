@@ -92,6 +92,18 @@ TABLES = [
      "bench/step_to_step.py", "python bench/step_to_step.py",
      "The issue-28 disturbances on the default gaits, 20 steps from the touch-down sample, the QP alone (off) "
      "and with the step-to-step controller (on): the steps walked, else the steps and the failure."),
+    ("speed_command/speed_command.md", "Speed on command: 0.4 -> 0.8 -> 0.5 m/s through the gait library",
+     "bench/speed_command.py", "sh scripts/make_library.sh; python bench/speed_command.py",
+     "Each mechanism walks `biped track -m M --speed 0.4,0.8@5,0.5@10 --steps 40` through its gait library "
+     "(`gaits/library/<mechanism>/` and the committed 0.6 m/s gait, switched one neighbour per touch-down; "
+     "[track](guide/track.md#speed-on-command)): the steps walked, the gait switches and, per commanded speed, "
+     "the mean achieved speed over the steps that tracked its gait; below, the library's gaits."),
+    ("terrain/terrain.md", "Uneven ground: random ground steps (seeds 0-9) and slopes",
+     "bench/terrain.py", "python bench/terrain.py",
+     "Each default gait, 20 steps from the touch-down sample, over the random ground steps of seeds 0-9 "
+     "(about one per stride, each step and level within +-1 cm, after one flat stride) and slopes of +-2 degrees "
+     "([track](guide/track.md#uneven-ground)), the QP alone (off) and with the step-to-step controller (on): "
+     "the steps walked, else the steps and the failure; the last column counts the seeds walked all the way."),
     ("largest_survived/largest.md", "The largest disturbance each gait walks",
      "bench/largest_survived.py", "python bench/largest_survived.py",
      "Per gait and kind of disturbance, noise-free walks of 20 steps at the bar value b, 2b, 4b, ... "
@@ -153,12 +165,12 @@ MARGINS = ("friction_margin", "impulse_margin", "swing_clearance", "straight_cle
 
 
 def make_gaits_lines() -> dict[str, str]:
-    """gait file -> the last scripts/make_gaits.sh command that writes it (continuation lines joined)."""
-    path = ROOT / "scripts" / "make_gaits.sh"
-    if not path.is_file():
-        return {}
+    """gait file -> the last scripts/make_gaits.sh (or make_library.sh, its $L the gaits/library
+    folder) command that writes it (continuation lines joined)."""
+    paths = [ROOT / "scripts" / name for name in ("make_gaits.sh", "make_library.sh")]
+    text = "\n".join(p.read_text().replace("$L/", "gaits/library/") for p in paths if p.is_file())
     cmds, cur = [], ""
-    for line in path.read_text().splitlines():
+    for line in text.splitlines():
         if line.lstrip().startswith("#") and not cur:
             continue
         cur += line.strip().removesuffix("\\").strip() + " " if line.rstrip().endswith("\\") else line.strip()
@@ -197,10 +209,10 @@ def gaits() -> list[str]:
                      d["velocity"], d["stride"], d["period"], k, margins, gains, scales])
     lines += md_table(["file", "mechanism", "COT", "error", "speed m/s", "stride m", "period s", "k N/m",
                        "NLP margins (options)", "tracking_gains", "mass scales"], rows) + [""]
-    lines += ["Commands (`scripts/make_gaits.sh`):", ""]
+    lines += ["Commands (`scripts/make_gaits.sh`; `scripts/make_library.sh` for `gaits/library/`):", ""]
     for p in files:
         c = cmds.get(p.relative_to(ROOT).as_posix())
-        lines.append(f"- `{p.relative_to(ROOT).as_posix()}`: " + (f"`{c}`" if c else "no line in scripts/make_gaits.sh"))
+        lines.append(f"- `{p.relative_to(ROOT).as_posix()}`: " + (f"`{c}`" if c else "no line in scripts/make_gaits.sh or make_library.sh"))
     return lines + [""]
 
 
@@ -234,7 +246,8 @@ def tables(used: set[Path]) -> list[str]:
         src = [path] + ([csv_path] if csv_path.is_file() else [])
         used.update(p for p in (png, csv_path) if p.is_file())
         used.update(path.parent.glob("*.json") if name.startswith(("stability/", "step_to_step/", "regenerate/",
-                                                                   "mujoco_sweep/", "robustness_mujoco/")) else ())
+                                                                   "mujoco_sweep/", "robustness_mujoco/",
+                                                                   "speed_command/", "terrain/")) else ())
         lines += section(title, script, command, what, src)
         body = path.read_text().strip().splitlines()
         lines += body + [""]
