@@ -112,7 +112,7 @@ def test_the_checker_names_the_joint_the_phase_and_the_force_of_a_stop_that_pull
 def _nlp(bm, **kw):
     from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
 
-    return GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1, **kw))
+    return GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1, **{"lock_limits": True, **kw}))
 
 
 def test_the_nlp_has_a_lock_row_per_locked_joint_and_node_with_the_declared_bounds():
@@ -131,6 +131,10 @@ def test_the_nlp_has_a_lock_row_per_locked_joint_and_node_with_the_declared_boun
     assert lower["lock[single_support_kneed,0].shin_right"] == 0.0
     assert lower["lock[single_support_kneed,0].knee_left"] == -10.0
     assert not [b for b in _nlp(bm, lock_limits=False).row_blocks if b.family == "lock"]
+    from biped.control.optimize.nlp import GaitNLP, TranscriptionOptions
+
+    default = GaitNLP(bm, TranscriptionOptions(segments=4, substeps=1))  # off unless asked
+    assert not [b for b in default.row_blocks if b.family == "lock"]
     assert not [b for b in _nlp(load_model("kneed")).row_blocks if b.family == "lock"]  # nothing locked
 
 

@@ -53,6 +53,9 @@ def register(subparsers) -> None:
       help="with --touchdown-approach: at each of its nodes the touch-down impulse the state would "
            "get, were the ground there, lies in the friction cone (an early touch-down on a raised "
            "ground stays in the cone; default: off)")
+    a("--lock-limits", action="store_true",
+      help="every locked joint's force within its declared lock at every node (a stop only pushes, a "
+           "latch holds a pull up to its capacity; default: off, checked on the samples after the solve)")
     a("--push-ready", type=float, default=None, metavar="MARGIN",
       help="at every single-support node a horizontal hip impulse of any size is admissible: a "
            "forward one holds the stance toe inside mu (1 - MARGIN), a backward one lifts it "
@@ -172,7 +175,7 @@ def run(args) -> int:
                                 spring_margin=args.spring_margin, strike_pull_tol=args.strike_pull_tol,
                                 knee_margin=args.knee_margin, touchdown_steepness=args.touchdown_steepness,
                                 touchdown_approach=args.touchdown_approach, approach_impulse=args.approach_impulse,
-                                push_ready=args.push_ready,
+                                push_ready=args.push_ready, lock_limits=args.lock_limits,
                                 stiffness_bounds=stiffness_bounds(args.optimize_stiffness, bm))
     # stiff models (the springy shins) need a finer shooting integrator (--substeps, --stage-substeps)
     stages = select_stages(args.stages.split(",") if args.stages else None, substeps=args.substeps,

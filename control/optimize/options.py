@@ -99,8 +99,11 @@ class TranscriptionOptions:
     # controller")
     push_ready: float | None = None
     # the locked joints' forces within their declared locks at every node (rows.locks.LockRows: a
-    # stop only pushes, a latch holds up to its capacity); False: the NLP without them
-    lock_limits: bool = True
+    # stop only pushes, a latch holds up to its capacity; biped optimize --lock-limits). Off by
+    # default: the rows change IPOPT's path even where they do not bind (the semi_compass line
+    # with them ends at COT 0.05047, not its file's 0.05032), and every committed gait holds its
+    # locks without them (scripts/check_locks.py); the check after each solve reports a violation
+    lock_limits: bool = False
     analytic_jacobian: bool = True  # shooting segments by RK4 sensitivities of Pinocchio derivatives
     # N/m, (lowest, highest) spring stiffness k: k, shared by every spring of the model (both legs'
     # springy shins), becomes one more decision variable (k / STIFFNESS_SCALE). None: the model's k.

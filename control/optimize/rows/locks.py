@@ -5,8 +5,8 @@
 declared lock (:meth:`biped.robots.mechanisms.Lock.force_bounds`): a *stop* only pushes (force >= 0,
 into flexion or compression), a *latch* also holds a pull up to its capacity. A lock row with no
 finite bound is not added. None at an instant's nodes (they are the previous phase's end state).
-``TranscriptionOptions.lock_limits`` False leaves them out (the NLP of the files written before
-they existed). The Jacobian is central differences.
+Only with ``TranscriptionOptions.lock_limits`` (``biped optimize --lock-limits``; off by default:
+see the option, and the lock check after every solve). The Jacobian is central differences.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class LockRows(RowFamily):
 
     def build(self, asm: RowAssembler, p: int, i: int):
         nlp = self.nlp
-        if not getattr(nlp.opts, "lock_limits", True):
+        if not getattr(nlp.opts, "lock_limits", False):
             return None
         locks = self.bounded(p)
         if not locks:
