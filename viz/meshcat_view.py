@@ -339,10 +339,22 @@ class RobotScene:
     def aim_at(self, motion: Motion, t: float) -> None:
         """A following camera: aim at the hip of time t (s) (nothing for a framed whole motion)."""
         if getattr(self, "follow", False):
-            q, _ = motion.at(t)
-            T = np.eye(4)
-            T[:3, 3] = [-float(q[self.bm.idx("base_x")]), 0.0, -(self.camera_half_height - 0.1)]
-            self.vis.set_transform(T)
+            self.aim_at_hip(motion.at(t)[0])
+
+    def aim_at_hip(self, q: np.ndarray) -> None:
+        """Move the following camera to the hip of q (model joint order)."""
+        T = np.eye(4)
+        T[:3, 3] = [-float(q[self.bm.idx("base_x")]), 0.0, -(self.camera_half_height - 0.1)]
+        self.vis.set_transform(T)
+
+    def follow_run(self, q0: np.ndarray, x_range: tuple[float, float]) -> None:
+        """Set up the view of a run in progress (:class:`LiveRun`): the ground over ``x_range`` (m),
+        the orthographic camera as tall as the robot plus margins, following the hip from q0."""
+        self._ground((float(x_range[0]), float(x_range[1])))
+        height = float(q0[self.bm.idx("base_z")]) + self.bm.params.visual.torso_radius + 0.1
+        half = (height + 0.1) / 2
+        self.follow = True
+        self.set_camera((float(q0[self.bm.idx("base_x")]), 0.0, half - 0.1), 2.0, orthographic=True, half_height=half)
 
     # ---- animation and export ------------------------------------------------------------
     def animation(self, motion: Motion, fps: float = DEFAULT_FPS) -> Animation:
@@ -499,3 +511,27 @@ def _split_scale(T: np.ndarray) -> tuple[np.ndarray, list[float]]:
     rigid = T.copy()
     rigid[:3, :3] = T[:3, :3] / np.asarray(scale)
     return rigid, scale
+
+
+class LiveRun:
+    """A run in progress streamed to a :class:`RobotScene` (``biped track --viz``): called with
+    (t s, q, {toe: (f_x, f_z) N}) after every control tick, it shows the robot and its ground forces
+    every 1/``fps`` s of simulated time, the camera following the hip. ``frames``: how many it showed."""
+
+    def __init__(self, scene: RobotScene, distance: float, fps: float = 30.0):
+        if not fps > 0:
+            raise ValueError(f"--viz frame rate: must be positive, got {fps}")
+        self.scene, self.period, self.distance = scene, 1.0 / fps, max(float(distance), 0.0)
+        self.next_t: float | None = None
+        self.frames = 0
+
+    def __call__(self, t: float, q: np.ndarray, forces: dict) -> None:
+        if self.next_t is None:  # the first tick: the ground over the walk ahead, the camera at the hip
+            x0 = float(q[self.scene.bm.idx("base_x")])
+            self.scene.follow_run(q, (x0 - 1.0, x0 + self.distance + 1.0))
+        elif t < self.next_t - 1e-12:
+            return
+        self.scene.display(q, {toe: np.asarray(f, dtype=float) for toe, f in forces.items()})
+        self.scene.aim_at_hip(q)
+        self.frames += 1
+        self.next_t = t + self.period

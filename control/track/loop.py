@@ -162,8 +162,11 @@ def _params_for_gait(gait: Gait, params: RobotParams) -> RobotParams:
 
 
 def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: Disturbances | None = None,
-                 params: RobotParams | None = None, progress: Callable[[str], None] | None = None) -> dict:
-    """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict)."""
+                 params: RobotParams | None = None, progress: Callable[[str], None] | None = None,
+                 observer: Callable[[float, np.ndarray, dict], None] | None = None) -> dict:
+    """Walk ``gait`` in closed loop; returns the run record (a JSON-ready dict). ``observer``, if
+    given, is called after every control tick with (t s, the plant's q in model joint order, its
+    ground forces {toe: (f_x, f_z) N}): e.g. a live view (``biped track --viz``)."""
     opts = options or TrackOptions()
     dist = disturbances or Disturbances()
     speeds = None
@@ -219,7 +222,7 @@ def run_tracking(gait: Gait, options: TrackOptions | None = None, disturbances: 
         ctrl = WholeBodyController(bm, ref, opts.gains, t0=t0, control_dt=opts.control_dt, start_phase=k0,
                                    schedule=schedule)
     try:
-        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0, s2s, speeds)
+        walked = _walk(gait, opts, dist, params, bm, ctrl, progress, k0, t0, q0, v0, s2s, speeds, observer)
     except BaseException:  # an interrupt or an error: the child is killed, its shared block freed
         if opts.controller_process:
             ctrl.abort()
@@ -257,7 +260,8 @@ def _ground(gait: Gait, dist: Disturbances, x0: float) -> Ground:
 
 
 def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: np.ndarray,
-          v0: np.ndarray, s2s: StepToStep | None = None, speeds: SpeedSchedule | None = None) -> tuple:
+          v0: np.ndarray, s2s: StepToStep | None = None, speeds: SpeedSchedule | None = None,
+          observer: Callable[[float, np.ndarray, dict], None] | None = None) -> tuple:
     """The loop of :func:`run_tracking` (``ctrl``: a controller in this process or in its own),
     from the first sample (q0, v0) of phase k0 at time t0 (s)."""
     pbm = plant_model(gait.mechanism, params, dist.mass_scale)
@@ -353,6 +357,8 @@ def _walk(gait, opts, dist, params, bm, ctrl, progress, k0: int, t0: float, q0: 
         ticks["forces"].append([[float(x) for x in forces.get(t, (0.0, 0.0))] for t in toes])
         ticks["q"].append([float(x) for x in q_true])  # m, rad, physical names
         ticks["q_ref"].append([float(x) for x in q_ref])
+        if observer is not None:
+            observer(meas.t, q_true, forces)
         slow = slow + 1 if info.status == SLOW_SOLVE else 0
         if slow >= SLOW_TICKS_MAX:  # bounded work: a controller this slow ends the walk, flagged
             plant.core.fail(plant.t, "controller:too_slow",
