@@ -180,7 +180,8 @@ def _as_gait(gait):
     return gait if isinstance(gait, Gait) else read_gait(gait)
 
 
-def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress, plant: str = "rigid") -> Simulation:
+def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress, plant: str = "rigid",
+            observer=None) -> Simulation:
     """Replay ``gait`` open loop on ``bm`` (the robot with the file's springs) from its first sample."""
     from biped.control.formats.gait import model_for_gait
     from biped.control.open_loop.gait import GaitReplay
@@ -190,11 +191,13 @@ def _replay(bm, gait, label: str, steps: int, sample_dt: float, progress, plant:
         progress(f"  the file's springs: k = {robot.springs[0].stiffness:.10g} N/m "
                  f"(the {bm.name} model's: {bm.springs[0].stiffness:.10g} N/m)")
     return _run(robot, GaitReplay(robot, gait), f"the first sample of {label}, replaying its torques open loop",
-                steps, sample_dt, progress, plant)
+                steps, sample_dt, progress, plant, observer)
 
 
-def _run(bm, controller, source: str, steps: int, sample_dt: float, progress, plant: str = "rigid") -> Simulation:
-    """The open-loop run on the rigid hybrid simulator (``plant`` "rigid") or on MuJoCo ("mujoco")."""
+def _run(bm, controller, source: str, steps: int, sample_dt: float, progress, plant: str = "rigid",
+         observer=None) -> Simulation:
+    """The open-loop run on the rigid hybrid simulator (``plant`` "rigid") or on MuJoCo ("mujoco");
+    ``observer`` gets each phase's segment as it is simulated."""
     from biped.dynamics.replay import SimOptions
     from biped.dynamics.replay import simulate as sim
 
@@ -208,9 +211,11 @@ def _run(bm, controller, source: str, steps: int, sample_dt: float, progress, pl
     if plant == "mujoco":  # MuJoCo's soft contacts instead of the rigid hybrid simulator
         from biped.dynamics.mujoco_replay import simulate_mujoco
 
-        res = simulate_mujoco(bm, q0, v0, controller, steps=steps, sample_dt=sample_dt, progress=inner)
+        res = simulate_mujoco(bm, q0, v0, controller, steps=steps, sample_dt=sample_dt, progress=inner,
+                              observer=observer)
     else:
-        res = sim(bm, q0, v0, controller, steps=steps, options=SimOptions(sample_dt=sample_dt), progress=inner)
+        res = sim(bm, q0, v0, controller, steps=steps, options=SimOptions(sample_dt=sample_dt), progress=inner,
+                  observer=observer)
     return Simulation(res, bm, source, time.perf_counter() - wall)
 
 
@@ -228,7 +233,8 @@ def simulate(gait, steps: int = 1, params: str | Path | None = None, sample_dt: 
 
 def run_simulation(mechanism: str, params: str | Path | None = None, gait: str | Path | None = None,
                    demo: str | Path | bool | None = None, steps: int = 1, sample_dt: float = 1e-3,
-                   progress: Callable[[str], None] | None = None, plant: str = "rigid") -> Simulation:
+                   progress: Callable[[str], None] | None = None, plant: str = "rigid",
+                   observer: Callable | None = None) -> Simulation:
     """``biped simulate``: ``steps`` steps of ``mechanism``, from the gait file ``gait`` replayed open
     loop; or with ``demo`` (True / :data:`DEMO_DEFAULT`: the mechanism's demo file, else a file) the
     keyframe PD demonstration step; with neither the committed gait (:func:`biped.robots.paths.committed_gait`),
@@ -250,12 +256,12 @@ def run_simulation(mechanism: str, params: str | Path | None = None, gait: str |
             label = str(gait)
         from biped.control.formats.gait import read_gait as read
 
-        return _replay(bm, read(gait), label, steps, sample_dt, progress, plant)
+        return _replay(bm, read(gait), label, steps, sample_dt, progress, plant, observer)
     from biped.control.open_loop.keyframe_pd import KeyframePD, load_demo_step
 
     demo_file = None if demo is True or demo == DEMO_DEFAULT else demo
     return _run(bm, KeyframePD(bm, load_demo_step(bm, demo_file)), "its documented initial state (demo step)",
-                steps, sample_dt, progress, plant)
+                steps, sample_dt, progress, plant, observer)
 
 
 def track(gait, steps: int = 20, *, params: str | Path | None = None, options: dict | None = None,

@@ -24,10 +24,12 @@ from biped.robots.mechanisms import swap_name
 def simulate_mujoco(bm: BipedModel, q0: np.ndarray, v0: np.ndarray, torque: TorqueFn = zero_torque, steps: int = 1,
                     options: MujocoOptions | None = None, sample_dt: float = 1e-3, t0: float = 0.0,
                     start_phase: int = 0, max_time: float | None = None,
-                    progress: Callable[[str], None] | None = None) -> SimResult:
+                    progress: Callable[[str], None] | None = None,
+                    observer: Callable[[Segment], None] | None = None) -> SimResult:
     """Replay ``steps`` steps from the canonical state (q0, v0) of phase ``start_phase`` on MuJoCo.
 
-    Ends at the asked steps, a flag of the plant, or ``max_time`` s (default 5 s a step)."""
+    Ends at the asked steps, a flag of the plant, or ``max_time`` s (default 5 s a step).
+    ``observer``: called with each phase's :class:`Segment` as it ends (as the rigid replay's)."""
     plant = MujocoPlant(bm, q0, v0, options, start_phase=start_phase, t0=t0)
     h = float(plant.model.opt.timestep)
     every = max(int(round(sample_dt / h)), 1)
@@ -51,6 +53,8 @@ def simulate_mujoco(bm: BipedModel, q0: np.ndarray, v0: np.ndarray, torque: Torq
         result.segments.append(Segment(step, ph.name, contacts, tuple(swap(j) for j in ph.locked), rows,
                                        t, q, v, tau, forces.reshape(len(samples), len(rows))))
         samples.clear()
+        if observer is not None:
+            observer(result.segments[-1])
 
     i = 0
     while plant.failed is None and plant.step < steps and plant.t < t_end - 1e-12:

@@ -184,13 +184,15 @@ def simulate(
     t0: float = 0.0,
     start_phase: int = 0,
     progress: Callable[[str], None] | None = None,
+    observer: Callable[[Segment], None] | None = None,
 ) -> SimResult:
     """Simulate ``steps`` steps from the canonical state (q0, v0) at the start of phase ``start_phase``.
 
     The state must satisfy that phase's constraints (toes on the ground and still, locked joints
     still): otherwise :class:`StateError`. Failures during the walk (falls, slips, a toe that would
     need a pulling force, impossible impacts, joint limits) end the run and are returned in
-    ``flags``; they do not raise.
+    ``flags``; they do not raise. ``observer``, if given, is called with each phase's
+    :class:`Segment` as soon as it is simulated (e.g. a live view, ``biped simulate --viz``).
     """
     opts = options or SimOptions()
     mech = bm.mechanism
@@ -218,6 +220,9 @@ def simulate(
             break
         work += _motor_work_physical(bm, step, w)
         result.segments.extend(segs)
+        if observer is not None:
+            for seg in segs:
+                observer(seg)
         if core.failed is not None:
             break
         if hit is not None:  # a failure flag

@@ -516,14 +516,28 @@ def _split_scale(T: np.ndarray) -> tuple[np.ndarray, list[float]]:
 class LiveRun:
     """A run in progress streamed to a :class:`RobotScene` (``biped track --viz``): called with
     (t s, q, {toe: (f_x, f_z) N}) after every control tick, it shows the robot and its ground forces
-    every 1/``fps`` s of simulated time, the camera following the hip. ``frames``: how many it showed."""
+    every 1/``fps`` s of simulated time, the camera following the hip; ``realtime``: never faster
+    than real time (a replay that computes its segments ahead waits for the wall clock).
+    ``frames``: how many it showed. :meth:`segment` feeds it a replay's phase
+    (:class:`biped.dynamics.replay.Segment`, ``biped simulate --viz``)."""
 
-    def __init__(self, scene: RobotScene, distance: float, fps: float = 30.0):
+    def __init__(self, scene: RobotScene, distance: float, fps: float = 30.0, realtime: bool = True):
         if not fps > 0:
             raise ValueError(f"--viz frame rate: must be positive, got {fps}")
         self.scene, self.period, self.distance = scene, 1.0 / fps, max(float(distance), 0.0)
+        self.realtime = realtime
         self.next_t: float | None = None
+        self.start: tuple[float, float] | None = None  # (simulated t, wall clock) of the first frame
         self.frames = 0
+
+    def segment(self, seg) -> None:
+        """Show a replay's phase: its samples (physical joint order, the model's) and the ground
+        forces of its contact rows (``toe.x``, ``toe.z``)."""
+        cols = {r: i for i, r in enumerate(seg.rows)}
+        for i in range(len(seg.t)):
+            forces = {c: (float(seg.forces[i, cols[f"{c}.x"]]), float(seg.forces[i, cols[f"{c}.z"]]))
+                      for c in seg.contacts if f"{c}.x" in cols and f"{c}.z" in cols}
+            self(float(seg.t[i]), seg.q[i], forces)
 
     def __call__(self, t: float, q: np.ndarray, forces: dict) -> None:
         if self.next_t is None:  # the first tick: the ground over the walk ahead, the camera at the hip
@@ -531,6 +545,12 @@ class LiveRun:
             self.scene.follow_run(q, (x0 - 1.0, x0 + self.distance + 1.0))
         elif t < self.next_t - 1e-12:
             return
+        if self.realtime:
+            if self.start is None:
+                self.start = (t, time.perf_counter())
+            wait = self.start[1] + (t - self.start[0]) - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
         self.scene.display(q, {toe: np.asarray(f, dtype=float) for toe, f in forces.items()})
         self.scene.aim_at_hip(q)
         self.frames += 1

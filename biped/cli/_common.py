@@ -7,6 +7,7 @@ interrupted command prints (:func:`set_interrupt_note`)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -170,3 +171,27 @@ def json_text(result: dict) -> str:
         return str(x)
 
     return json.dumps(clean(result), allow_nan=False)
+
+
+def add_viz(p) -> None:
+    """``--viz``: the run streamed to a live meshcat viewer (:func:`live_view`)."""
+    p.add_argument("--viz", action="store_true",
+                   help="stream the run to a live meshcat viewer while it runs (prints the URL; closed at the end)")
+
+
+@contextlib.contextmanager
+def live_view(on: bool, mechanism: str, distance: float):
+    """With ``on`` (``--viz``): a meshcat server on 127.0.0.1 (its URL printed) and the
+    :class:`biped.viz.meshcat_view.LiveRun` a run streams to (the ground over ``distance`` m ahead),
+    closed when the run ends; else None."""
+    if not on:
+        yield None
+        return
+    from biped.dynamics.model import load_model
+    from biped.viz.meshcat_view import LiveRun, RobotScene
+
+    with RobotScene(load_model(mechanism)) as scene:  # starts the server (it prints its URL)
+        print(f"  live view: open {scene.url()} (it closes when the run ends)", flush=True)
+        live = LiveRun(scene, distance=distance)
+        yield live
+        print(f"  live view: {live.frames} frames shown", flush=True)

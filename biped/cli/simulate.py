@@ -10,7 +10,7 @@ flagged (a fall, a slip, ...; the record is written either way).
 
 from __future__ import annotations
 
-from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, emit
+from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, add_viz, emit
 
 
 def register(subparsers) -> None:
@@ -30,6 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("--sample-dt", type=float, default=1e-3, help="recorded sample spacing, s (default 1e-3)")
     p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"),
                    help="the rigid hybrid simulator (default) or MuJoCo (soft contacts, the plant's own events)")
+    add_viz(p)
     add_json(p)
     add_progress(p)
     p.set_defaults(func=run)
@@ -37,15 +38,17 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from biped.api import run_simulation
-    from biped.cli._common import reporter, resolve_mechanism, set_interrupt_note, writable
+    from biped.cli._common import live_view, reporter, resolve_mechanism, set_interrupt_note, writable
 
     resolve_mechanism(args, args.gait)
     out = writable(args.out or f"runs/{args.mechanism}_step.json")
     set_interrupt_note(f"nothing written to {out}")
 
     say = reporter(args, f"simulate {args.mechanism}", total=args.steps, unit="steps")
-    sim = run_simulation(args.mechanism, args.params, gait=args.gait, demo=args.demo, steps=args.steps,
-                         sample_dt=args.sample_dt, progress=say, plant=args.plant)
+    with live_view(args.viz, args.mechanism, args.steps * 0.3) as live:  # ~0.3 m a step: the ground ahead
+        sim = run_simulation(args.mechanism, args.params, gait=args.gait, demo=args.demo, steps=args.steps,
+                             sample_dt=args.sample_dt, progress=say, plant=args.plant,
+                             observer=live.segment if live is not None else None)
     out = sim.to_json(out)
     stride, duration = sim.distance, sim.duration
     print(f"  simulated {duration:.3f} s in {sim.wall_time:.2f} s wall; {sim.steps} step(s) completed")

@@ -11,11 +11,10 @@ solve succeeded (the record is written either way), 2 on bad input. The default 
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 
-from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, emit
+from biped.cli._common import FROM_GAIT, add_gait, add_json, add_mechanism, add_params, add_progress, add_viz, emit
 
 
 def register(subparsers) -> None:
@@ -80,8 +79,7 @@ def register(subparsers) -> None:
                    help="speed on command: a speed (m/s), then changes speed@time (s), e.g. 0.4,0.8@5,0.5@10 walks "
                         "0.4 m/s, 0.8 m/s from t = 5 s, 0.5 m/s from t = 10 s, through the gait library "
                         "(gaits/library/<mechanism>/ and the committed gait), switched at touch-downs")
-    p.add_argument("--viz", action="store_true",
-                   help="stream the walk to a live meshcat viewer while it runs (prints the URL; closed at the end)")
+    add_viz(p)
     p.add_argument("--library", default=None, metavar="DIR",
                    help="with --speed: the gait library's folder (default gaits/library/<mechanism>/)")
     add_json(p)
@@ -139,25 +137,8 @@ def _print_speeds(sc: dict) -> None:
         print("    " + "   ".join(rows[i:i + 4]))
 
 
-@contextlib.contextmanager
-def _live_view(args, gait):
-    """With --viz: a meshcat server on 127.0.0.1 (its URL printed) that the walk streams to while
-    it runs (:class:`biped.viz.meshcat_view.LiveRun`), closed when the walk ends; else None."""
-    if not args.viz:
-        yield None
-        return
-    from biped.dynamics.model import load_model
-    from biped.viz.meshcat_view import LiveRun, RobotScene
-
-    with RobotScene(load_model(gait.mechanism)) as scene:  # starts the server (it prints its URL)
-        print(f"  live view: open {scene.url()} (it closes when the walk ends)", flush=True)
-        live = LiveRun(scene, distance=args.steps * gait.stride)
-        yield live
-        print(f"  live view: {live.frames} frames shown", flush=True)
-
-
 def run(args) -> int:
-    from biped.cli._common import reporter, resolve_mechanism, set_interrupt_note, writable
+    from biped.cli._common import live_view, reporter, resolve_mechanism, set_interrupt_note, writable
     from biped.control.formats.gait import file_stiffness, read_gait, tracking_gains
     from biped.control.track.loop import Disturbances, TrackOptions, run_tracking, write_record
     from biped.robots.params import load_params
@@ -206,7 +187,7 @@ def run(args) -> int:
     set_interrupt_note(f"nothing written to {out} (a record is written at the end of a walk)")
     wall = time.perf_counter()
     log = reporter(args, f"track {gait.mechanism}", total=args.steps, unit="steps")
-    with _live_view(args, gait) as observer:
+    with live_view(args.viz, gait.mechanism, args.steps * gait.stride) as observer:
         rec = run_tracking(gait, opts, dist, params, progress=lambda s: log("  " + s), observer=observer)
     wall = time.perf_counter() - wall
     out = write_record(rec, out)
