@@ -7,7 +7,8 @@ Table 1, all at 0.6 m/s), the baseline's figures from ``<baseline_dir>/<mechanis
 (fields ``cot``, ``error``, ``velocity`` m/s, ``stride`` m, ``period`` s and the phase durations,
 s) with its open-loop replay through the hybrid simulator (``biped simulate``: "step completes",
 or the flag that ends it, e.g. an impact whose held toe would be pulled). A missing file gives
-:data:`NOT_YET` cells. Nothing here is typed in except the paper's
+the status :data:`NOT_YET` and empty numeric cells; every cell outside :data:`STATUS_COLUMNS` is a
+number or empty (``table1.csv`` reads back as numbers), at one precision per kind of figure. Nothing here is typed in except the paper's
 column and its references.
 """
 
@@ -23,14 +24,19 @@ PAPER = {  # Table 1 of Dadashzadeh et al.: (COT, error), all at 0.6 m/s
     "semi_telescopic": (1.0945, 0.0032), "semi_compass": (0.9146, 0.00006),
 }
 REFERENCES = {"human": 0.3, "ASIMO": 3.2, "Delft": 5.3, "MIT": 10.5}  # COT, the paper's Table 1
-COLUMNS = ("mechanism", "paper COT", "paper error", "baseline COT", "baseline error", "baseline speed m/s",
-           "baseline runs", "baseline wall s", "ours COT", "ours error", "ours speed m/s", "ours stride m",
-           "ours period s", "ours phases s", "ours open-loop replay")
+COLUMNS = ("mechanism", "paper COT", "paper error", "baseline status", "baseline COT", "baseline error",
+           "baseline speed m/s", "baseline runs", "baseline wall s", "ours COT", "ours error", "ours speed m/s",
+           "ours stride m", "ours period s", "ours phases s", "ours open-loop replay")
+#: the status cell of a figure whose input file is missing (its numeric cells are empty)
 NOT_YET = "not yet"
+#: the columns that hold text: every other cell is a number or empty (a CSV reader gets numbers)
+STATUS_COLUMNS = ("mechanism", "baseline status", "ours phases s", "ours open-loop replay")
 
 
 def _g(x, fmt=".4g"):
-    return NOT_YET if x is None else format(x, fmt)
+    """A number in the table's precision: COT, stride and period to 4 significant digits, errors as
+    .2e, speeds .3f (m/s); None an empty cell."""
+    return "" if x is None else format(x, fmt)
 
 
 def baseline_row(mech: str, directory: Path | None, run_missing: Callable[[str, Path], None] | None = None) -> dict:
@@ -41,18 +47,17 @@ def baseline_row(mech: str, directory: Path | None, run_missing: Callable[[str, 
     if directory is not None and not path.is_file() and run_missing is not None:
         run_missing(mech, Path(directory))
     if not path.is_file():
-        return {"baseline COT": NOT_YET, "baseline error": NOT_YET, "baseline speed m/s": NOT_YET,
-                "baseline runs": NOT_YET, "baseline wall s": NOT_YET}
+        return {"baseline status": NOT_YET, "baseline COT": "", "baseline error": "", "baseline speed m/s": "",
+                "baseline runs": "", "baseline wall s": ""}
     doc = json.loads(path.read_text())
     fin = doc.get("final")
     runs, wall = len(doc["runs"]) - 1, doc["wall_time"]
     if not fin:
-        no = "no completed step"
-        return {"baseline COT": no, "baseline error": no, "baseline speed m/s": no,
-                "baseline runs": str(runs), "baseline wall s": f"{wall:.0f}"}
-    return {"baseline COT": _g(fin["cot"]), "baseline error": _g(fin["error"]),
-            "baseline speed m/s": _g(fin["speed"], ".3f"), "baseline runs": str(runs),
-            "baseline wall s": f"{wall:.0f}"}
+        return {"baseline status": "no completed step", "baseline COT": "", "baseline error": "",
+                "baseline speed m/s": "", "baseline runs": str(runs), "baseline wall s": f"{wall:.0f}"}
+    return {"baseline status": "completes a step", "baseline COT": _g(fin["cot"]),
+            "baseline error": _g(fin["error"], ".2e"), "baseline speed m/s": _g(fin["speed"], ".3f"),
+            "baseline runs": str(runs), "baseline wall s": f"{wall:.0f}"}
 
 
 def ours_row(mech: str, directory: Path | None = None) -> dict:
@@ -62,7 +67,7 @@ def ours_row(mech: str, directory: Path | None = None) -> dict:
 
     path = Path(directory if directory is not None else gaits_dir()) / f"{mech}.json"
     if not path.is_file():
-        return {k: NOT_YET for k in COLUMNS if k.startswith("ours")}
+        return {k: "" for k in COLUMNS if k.startswith("ours")} | {"ours open-loop replay": NOT_YET}
     g = json.loads(path.read_text())
     phases = "; ".join(f"{p['name']} {p['t'][-1] - p['t'][0]:.4f}" for p in g["phases"])
     return {"ours COT": _g(g["cot"]), "ours error": _g(g["error"], ".2e"), "ours speed m/s": _g(g["velocity"], ".3f"),
