@@ -8,8 +8,8 @@ Table 1, all at 0.6 m/s), the baseline's figures from ``<baseline_dir>/<mechanis
 s) with its open-loop replay through the hybrid simulator (``biped simulate``: "step completes",
 or the flag that ends it, e.g. an impact whose held toe would be pulled). A missing file gives
 the status :data:`NOT_YET` and empty numeric cells; every cell outside :data:`STATUS_COLUMNS` is a
-number or empty (``table1.csv`` reads back as numbers), at one precision per kind of figure. Nothing here is typed in except the paper's
-column and its references.
+number or empty (``table1.csv`` reads back as numbers), at one precision per kind of figure.
+Nothing here is typed in except the paper's column and its references.
 """
 
 from __future__ import annotations
