@@ -106,3 +106,17 @@ def test_enabled_by_flag_then_environment_then_terminal(monkeypatch):
 @pytest.mark.parametrize("s, text", [(0, "0:00"), (59.6, "1:00"), (3725, "1:02:05")])
 def test_clock(s, text):
     assert clock(s) == text
+
+
+def test_report_counts_its_mechanisms_on_the_progress_line(tmp_path, capfd):
+    """biped report --progress: a [k/N] line as it moves to each mechanism, and the progress line."""
+    from biped.cli.main import main
+
+    empty = tmp_path / "no_gaits"
+    empty.mkdir()
+    assert main(["report", "-m", "kneed", "semi_compass", "--gaits", str(empty), "--allow-missing-gaits",
+                 "--no-snapshots", "--out", str(tmp_path / "rep"), "--progress"]) == 0
+    out, err = capfd.readouterr()
+    assert "[0/2] mechanisms done; now kneed" in out and "[1/2] mechanisms done; now semi_compass" in out
+    assert "[2/2] mechanisms done" in out
+    assert "[progress] report: 2/2 mechanisms (100 %)" in err

@@ -12,9 +12,10 @@ the mechanisms' gait files (``--allow-missing-gaits`` builds the report without 
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
-from biped.cli._common import add_alias, add_json, add_params, emit
+from biped.cli._common import add_alias, add_json, add_params, add_progress, emit
 from biped.robots.generate import MECHANISMS
 
 
@@ -44,11 +45,27 @@ def register(subparsers) -> None:
     p.add_argument("--fps", type=float, default=60.0, help="frame rate of the HTML animations (default 60)")
     add_params(p)
     add_json(p)
+    add_progress(p)
     p.set_defaults(func=run)
 
 
+def _by_mechanism(say, mechanisms: list[str]):
+    """The report's log lines (``[mechanism] ...``) to ``say``, with a ``[k/N] mechanisms done``
+    line (the progress meter's count) each time the report moves on to the next mechanism."""
+    seen: list[str] = []
+
+    def feed(line: str) -> None:
+        m = re.match(r"^\[(\w+)\] ", line)
+        if m and m[1] in mechanisms and m[1] not in seen:
+            seen.append(m[1])
+            say(f"[{len(seen) - 1}/{len(mechanisms)}] mechanisms done; now {m[1]}")
+        say(line)
+
+    return feed
+
+
 def run(args) -> int:
-    from biped.cli._common import writable
+    from biped.cli._common import reporter, writable
     from biped.robots.paths import MissingInput, gaits_dir
     from biped.viz.report import build_report
 
@@ -67,11 +84,13 @@ def run(args) -> int:
     for option, value in (("--baseline-dir", args.baseline_dir), ("--bench", args.bench)):
         if value is not None and not Path(value).is_dir():
             raise MissingInput(f"{option} {value}: no such folder")
+    log = reporter(args, "report", total=len(mechanisms), unit="mechanisms")
     report = build_report(args.out, mechanisms=mechanisms, gaits=gaits, baseline_dir=args.baseline_dir,
                           runs=args.runs if args.runs is not None else "runs", track_steps=args.track_steps,
                           bench=args.bench if args.bench is not None else True,
                           snapshots=not args.no_snapshots, params=args.params, fps=args.fps,
-                          progress=lambda s: print(s, flush=True))
+                          progress=_by_mechanism(log, mechanisms))
+    log(f"[{len(mechanisms)}/{len(mechanisms)}] mechanisms done")
     index = Path(report.out) / "index.html"
     print(f"open {index}")
     emit(args, {"out": str(report.out), "index": str(index), "mechanisms": mechanisms})
