@@ -260,4 +260,6 @@ def test_without_a_terminal_the_progress_line_is_off_unless_asked(capfd, tmp_pat
     assert "[progress]" not in capfd.readouterr().err
     monkeypatch.setenv("BIPED_PROGRESS", "1")
     assert main(["simulate", "--gait", gait, "--steps", "2", "--out", "s.json"]) == 0
-    assert "[progress] simulate semi_compass: 1/2 steps (50 %)" in capfd.readouterr().err
+    # the first update is always printed; later ones at most once a second (a fast machine may
+    # replay the second step within that second, so "1/2" is not asserted)
+    assert "[progress] simulate semi_compass: 0/2 steps (0 %)" in capfd.readouterr().err
