@@ -55,7 +55,7 @@ from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
 from biped.dynamics.model import BipedModel
-from biped.viz.trajectory import DEFAULT_FPS, Motion, resample
+from biped.viz.trajectory import DEFAULT_FPS, Motion, resample, toe_force_columns
 
 ROOT = "biped"  # meshcat node of the robot
 FORCE_SCALE = 0.004  # m per N, arrow length of a ground force
@@ -533,11 +533,9 @@ class LiveRun:
     def segment(self, seg) -> None:
         """Show a replay's phase: its samples (physical joint order, the model's) and the ground
         forces of its contact rows (``toe.x``, ``toe.z``)."""
-        cols = {r: i for i, r in enumerate(seg.rows)}
+        per_toe = toe_force_columns(list(seg.rows), seg.forces)
         for i in range(len(seg.t)):
-            forces = {c: (float(seg.forces[i, cols[f"{c}.x"]]), float(seg.forces[i, cols[f"{c}.z"]]))
-                      for c in seg.contacts if f"{c}.x" in cols and f"{c}.z" in cols}
-            self(float(seg.t[i]), seg.q[i], forces)
+            self(float(seg.t[i]), seg.q[i], {toe: f[i] for toe, f in per_toe.items()})
 
     def __call__(self, t: float, q: np.ndarray, forces: dict) -> None:
         if self.next_t is None:  # the first tick: the ground over the walk ahead, the camera at the hip

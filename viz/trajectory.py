@@ -197,7 +197,7 @@ def motion_from_dict(data: Any, source: str = "<record>") -> Motion:
         if schema == SIM_SCHEMA or "rows" in part or "forces" in part:
             rows = _strings(where, part, "rows", w)
             f = _array(where, part, w, "forces", (n, len(rows)))
-            force_parts.append((n, _toe_forces(rows, f)))
+            force_parts.append((n, toe_force_columns(rows, f)))
         else:
             force_parts.append((n, {}))
         contact_parts.append((n, contacts))
@@ -257,7 +257,7 @@ def _merge_spans(spans: list[PhaseSpan]) -> tuple[PhaseSpan, ...]:
     return tuple(out)
 
 
-def _toe_forces(rows: list[str], f: np.ndarray) -> dict[str, np.ndarray]:
+def toe_force_columns(rows: list[str], f: np.ndarray) -> dict[str, np.ndarray]:
     """Force columns 'toe_left.x', 'toe_left.z', ... -> {toe: (N, 2)}; other rows (locks) are skipped."""
     out: dict[str, np.ndarray] = {}
     for col, row in enumerate(rows):
