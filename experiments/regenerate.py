@@ -32,10 +32,14 @@ SAMPLE_TOL = 1e-5
 
 
 def script_lines(script: str | Path) -> list[list[str]]:
-    """The ``biped optimize`` lines of a shell script, each as its arguments after ``optimize``
-    (comments skipped, backslash continuations joined). Raises ValueError for a line without
-    ``--out`` (then it names no committed file)."""
-    text = Path(script).read_text()
+    """The ``biped optimize`` lines of a shell script file (:func:`optimize_lines` of its text)."""
+    return optimize_lines(Path(script).read_text(), str(script))
+
+
+def optimize_lines(text: str, source: str = "<script>") -> list[list[str]]:
+    """The ``biped optimize`` lines of a shell script's text, each as its arguments after
+    ``optimize`` (comments skipped, backslash continuations joined). Raises ValueError for a line
+    without ``--out`` (then it names no committed file)."""
     joined, cur = [], ""
     for raw in text.splitlines():
         line = raw.rstrip()
@@ -53,7 +57,7 @@ def script_lines(script: str | Path) -> list[list[str]]:
             continue
         args = words[2:]
         if "--out" not in args:
-            raise ValueError(f"{script}: a biped optimize line without --out: {line.strip()[:80]}")
+            raise ValueError(f"{source}: a biped optimize line without --out: {line.strip()[:80]}")
         out.append(args)
     return out
 
@@ -120,4 +124,4 @@ def regenerate_line(args: list[str], root: str | Path, scratch: str | Path,
     return row
 
 
-__all__ = ["COT_RTOL", "SAMPLE_TOL", "compare_gaits", "option", "regenerate_line", "script_lines"]
+__all__ = ["COT_RTOL", "SAMPLE_TOL", "compare_gaits", "optimize_lines", "option", "regenerate_line", "script_lines"]

@@ -166,23 +166,18 @@ MARGINS = ("friction_margin", "impulse_margin", "swing_clearance", "straight_cle
 
 def make_gaits_lines() -> dict[str, str]:
     """gait file -> the last scripts/make_gaits.sh (or make_library.sh, its $L the gaits/library
-    folder) command that writes it (continuation lines joined)."""
-    paths = [ROOT / "scripts" / name for name in ("make_gaits.sh", "make_library.sh")]
-    text = "\n".join(p.read_text().replace("$L/", "gaits/library/") for p in paths if p.is_file())
-    cmds, cur = [], ""
-    for line in text.splitlines():
-        if line.lstrip().startswith("#") and not cur:
-            continue
-        cur += line.strip().removesuffix("\\").strip() + " " if line.rstrip().endswith("\\") else line.strip()
-        if not line.rstrip().endswith("\\"):
-            if cur.startswith("biped optimize"):
-                cmds.append(" ".join(cur.split()))
-            cur = ""
+    folder) command that writes it (continuation lines joined; the lines as
+    :func:`biped.experiments.regenerate.optimize_lines` reads them, which bench/regenerate_gaits.py reruns)."""
+    import shlex
+
+    from biped.experiments.regenerate import optimize_lines, option
+
     out = {}
-    for c in cmds:
-        words = c.split()
-        target = words[words.index("--out") + 1] if "--out" in words else f"gaits/{words[words.index('--mechanism') + 1]}.json"
-        out[target] = c
+    for name in ("make_gaits.sh", "make_library.sh"):
+        path = ROOT / "scripts" / name
+        if path.is_file():
+            for args in optimize_lines(path.read_text().replace("$L/", "gaits/library/"), str(path)):
+                out[str(option(args, "--out"))] = "biped optimize " + shlex.join(args)
     return out
 
 
